@@ -1,0 +1,1 @@
+# daemon: see the top-level CMakeLists.txt for the module layout.

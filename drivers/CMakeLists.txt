@@ -1,0 +1,1 @@
+# drivers: see the top-level CMakeLists.txt for the module layout.

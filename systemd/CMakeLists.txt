@@ -1,0 +1,1 @@
+# systemd: see the top-level CMakeLists.txt for the module layout.

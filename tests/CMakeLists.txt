@@ -1,0 +1,1 @@
+# tests: see the top-level CMakeLists.txt for the module layout.
