@@ -18,7 +18,7 @@ PACKAGES=(
   libeigen3-dev libopencv-dev libceres-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libaravis-dev aravis-tools libusb-1.0-0-dev libgpiod-dev libdc1394-dev
-  libsystemd-dev systemd iproute2 opencv-doc
+  libsystemd-dev systemd iproute2 opencv-doc libyaml-cpp-dev
 )
 
 missing=()
