@@ -1,9 +1,11 @@
 # calib/: camera model, rig files, calibration algorithms. Depends on no other folder of ours.
 add_library(conetrack_calib
   camera.cc
+  synthetic_rig.cc
 )
 target_include_directories(conetrack_calib PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(conetrack_calib PUBLIC Eigen3::Eigen ${OpenCV_LIBS})
 target_include_directories(conetrack_calib PUBLIC ${OpenCV_INCLUDE_DIRS})
 
 conetrack_test(NAME calib_camera_test SOURCES camera_test.cc LIBS conetrack_calib)
+conetrack_test(NAME calib_synthetic_rig_test SOURCES synthetic_rig_test.cc LIBS conetrack_calib)
