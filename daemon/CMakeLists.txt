@@ -1,1 +1,13 @@
-# daemon: see the top-level CMakeLists.txt for the module layout.
+# daemon/: conetrackd, the live service: threads, queues, silhouette stage,
+# outputs (TCP pose stream, pose files), recording sessions, control API,
+# systemd notify. Depends on calib/, tracker/ and drivers/.
+find_package(yaml-cpp REQUIRED)
+
+add_library(conetrack_daemon
+  config.cc
+)
+target_include_directories(conetrack_daemon PUBLIC ${CMAKE_SOURCE_DIR})
+target_link_libraries(conetrack_daemon PUBLIC conetrack_calib nlohmann_json::nlohmann_json Threads::Threads
+  ${OpenCV_LIBS} PRIVATE yaml-cpp)
+
+conetrack_test(NAME daemon_config_test SOURCES config_test.cc LIBS conetrack_daemon TIMEOUT 60)

@@ -1,0 +1,86 @@
+# conetrackd configuration (YAML). Every key is optional; the values below are
+# the defaults, and this file describes the same simulated six-camera rig as
+# the embedded default (conetrackd with no --config). Unknown keys are errors.
+# Lengths in metres, angles in radians, image quantities in pixels (_px),
+# sizes in MiB (_mb), times in seconds (_s) unless the key says otherwise.
+
+rig:
+  # Rig calibration file (calib/ rig format). Empty: the simulated rig's own
+  # six cameras (a ring around the capture volume). Required for real cameras.
+  calibration: ""
+  # The simulated rig (used when every camera is `synthetic`, or no camera is listed).
+  simulation:
+    num_cameras: 6        # cameras in the ring, 1..32
+    width: 800            # image size, pixels
+    height: 600
+    motion: builtin       # "builtin" (a walk) or a BVH file (CMU skeleton)
+    noise_sigma: 2.0      # grey-level Gaussian noise added to the images
+    empty_frames: 10      # empty-scene frames shown before the subject enters
+    seed: 1               # noise seed (identical runs for identical seeds)
+  # Real cameras, one entry per camera, in the calibration file's order.
+  # driver: synthetic | aravis (GigE/USB3 Vision) | dc1394 (FireWire) | video (file)
+  # id: the device id (Aravis device id, dc1394 GUID) or the video file.
+  # settings: driver settings passed as strings (exposure_us, gain_db, ...).
+  cameras: []
+  #  - name: cam0
+  #    driver: aravis
+  #    id: "Basler-21234567"
+  #    settings: {exposure_us: 4000, gain_db: 0, pixel_format: Mono8}
+
+trigger:
+  mode: software          # software (a timer) | gpio (a libgpiod output line) | free_run
+  fps: 30                 # trigger rate, Hz
+  gpio_chip: /dev/gpiochip0
+  gpio_line: 17
+  realtime: true          # pace the simulated rig at fps; false: as fast as the pipeline goes
+
+silhouette:
+  method: statistical     # statistical (per-pixel mean/sigma) | mog2 (OpenCV MOG2, for comparison)
+  background_frames: 10   # empty-scene frames learnt at start-up or on `relearn`
+  threshold_sigma: 4.0    # foreground when |I - mean| > threshold_sigma * sigma
+  min_sigma: 2.0          # floor of the per-pixel sigma, grey levels
+  shadow_tolerance: true  # darker pixels whose ratio I/mean lies in [low, high] are shadow
+  shadow_ratio_low: 0.55
+  shadow_ratio_high: 0.95
+  open_px: 1              # morphological opening radius (removes specks)
+  close_px: 2             # morphological closing radius (fills holes)
+  roi_margin_px: 40       # distance transform only inside the mask's box plus this margin
+  max_distance_px: 50.0   # distance images are clipped at this value
+
+body_model:
+  file: ""                # tracker/ body model file; empty: the built-in default adult
+  height_m: 0             # scale the model to this standing height; 0: the model's own
+
+tracker:
+  max_iterations: 15      # Levenberg-Marquardt iterations per frame set
+  sliding_term: true      # the sliding term of section 5 (switchable for measurements)
+  lost_rms_px: 6.0        # a fit with a larger RMS has status "lost"
+  reinit_after_lost: 5    # consecutive lost frame sets before re-initialising
+
+pipeline:
+  queue_depth: 3          # frame sets held between two stages; when full the oldest is dropped
+  silhouette_threads: 2   # threads of the silhouette stage (cameras in parallel)
+
+outputs:
+  tcp:                    # the pose stream (daemon/README.md, "Pose stream protocol")
+    enabled: true
+    bind: 127.0.0.1       # 0.0.0.0 to serve the network (no authentication!)
+    port: 7400            # 0: an ephemeral port, printed at start and in `status`
+    client_queue: 256     # messages queued per client; beyond, that client's messages are dropped
+  control:                # the control API (daemon/README.md, "Control API")
+    socket: ""            # empty: $RUNTIME_DIRECTORY/control.sock, $XDG_RUNTIME_DIR/conetrackd.sock, /tmp/conetrackd-UID.sock
+    mode: "0660"          # file mode of the socket (octal)
+  pose_files:             # written per recording session
+    tsv: true             # poses.tsv: one line per frame set, tab-separated, with a header
+    bvh: true             # poses.bvh: Blender / MotionBuilder import
+    directory: ""         # empty: inside the session directory
+
+recording:
+  directory: ""           # empty: $STATE_DIRECTORY/sessions (systemd) or ./conetrack-sessions
+  chunk_frames: 15        # frame sets per checksummed chunk (daemon/RECORDING.md)
+  fsync: false            # fdatasync every chunk
+  min_free_mb: 512        # stop recording (tracking goes on) below this much free space
+  auto_start: ""          # non-empty: start a recording with this name at start-up
+  queue_depth: 64         # frame sets buffered for the writer; beyond, recording drops (counted)
+
+watchdog_s: 0             # informational; systemd's WatchdogSec / WATCHDOG_USEC is what counts

@@ -1,0 +1,144 @@
+// DaemonConfig: the one configuration of conetrackd.
+//
+// Purpose: describes the rig (cameras: driver, id, settings; calibration
+// file), the trigger, the silhouette stage, the body model, the tracker, the
+// outputs (TCP pose stream, control socket, pose files) and the recording
+// directory. It is read from YAML (see daemon/conetrackd.example.yaml, which
+// documents every key) and validated before anything starts: an error names
+// the file, the line and the key, and says what is expected.
+//
+// The embedded default (LoadDefaultConfig(), no file) is a simulated six-camera
+// rig driven by the built-in motion, so that conetrackd runs on any machine.
+//
+// Units: as in the key names (exposure_us, _px, _m, _mb, _s); fps in Hz.
+// Thread-safety: a plain value; copy it.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace conetrack::daemon {
+
+// Thrown for an invalid configuration; what() reads
+// "FILE:LINE: key 'a.b.c': expected ..., got ...".
+class ConfigError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct CameraConfig {
+  std::string name;                              // e.g. "cam0"
+  std::string driver = "synthetic";              // synthetic | aravis | dc1394 | video
+  std::string id;                                // driver-specific device id / file
+  std::map<std::string, std::string> settings;   // driver settings (exposure_us, gain_db, ...)
+};
+
+struct SimulationConfig {
+  int num_cameras = 6;
+  int width = 800;
+  int height = 600;
+  std::string motion = "builtin";  // "builtin" or a BVH file
+  double noise_sigma = 2.0;        // grey-level noise of the synthetic images
+  int empty_frames = 10;           // empty-scene frames shown first (background learning)
+  uint32_t seed = 1;
+};
+
+struct RigConfig {
+  std::string calibration;  // rig calibration file; empty: the simulated rig's own cameras
+  bool simulated = true;    // true when every camera uses the synthetic driver
+  SimulationConfig simulation;
+  std::vector<CameraConfig> cameras;
+};
+
+struct TriggerConfig {
+  std::string mode = "software";  // software | gpio | free_run
+  double fps = 30.0;
+  std::string gpio_chip = "/dev/gpiochip0";
+  int gpio_line = 17;
+  bool realtime = true;  // pace the simulated rig at fps (false: as fast as possible)
+};
+
+struct SilhouetteConfig {
+  std::string method = "statistical";  // statistical | mog2
+  int background_frames = 10;          // empty frames learnt at start-up / relearn
+  double threshold_sigma = 4.0;        // foreground when |I - mean| > threshold_sigma * sigma
+  double min_sigma = 2.0;              // grey levels; floor on the per-pixel sigma
+  double shadow_ratio_low = 0.55;      // I/mean in [low, high] with small chroma change -> shadow
+  double shadow_ratio_high = 0.95;
+  bool shadow_tolerance = true;
+  int open_px = 1;                     // morphological opening radius
+  int close_px = 2;                    // morphological closing radius
+  int roi_margin_px = 40;              // distance transform only in bbox(previous mask) + margin
+  double max_distance_px = 50.0;       // distance images are clipped here
+};
+
+struct BodyModelConfig {
+  std::string file;      // empty: the built-in default adult
+  double height_m = 0;   // 0: the model's own height
+};
+
+struct TrackerConfig {
+  int max_iterations = 15;
+  bool sliding_term = true;
+  double lost_rms_px = 6.0;     // above this the frame's status is "lost"
+  int reinit_after_lost = 5;    // consecutive lost frames before re-initialising
+};
+
+struct PipelineConfig {
+  int queue_depth = 3;          // frame sets per inter-stage queue
+  int silhouette_threads = 2;   // threads of the silhouette stage (cameras in parallel)
+};
+
+struct OutputsConfig {
+  bool tcp_enabled = true;
+  std::string tcp_bind = "127.0.0.1";
+  int tcp_port = 7400;           // 0: an ephemeral port (printed at start)
+  int client_queue = 256;        // messages queued per client before dropping
+  std::string control_socket;    // empty: $RUNTIME_DIRECTORY/control.sock, $XDG_RUNTIME_DIR/conetrackd.sock or /tmp/conetrackd-UID.sock
+  int control_socket_mode = 0660;
+  bool pose_tsv = true;
+  bool pose_bvh = true;
+  std::string pose_directory;    // empty: the recording directory
+};
+
+struct RecordingConfig {
+  std::string directory;         // empty: $STATE_DIRECTORY/sessions or ./conetrack-sessions
+  int chunk_frames = 15;         // frame sets per chunk
+  bool fsync = false;            // fdatasync each chunk (slower, survives power loss)
+  double min_free_mb = 512;      // stop recording when free space falls below this
+  std::string auto_start;        // non-empty: start a recording with this name at start-up
+  int queue_depth = 64;          // frame sets buffered for the writer
+};
+
+struct DaemonConfig {
+  std::string source = "<embedded default>";  // file the configuration came from
+  RigConfig rig;
+  TriggerConfig trigger;
+  SilhouetteConfig silhouette;
+  BodyModelConfig body_model;
+  TrackerConfig tracker;
+  PipelineConfig pipeline;
+  OutputsConfig outputs;
+  RecordingConfig recording;
+  double watchdog_s = 0;  // informational; systemd's WATCHDOG_USEC wins
+
+  // Resolved paths (environment-dependent defaults applied).
+  std::string ControlSocketPath() const;
+  std::string RecordingDirectory() const;
+};
+
+// The embedded default: a simulated six-camera rig with the built-in motion.
+DaemonConfig LoadDefaultConfig();
+// The embedded default's YAML text (the same keys as the example file).
+const char* DefaultConfigYaml();
+// Parses and validates YAML text; `source` names it in errors. Throws ConfigError.
+DaemonConfig ParseConfig(const std::string& yaml_text, const std::string& source);
+// Reads a file and parses it. Throws ConfigError (also for unreadable files).
+DaemonConfig LoadConfigFile(const std::string& path);
+// The configuration as YAML (round-trips through ParseConfig).
+std::string ConfigToYaml(const DaemonConfig& config);
+
+}  // namespace conetrack::daemon

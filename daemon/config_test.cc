@@ -1,0 +1,117 @@
+#include "daemon/config.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <string>
+
+namespace conetrack::daemon {
+namespace {
+
+std::string ErrorOf(const std::string& yaml) {
+  try {
+    ParseConfig(yaml, "test.yaml");
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Config, EmbeddedDefaultIsSimulatedSixCameraRig) {
+  DaemonConfig c = LoadDefaultConfig();
+  EXPECT_TRUE(c.rig.simulated);
+  EXPECT_EQ(c.rig.simulation.num_cameras, 6);
+  EXPECT_EQ(c.rig.simulation.width, 800);
+  EXPECT_EQ(c.rig.simulation.height, 600);
+  EXPECT_EQ(c.rig.simulation.motion, "builtin");
+  EXPECT_EQ(c.outputs.tcp_bind, "127.0.0.1");
+  EXPECT_EQ(c.outputs.tcp_port, 7400);
+}
+
+TEST(Config, ShippedExampleParsesAndMatchesDefaultsWhereDocumented) {
+  const char* src = std::getenv("CONETRACK_SOURCE_DIR");
+  ASSERT_NE(src, nullptr);
+  DaemonConfig c = LoadConfigFile(std::string(src) + "/daemon/conetrackd.example.yaml");
+  EXPECT_TRUE(c.rig.simulated);
+  EXPECT_EQ(c.rig.simulation.num_cameras, 6);
+  EXPECT_EQ(c.outputs.tcp_port, 7400);
+  EXPECT_EQ(c.outputs.tcp_bind, "127.0.0.1");
+}
+
+TEST(Config, RoundTripsThroughYaml) {
+  DaemonConfig c = LoadDefaultConfig();
+  c.tracker.max_iterations = 7;
+  c.outputs.tcp_port = 9001;
+  c.outputs.control_socket_mode = 0600;
+  c.rig.cameras.push_back({"left", "aravis", "Basler-123", {{"exposure_us", "4000"}}});
+  c.rig.calibration = "rig.yaml";
+  DaemonConfig d = ParseConfig(ConfigToYaml(c), "roundtrip");
+  EXPECT_EQ(d.tracker.max_iterations, 7);
+  EXPECT_EQ(d.outputs.tcp_port, 9001);
+  EXPECT_EQ(d.outputs.control_socket_mode, 0600);
+  ASSERT_EQ(d.rig.cameras.size(), 1u);
+  EXPECT_EQ(d.rig.cameras[0].settings.at("exposure_us"), "4000");
+  EXPECT_FALSE(d.rig.simulated);
+  EXPECT_EQ(ConfigToYaml(d), ConfigToYaml(c));
+}
+
+TEST(Config, WrongTypeNamesKeyLineAndExpectation) {
+  std::string e = ErrorOf("outputs:\n  tcp:\n    port: seventy\n");
+  EXPECT_NE(e.find("test.yaml:3"), std::string::npos) << e;
+  EXPECT_NE(e.find("outputs.tcp.port"), std::string::npos) << e;
+  EXPECT_NE(e.find("an integer"), std::string::npos) << e;
+  EXPECT_NE(e.find("seventy"), std::string::npos) << e;
+}
+
+TEST(Config, OutOfRange) {
+  std::string e = ErrorOf("outputs:\n  tcp:\n    port: 70000\n");
+  EXPECT_NE(e.find("[0, 65535]"), std::string::npos) << e;
+  e = ErrorOf("trigger:\n  fps: -3\n");
+  EXPECT_NE(e.find("trigger.fps"), std::string::npos) << e;
+}
+
+TEST(Config, UnknownKeyIsReportedWithLine) {
+  std::string e = ErrorOf("tracker:\n  max_iterations: 5\n  max_iteration: 3\n");
+  EXPECT_NE(e.find("test.yaml:3"), std::string::npos) << e;
+  EXPECT_NE(e.find("unknown key 'tracker.max_iteration'"), std::string::npos) << e;
+  EXPECT_NE(e.find("max_iterations"), std::string::npos) << e;  // lists what is expected
+}
+
+TEST(Config, BadChoice) {
+  std::string e = ErrorOf("silhouette:\n  method: magic\n");
+  EXPECT_NE(e.find("silhouette.method"), std::string::npos) << e;
+  EXPECT_NE(e.find("statistical"), std::string::npos) << e;
+}
+
+TEST(Config, SyntaxErrorHasLine) {
+  std::string e = ErrorOf("rig:\n  simulation: {num_cameras: 3\n");
+  EXPECT_NE(e.find("YAML syntax error"), std::string::npos) << e;
+  EXPECT_NE(e.find("test.yaml:"), std::string::npos) << e;
+}
+
+TEST(Config, RealCamerasNeedIdAndCalibration) {
+  std::string e = ErrorOf("rig:\n  cameras:\n    - name: a\n      driver: aravis\n");
+  EXPECT_NE(e.find("rig.cameras[0].id"), std::string::npos) << e;
+  e = ErrorOf("rig:\n  cameras:\n    - {name: a, driver: aravis, id: x}\n");
+  EXPECT_NE(e.find("rig.calibration"), std::string::npos) << e;
+  e = ErrorOf("rig:\n  calibration: r.yaml\n  cameras:\n    - {name: a, driver: aravis, id: x}\n    - {name: a, driver: aravis, id: y}\n");
+  EXPECT_NE(e.find("unique"), std::string::npos) << e;
+}
+
+TEST(Config, MissingFile) {
+  try {
+    LoadConfigFile("/nonexistent/conetrackd.yaml");
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/conetrackd.yaml"), std::string::npos);
+  }
+}
+
+TEST(Config, ControlModeIsOctal) {
+  EXPECT_EQ(ParseConfig("outputs:\n  control:\n    mode: \"0600\"\n", "x").outputs.control_socket_mode, 0600);
+  EXPECT_NE(ErrorOf("outputs:\n  control:\n    mode: \"rw\"\n").find("octal"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace conetrack::daemon
