@@ -1,1 +1,20 @@
-# tracker/
+# tracker/: body model, kinematics, extremal contours, chamfer fitting,
+# silhouettes, renderer, BVH import, evaluation. May use calib/. No threads,
+# sockets or drivers: it runs offline and in tests.
+
+# The default body model is compiled in, so the demo needs nothing outside the binary.
+file(READ ${CMAKE_CURRENT_SOURCE_DIR}/models/default_adult.body CONETRACK_DEFAULT_BODY)
+configure_file(default_model.cc.in ${CMAKE_CURRENT_BINARY_DIR}/default_model.cc @ONLY)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS models/default_adult.body)
+
+add_library(conetrack_tracker
+  body_model.cc
+  kinematics.cc
+  ${CMAKE_CURRENT_BINARY_DIR}/default_model.cc
+)
+target_include_directories(conetrack_tracker PUBLIC ${CMAKE_SOURCE_DIR})
+target_link_libraries(conetrack_tracker PUBLIC conetrack_calib Eigen3::Eigen ${OpenCV_LIBS})
+install(FILES models/default_adult.body DESTINATION ${CMAKE_INSTALL_DATADIR}/conetrack)
+
+conetrack_test(NAME tracker_body_model_test SOURCES body_model_test.cc LIBS conetrack_tracker)
+conetrack_test(NAME tracker_kinematics_test SOURCES kinematics_test.cc LIBS conetrack_tracker)

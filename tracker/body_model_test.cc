@@ -1,0 +1,119 @@
+// Body model: the default model's structure (19 parts, 54 parameters, the
+// DOF counts per joint), file round trip, scaling, and malformed files that
+// must fail with the file and line in the message.
+#include "tracker/body_model.h"
+
+#include <gtest/gtest.h>
+
+namespace conetrack::tracker {
+namespace {
+
+TEST(BodyModel, DefaultAdultHasThePapersStructure) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  EXPECT_EQ(m.num_parts(), 19);
+  EXPECT_EQ(m.num_joint_dofs(), 48);
+  EXPECT_EQ(m.num_params(), 54);
+  // 5 chains share the root: count the root's children plus the chains through the thorax.
+  int root_children = 0;
+  for (const auto& p : m.parts()) root_children += p.parent == 0;
+  EXPECT_EQ(root_children, 3);  // abdomen and the two thighs; the arms and the head branch at the thorax
+  auto dofs_of = [&](const char* name) { return m.parts()[m.PartIndex(name)].dofs.size(); };
+  EXPECT_EQ(dofs_of("l_forearm"), 2u);
+  EXPECT_EQ(dofs_of("r_forearm"), 2u);
+  EXPECT_EQ(dofs_of("l_shin"), 1u);
+  EXPECT_EQ(dofs_of("r_shin"), 1u);
+  for (const char* three : {"abdomen", "thorax", "neck", "head", "l_clavicle", "r_upperarm", "l_hand", "r_thigh", "l_foot"})
+    EXPECT_EQ(dofs_of(three), 3u) << three;
+  for (const auto& p : m.parts()) {
+    EXPECT_GT(p.cone.a, 0.0) << p.name;
+    EXPECT_GT(p.cone.z2, p.cone.z1) << p.name;
+    EXPECT_GT(1 + p.cone.k * p.cone.z2, 0.0) << p.name;
+    EXPECT_EQ(m.MirrorPart(m.MirrorPart(m.PartIndex(p.name))), m.PartIndex(p.name));
+  }
+  EXPECT_EQ(m.parts()[m.MirrorPart(m.PartIndex("l_hand"))].name, "r_hand");
+  // Left parts are at negative x (x is the subject's right).
+  EXPECT_LT(m.parts()[m.PartIndex("l_thigh")].joint_in_world_zero.x(), 0.0);
+  EXPECT_GT(m.parts()[m.PartIndex("r_thigh")].joint_in_world_zero.x(), 0.0);
+}
+
+TEST(BodyModel, TextRoundTrip) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  const BodyModel r = BodyModel::Parse(m.ToText(), "roundtrip");
+  ASSERT_EQ(r.num_parts(), m.num_parts());
+  ASSERT_EQ(r.num_joint_dofs(), m.num_joint_dofs());
+  for (int i = 0; i < m.num_parts(); ++i) {
+    const Cone& a = m.parts()[i].cone;
+    const Cone& b = r.parts()[i].cone;
+    EXPECT_NEAR(a.a, b.a, 1e-9);
+    EXPECT_NEAR(a.b, b.b, 1e-9);
+    EXPECT_NEAR(a.k, b.k, 1e-9);
+    EXPECT_NEAR(a.z2 - a.z1, b.z2 - b.z1, 1e-9);
+    EXPECT_TRUE(a.part_from_cone.isApprox(b.part_from_cone, 1e-9));
+    EXPECT_TRUE(m.parts()[i].joint_in_parent.isApprox(r.parts()[i].joint_in_parent, 1e-9) ||
+                m.parts()[i].joint_in_parent.norm() < 1e-12);
+  }
+  for (int d = 0; d < m.num_joint_dofs(); ++d) {
+    EXPECT_EQ(m.dofs()[d].name, r.dofs()[d].name);
+    EXPECT_NEAR(m.dofs()[d].lower_rad, r.dofs()[d].lower_rad, 1e-9);
+  }
+}
+
+TEST(BodyModel, ScalesToHeight) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  const BodyModel s = m.Scaled(1.925);  // 10 % taller
+  EXPECT_NEAR(s.height_m(), 1.925, 1e-12);
+  const int head = m.PartIndex("head");
+  EXPECT_NEAR(s.parts()[head].joint_in_world_zero.z(), 1.1 * m.parts()[head].joint_in_world_zero.z(), 1e-12);
+  EXPECT_NEAR(s.parts()[head].cone.a, 1.1 * m.parts()[head].cone.a, 1e-12);
+  // The taper's end scale (1 + k L) is unchanged by a uniform scaling.
+  const Cone& a = m.parts()[head].cone;
+  const Cone& b = s.parts()[head].cone;
+  EXPECT_NEAR(1 + a.k * a.z2, 1 + b.k * b.z2, 1e-12);
+}
+
+TEST(BodyModel, PartScaleMovesTheSubtree) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  const int thigh = m.PartIndex("l_thigh"), shin = m.PartIndex("l_shin"), foot = m.PartIndex("l_foot");
+  const BodyModel s = m.WithPartScale(thigh, 1.2, 1.1);
+  const Eigen::Vector3d d0 = m.parts()[shin].joint_in_world_zero - m.parts()[thigh].joint_in_world_zero;
+  const Eigen::Vector3d d1 = s.parts()[shin].joint_in_world_zero - s.parts()[thigh].joint_in_world_zero;
+  EXPECT_TRUE(d1.isApprox(1.2 * d0, 1e-12));
+  EXPECT_TRUE(s.parts()[foot].joint_in_parent.isApprox(m.parts()[foot].joint_in_parent, 1e-12));
+  EXPECT_NEAR(s.parts()[thigh].cone.a, 1.1 * m.parts()[thigh].cone.a, 1e-12);
+  EXPECT_TRUE(s.parts()[m.PartIndex("r_shin")].joint_in_world_zero.isApprox(
+      m.parts()[m.PartIndex("r_shin")].joint_in_world_zero));
+}
+
+void ExpectError(const std::string& text, const std::string& fragment) {
+  try {
+    BodyModel::Parse(text, "bad.body");
+    FAIL() << "no error for:\n" << text;
+  } catch (const ModelError& e) {
+    EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos) << e.what();
+  }
+}
+
+TEST(BodyModel, MalformedFilesNameFileAndLine) {
+  const std::string head = "conetrack-body 1\npart pelvis - joint 0 0 1\ncone pelvis from 0 0 0 to 0 0 0.2 radii 0.1 0.1 scale 1 xaxis 1 0 0\n";
+  ExpectError("", "bad.body: empty model file");
+  ExpectError("part x - joint 0 0 0\n", "bad.body:1: the file must start with 'conetrack-body 1'");
+  ExpectError("conetrack-body 2\n", "bad.body:1: unsupported format version");
+  ExpectError(head + "part thigh nowhere joint 0 0 0\n", "bad.body:4: unknown parent part 'nowhere'");
+  ExpectError(head + "part thigh pelvis joint 0 0 zero\n", "bad.body:4: expected a number for joint position, found 'zero'");
+  ExpectError(head + "part thigh pelvis joint 0 0\n", "bad.body:4: expected joint position");
+  ExpectError(head + "dof pelvis rx x -10 10\n", "bad.body:4: the root part has the 6 free parameters");
+  ExpectError(head + "part a pelvis joint 0 0 0\ndof a flex w -10 10\n", "bad.body:5: expected an axis");
+  ExpectError(head + "part a pelvis joint 0 0 0\ndof a flex x 10 20\n", "bad.body:5: limits must contain 0");
+  ExpectError(head + "part a pelvis joint 0 0 0\n", "bad.body: part 'a' has no 'cone' line");
+  ExpectError(head + "cone pelvis from 0 0 0 to 0 0 0.2 radii 0.1 0.1 scale 1 xaxis 1 0 0\n", "bad.body:4: part 'pelvis' already has a cone (line 3)");
+  ExpectError(head + "part a pelvis joint 0 0 0\ncone a from 0 0 0 to 0 0 0.2 radii -1 0.1 scale 1 xaxis 1 0 0\n",
+              "bad.body:5: cone radii must be positive");
+  ExpectError(head + "part a pelvis joint 0 0 0\ncone a from 0 0 0 to 0 0 0.2 radii 1 0.1 scale 1 xaxis 0 0 1\n",
+              "bad.body:5: the x-axis hint is parallel");
+  ExpectError(head + "bone a\n", "bad.body:4: unknown statement 'bone'");
+  ExpectError(head + "height 175\n", "bad.body:4: height must be in metres");
+  EXPECT_THROW(BodyModel::Load("/nonexistent/model.body"), ModelError);
+}
+
+}  // namespace
+}  // namespace conetrack::tracker
