@@ -1,0 +1,93 @@
+// Multi-camera acquisition: sources + trigger + synchroniser + collector thread.
+//
+// Purpose: the top of the pipeline (ENGINEERING.md): N CameraSources feed their
+// rings; one collector thread pops every ring (never blocking a receive
+// thread), feeds the FrameSynchronizer, applies its timeouts and queues the
+// resulting FrameSets in a bounded output queue (drop oldest, counted). The
+// daemon calls WaitFrameSet() from its processing thread.
+//
+// The trigger (GPIO / software / free-run) is created from AcquisitionOptions
+// unless the caller passes one (e.g. a GpioTrigger on a FakeGpioOutputLine in
+// tests). Triggered sources get the trigger's log so that every frame carries
+// its trigger sequence.
+//
+// Thread-safety: Open/Start/Stop from one controlling thread; WaitFrameSet
+// from one consumer thread; statistics() from any thread.
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "drivers/camera_source.h"
+#include "drivers/synchronizer.h"
+#include "drivers/trigger.h"
+
+namespace conetrack::drivers {
+
+enum class TriggerKind { kNone, kSoftware, kGpio };
+
+struct AcquisitionOptions {
+  std::vector<CameraConfig> cameras;
+  SourceOptions source_options;
+  SynchronizerOptions synchronizer;  // num_cameras is filled in from cameras
+  TriggerKind trigger = TriggerKind::kNone;
+  TriggerOptions trigger_options;
+  std::string gpio_chip = "gpiochip0";  // TriggerKind::kGpio
+  unsigned gpio_line = 0;
+  int output_queue_capacity = 4;        // frame sets waiting for the consumer
+  bool IsValid(std::string* error) const;
+};
+
+struct AcquisitionStatistics {
+  std::vector<CameraStatistics> cameras;
+  SynchronizerStatistics synchronizer;
+  uint64_t sets_output = 0;          // sets queued for the consumer
+  uint64_t sets_dropped_output = 0;  // dropped oldest because the consumer was slow
+  int64_t trigger_pulses = 0;
+};
+
+class Acquisition {
+ public:
+  explicit Acquisition(AcquisitionOptions options);
+  // Use this trigger instead of creating one from options.trigger.
+  void SetTrigger(std::unique_ptr<Trigger> trigger);
+  ~Acquisition();
+
+  // Creates and opens every source. On failure nothing is left open and
+  // *error names the camera and the setting.
+  bool Open(std::string* error);
+  bool Start(std::string* error);
+  void Stop();
+
+  // Waits up to timeout_ns for the next frame set.
+  bool WaitFrameSet(FrameSet* set, int64_t timeout_ns);
+
+  AcquisitionStatistics statistics() const;
+  int num_cameras() const { return static_cast<int>(sources_.size()); }
+  CameraSource& source(int i) { return *sources_[i]; }
+  FrameSynchronizer& synchronizer() { return *synchronizer_; }
+  Trigger* trigger() { return trigger_.get(); }
+
+ private:
+  void CollectorLoop();
+
+  AcquisitionOptions options_;
+  std::vector<std::unique_ptr<CameraSource>> sources_;
+  std::unique_ptr<FrameSynchronizer> synchronizer_;
+  std::unique_ptr<Trigger> trigger_;
+  std::thread collector_;
+  std::atomic<bool> stop_{false};
+  mutable std::mutex out_mutex_;
+  std::condition_variable out_cv_;
+  std::deque<FrameSet> out_;
+  uint64_t sets_output_ = 0;
+  uint64_t sets_dropped_output_ = 0;
+};
+
+}  // namespace conetrack::drivers

@@ -1,0 +1,102 @@
+// A rig of fake GigE Vision cameras on loopback (tool `conetrack fake-rig` and
+// the integration-test fixture).
+//
+// Each camera is an ArvGvFakeCamera from libaravis, bound to its own loopback
+// address 127.0.0.<first_host + i> (added to `lo` with `ip addr add ... dev lo`
+// when missing, which needs CAP_NET_ADMIN; addresses this object added are
+// removed again on destruction). The cameras speak real GVCP/GVSP.
+//
+// Image content: through arv_fake_camera_set_fill_pattern. Without a render
+// function, a test pattern with the frame counter burnt in: the counter (the
+// number of frames this fake camera has generated since it was created, 32
+// bits) and the camera index are drawn as binary blocks along the top rows
+// (DecodeFramePattern reads them back), over a mid-grey background with a
+// moving ramp. With a render function, its image (the synthetic rig view of
+// that camera) and the counter blocks in the top rows.
+//
+// Limits of ArvGvFakeCamera (libaravis 0.8): it sends frames free-running or
+// on TriggerSoftware only; when TriggerSource is Line0 it sends nothing, so the
+// hardware-trigger path is tested with the fake GPIO line instead. Packet loss
+// is emulated with its "gvsp-lost-ratio" property (leader, data and trailer
+// packets are dropped at random with that probability).
+//
+// Thread-safety: control methods from one thread. The fill callback runs on
+// the fake camera's thread.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "drivers/camera_source.h"
+
+namespace conetrack::drivers {
+
+struct FakeRigOptions {
+  int num_cameras = 6;
+  int first_host = 2;       // camera i listens on 127.0.0.(first_host + i)
+  int width = 800;          // image size set on the fake cameras
+  int height = 600;
+  std::string serial_prefix = "CT";  // serial = prefix + index ("CT0", "CT1", ...)
+  RenderFn render;          // optional synthetic images
+};
+
+// Per-mille packet loss -> ratio helper used by the CLI.
+struct FakeCameraStats {
+  uint64_t frames_generated = 0;  // fill-pattern calls (frames the camera built)
+};
+
+class FakeGigeRig {
+ public:
+  explicit FakeGigeRig(FakeRigOptions options);
+  ~FakeGigeRig();
+
+  // Adds the loopback addresses if needed and starts every camera. Errors say
+  // which address could not be added or bound, and what to do (run as root).
+  bool Start(std::string* error);
+  void StopAll();
+
+  // Kills camera i (its GVCP/GVSP sockets close; the receiver hears nothing).
+  void Kill(int i);
+  // Starts camera i again on the same address with the same serial.
+  bool Revive(int i, std::string* error);
+  bool alive(int i) const;
+
+  // Fraction of GVSP packets dropped on camera i (0..1). Applies immediately.
+  void SetLostPacketRatio(int i, double ratio);
+
+  std::string address(int i) const;  // "127.0.0.N"
+  std::string serial(int i) const;
+  int num_cameras() const { return options_.num_cameras; }
+  FakeCameraStats stats(int i) const;
+
+  // Camera configs for this rig (driver aravis, id = address, Mono8, full
+  // width x height ROI), ready for Acquisition.
+  std::vector<CameraConfig> CameraConfigs(double frame_rate_hz, TriggerMode mode) const;
+
+  struct Impl;
+
+ private:
+  FakeRigOptions options_;
+  std::vector<std::unique_ptr<Impl>> cameras_;
+  std::vector<std::string> added_addresses_;
+};
+
+// Writes the counter blocks into a grey image (used by the fill pattern and by
+// tests): 32 counter bits + 8 camera-index bits, each an 8x8 block (255 = 1,
+// 0 = 0) starting at (8, 8), then a checksum row. Needs width >= 8 + 40*8.
+void DrawFramePattern(uint32_t counter, int camera_index, uint8_t* data, int width, int height,
+                      int stride);
+// Reads them back; false when the blocks are not a valid pattern (e.g. a frame
+// with missing packets over the top rows).
+bool DecodeFramePattern(const uint8_t* data, int width, int height, int stride, uint32_t* counter,
+                        int* camera_index);
+
+// Adds / removes a /32 address on lo with `ip`. Returns false with a message.
+bool AddLoopbackAddress(const std::string& address, bool* added, std::string* error);
+bool RemoveLoopbackAddress(const std::string& address, std::string* error);
+
+}  // namespace conetrack::drivers
