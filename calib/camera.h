@@ -99,6 +99,10 @@ struct Rig {
   std::vector<Camera> cameras;
   std::string world_frame = "world";  // a short description of the world frame
   std::string provenance;             // e.g. "calibrated 2026-12-13, board checkerboard:8x6:115, rms 0.21 px"
+  // Structured provenance, kept in rig files (see calib/rig_io.h).
+  std::string calibration_date;  // ISO 8601 (UTC), "" when unknown
+  std::string board;             // board spec, e.g. "checkerboard:8x6:115", "" when unknown
+  double rms_px = -1;            // overall reprojection RMS in pixels, < 0 when unknown
   int IndexOf(const std::string& camera_name) const;  // -1 when absent
 };
 
