@@ -5,9 +5,16 @@ find_package(yaml-cpp REQUIRED)
 
 add_library(conetrack_daemon
   config.cc
+  control_server.cc
+  pose_message.cc
+  pose_stream.cc
+  recording_format.cc
 )
 target_include_directories(conetrack_daemon PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(conetrack_daemon PUBLIC conetrack_calib nlohmann_json::nlohmann_json Threads::Threads
   ${OpenCV_LIBS} PRIVATE yaml-cpp)
 
 conetrack_test(NAME daemon_config_test SOURCES config_test.cc LIBS conetrack_daemon TIMEOUT 60)
+conetrack_test(NAME daemon_pose_message_test SOURCES pose_message_test.cc LIBS conetrack_daemon TIMEOUT 60)
+conetrack_test(NAME daemon_recording_format_test SOURCES recording_format_test.cc LIBS conetrack_daemon TIMEOUT 60)
+conetrack_test(NAME daemon_sockets_test SOURCES pose_stream_test.cc LIBS conetrack_daemon TIMEOUT 120)
