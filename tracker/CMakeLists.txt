@@ -18,3 +18,11 @@ install(FILES models/default_adult.body DESTINATION ${CMAKE_INSTALL_DATADIR}/con
 
 conetrack_test(NAME tracker_body_model_test SOURCES body_model_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_kinematics_test SOURCES kinematics_test.cc LIBS conetrack_tracker)
+
+# Synthetic rig, motions, BVH import, evaluation (synth/eval engineer).
+target_sources(conetrack_tracker PRIVATE
+  render.cc
+  motion.cc
+)
+conetrack_test(NAME tracker_render_test SOURCES render_test.cc LIBS conetrack_tracker)
+conetrack_test(NAME tracker_motion_test SOURCES motion_test.cc LIBS conetrack_tracker)
