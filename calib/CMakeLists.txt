@@ -4,11 +4,19 @@ add_library(conetrack_calib
   synthetic_rig.cc
   rig_io.cc
   toml_lite.cc
+  board.cc
+  intrinsic_calibration.cc
 )
 target_include_directories(conetrack_calib PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(conetrack_calib PUBLIC Eigen3::Eigen ${OpenCV_LIBS} PRIVATE nlohmann_json::nlohmann_json)
 target_include_directories(conetrack_calib PUBLIC ${OpenCV_INCLUDE_DIRS})
 
+if(TARGET opencv_aruco)
+  target_link_libraries(conetrack_calib PUBLIC opencv_aruco)
+  target_compile_definitions(conetrack_calib PRIVATE CONETRACK_HAVE_ARUCO=1)
+endif()
+
 conetrack_test(NAME calib_camera_test SOURCES camera_test.cc LIBS conetrack_calib)
 conetrack_test(NAME calib_synthetic_rig_test SOURCES synthetic_rig_test.cc LIBS conetrack_calib)
 conetrack_test(NAME calib_rig_io_test SOURCES rig_io_test.cc LIBS conetrack_calib)
+conetrack_test(NAME calib_intrinsic_calibration_test SOURCES intrinsic_calibration_test.cc LIBS conetrack_calib)
