@@ -19,6 +19,16 @@ install(FILES models/default_adult.body DESTINATION ${CMAKE_INSTALL_DATADIR}/con
 conetrack_test(NAME tracker_body_model_test SOURCES body_model_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_kinematics_test SOURCES kinematics_test.cc LIBS conetrack_tracker)
 
+# Silhouette extraction, subject fitting and the track report (silhouette/utrecht engineer).
+target_sources(conetrack_tracker PRIVATE
+  silhouette.cc
+)
+# MOG2 (cv::BackgroundSubtractorMOG2), the reference the silhouette stage is compared with.
+if(TARGET opencv_video)
+  target_link_libraries(conetrack_tracker PUBLIC opencv_video)
+endif()
+conetrack_test(NAME tracker_silhouette_test SOURCES silhouette_test.cc LIBS conetrack_tracker TIMEOUT 120)
+
 # Synthetic rig, motions, BVH import, evaluation (synth/eval engineer).
 target_sources(conetrack_tracker PRIVATE
   render.cc
@@ -26,3 +36,13 @@ target_sources(conetrack_tracker PRIVATE
 )
 conetrack_test(NAME tracker_render_test SOURCES render_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_motion_test SOURCES motion_test.cc LIBS conetrack_tracker)
+
+# Tracker core (owner: tracker-core): extremal contours, chamfer, visibility, LM solver, tracker, initialisation, drawing.
+target_sources(conetrack_tracker PRIVATE
+  extremal_contour.cc
+  chamfer.cc
+  visibility.cc
+  solver.cc
+)
+conetrack_test(NAME tracker_extremal_contour_test SOURCES extremal_contour_test.cc LIBS conetrack_tracker)
+conetrack_test(NAME tracker_chamfer_test SOURCES chamfer_test.cc LIBS conetrack_tracker)
