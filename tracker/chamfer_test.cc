@@ -1,0 +1,117 @@
+#include "tracker/chamfer.h"
+
+#include <gtest/gtest.h>
+
+#include <opencv2/imgproc.hpp>
+#include <random>
+
+namespace conetrack::tracker {
+namespace {
+
+TEST(Chamfer, BilinearGradientMatchesFiniteDifferences) {
+  std::mt19937 rng(5);
+  cv::Mat img(20, 30, CV_32FC1);
+  cv::randu(img, -5, 5);
+  std::uniform_real_distribution<double> ux(0.01, 28.0), uy(0.01, 18.0);
+  for (int t = 0; t < 500; ++t) {
+    double x = ux(rng), y = uy(rng);
+    // Keep away from cell edges, where the piecewise-bilinear surface has kinks.
+    if (std::abs(x - std::round(x)) < 1e-3 || std::abs(y - std::round(y)) < 1e-3) continue;
+    Eigen::Vector2d g;
+    BilinearWithGradient(img, x, y, &g);
+    const double e = 1e-6;
+    Eigen::Vector2d fd;
+    fd[0] = (BilinearWithGradient(img, x + e, y, nullptr) - BilinearWithGradient(img, x - e, y, nullptr)) / (2 * e);
+    fd[1] = (BilinearWithGradient(img, x, y + e, nullptr) - BilinearWithGradient(img, x, y - e, nullptr)) / (2 * e);
+    EXPECT_LT((g - fd).norm(), 1e-6 * std::max(1.0, fd.norm())) << x << " " << y;
+  }
+  // Interpolation reproduces the pixels and the paper's convention (x = column, y = row).
+  EXPECT_FLOAT_EQ(BilinearWithGradient(img, 7, 3, nullptr), img.at<float>(3, 7));
+}
+
+TEST(Chamfer, PrintedGradientFormulaIsWrong) {
+  // Eq. 59's printed dD/dx2 = (r1-1)(C10 + C00) + r1 (C11 + C01) disagrees with the derivative.
+  cv::Mat img = (cv::Mat_<float>(2, 3) << 1, 4, 0, 2, 9, 0);
+  Eigen::Vector2d g;
+  const double x = 0.3, y = 0.6;
+  BilinearWithGradient(img, x, y, &g);
+  const double c00 = 1, c10 = 4, c01 = 2, c11 = 9, r1 = 0.3;
+  const double printed = (r1 - 1) * (c10 + c00) + r1 * (c11 + c01);
+  const double e = 1e-6;
+  const double fd = (BilinearWithGradient(img, x, y + e, nullptr) - BilinearWithGradient(img, x, y - e, nullptr)) / (2 * e);
+  EXPECT_NEAR(g[1], fd, 1e-8);
+  EXPECT_GT(std::abs(printed - fd), 1.0);
+}
+
+cv::Mat Disc(int w, int h, double cx, double cy, double R) {
+  cv::Mat m(h, w, CV_8UC1);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) m.at<unsigned char>(y, x) = std::hypot(x - cx, y - cy) < R ? 255 : 0;
+  return m;
+}
+
+TEST(Chamfer, SignedDistanceCrossesZeroOnTheEdge) {
+  const double cx = 100.3, cy = 80.7, R = 40.2;
+  const cv::Mat mask = Disc(200, 160, cx, cy, R);
+  DistanceImage di;
+  di.Compute(mask, cv::Rect(), true);
+  DistanceImage du;
+  du.Compute(mask, cv::Rect(), false);
+  double worst = 0, mean_along = 0;
+  int n_along = 0;
+  for (int k = 0; k < 360; ++k) {
+    const double a = k * M_PI / 180;
+    for (double off : {-6.0, -2.0, -0.5, 0.0, 0.5, 2.0, 6.0}) {
+      const double x = cx + (R + off) * std::cos(a), y = cy + (R + off) * std::sin(a);
+      double d;
+      Eigen::Vector2d g;
+      ASSERT_TRUE(di.Lookup(x, y, &d, &g));
+      worst = std::max(worst, std::abs(d - off));
+      if (std::abs(off) >= 2) {
+        // The gradient points away from the disc (outwards); a digital outline bends it locally.
+        const double along = g.dot(Eigen::Vector2d(std::cos(a), std::sin(a)));
+        EXPECT_GT(along, 0.5);
+        mean_along += along, ++n_along;
+      }
+      double du_v;
+      du.Lookup(x, y, &du_v, &g);
+      EXPECT_GE(du_v, 0.0);
+    }
+  }
+  EXPECT_LT(worst, 0.75);
+  EXPECT_GT(mean_along / n_along, 0.9);  // pixel-quantised edge, 5x5 chamfer mask
+}
+
+TEST(Chamfer, RegionOfInterestMatchesFullImage) {
+  const cv::Mat mask = Disc(400, 300, 200, 150, 50);
+  DistanceImage full, roi;
+  full.Compute(mask, cv::Rect(), true);
+  roi.Compute(mask, cv::Rect(120, 70, 160, 160), true);
+  double a, b;
+  Eigen::Vector2d ga, gb;
+  for (double x = 125; x < 275; x += 3.3)
+    for (double y = 75; y < 225; y += 2.9) {
+      ASSERT_TRUE(roi.Lookup(x, y, &b, &gb));
+      full.Lookup(x, y, &a, &ga);
+      // Inside the disc and near it the nearest outline pixel lies in the ROI: identical values.
+      if (std::hypot(x - 200, y - 150) < 75) {
+        EXPECT_NEAR(a, b, 1e-5) << x << " " << y;
+      }
+    }
+  EXPECT_FALSE(roi.Lookup(10, 10, &b, &gb));
+  EXPECT_EQ(b, roi.outside_value);
+  EXPECT_EQ(gb.norm(), 0.0);
+}
+
+TEST(Chamfer, EmptyMaskIsFarEverywhere) {
+  cv::Mat mask = cv::Mat::zeros(50, 60, CV_8UC1);
+  DistanceImage di;
+  di.Compute(mask, cv::Rect(), true);
+  double d;
+  Eigen::Vector2d g;
+  di.Lookup(20, 20, &d, &g);
+  EXPECT_GE(d, 100.0);
+}
+
+}  // namespace
+}  // namespace conetrack::tracker

@@ -1,0 +1,293 @@
+#include "tracker/solver.h"
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+
+#include "tracker/extremal_contour.h"
+
+namespace conetrack::tracker {
+
+double RobustRho(RobustLoss loss, double c, double r, double* w) {
+  const double a = std::abs(r);
+  switch (loss) {
+    case RobustLoss::kNone:
+      *w = 1;
+      return r * r;
+    case RobustLoss::kHuber:
+      if (a <= c) {
+        *w = 1;
+        return r * r;
+      }
+      *w = c / a;
+      return 2 * c * a - c * c;
+    case RobustLoss::kCauchy: {
+      const double q = r * r / (c * c);
+      *w = 1.0 / (1.0 + q);
+      return c * c * std::log1p(q);
+    }
+    case RobustLoss::kTruncated:
+      if (a <= c) {
+        *w = 1;
+        return r * r;
+      }
+      *w = 0;
+      return c * c;
+  }
+  *w = 1;
+  return r * r;
+}
+
+ContourFitProblem::ContourFitProblem(const BodyModel& model, const calib::Rig& rig)
+    : model_(model), rig_(rig), fk_(model) {
+  const int P = model.num_parts(), Ncam = static_cast<int>(rig.cameras.size());
+  active_parts.assign(P, true);
+  occluders.assign(P, true);
+  part_params_.resize(P);
+  for (int p = 0; p < P; ++p)
+    for (int j = 0; j < model.num_params(); ++j)
+      if (model.ParamMovesPart(j, p)) part_params_[p].push_back(j);
+  ruling_theta_.assign(Ncam * P * 2, 0.0);
+  ruling_theta_valid_.assign(Ncam * P * 2, 0);
+  M_.resize(P);
+  b_.resize(P);
+  jtj_.setZero(model.num_params(), model.num_params());
+  jtr_.setZero(model.num_params());
+  T_.setZero(6, model.num_params());
+  cam_sum_sq_.assign(Ncam, 0);
+  cam_count_.assign(Ncam, 0);
+  options.samples_per_ruling = std::max(1, options.samples_per_ruling);
+  hidden_.assign(Ncam * P * 2 * 64, 0);  // resized to the real S on use
+}
+
+static double AngleDistance(double a, double b) {
+  const double d = std::remainder(a - b, 2 * M_PI);
+  return std::abs(d);
+}
+
+template <typename PointFn>
+void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, PointFn&& fn) {
+  const int P = model_.num_parts(), Ncam = static_cast<int>(rig_.cameras.size());
+  const int S = options.samples_per_ruling;
+  if (static_cast<int>(hidden_.size()) != Ncam * P * 2 * S) hidden_.assign(Ncam * P * 2 * S, 0);
+  ForwardKinematics(model_, pose, &fk_, with_jacobian);
+  Eigen::Vector2d pixel;
+  Eigen::Matrix<double, 2, 6> J;
+  const Eigen::Matrix<double, 1, 6> zero = Eigen::Matrix<double, 1, 6>::Zero();
+  for (int c = 0; c < Ncam; ++c) {
+    const calib::Camera& cam = rig_.cameras[c];
+    const Eigen::Vector3d& C = cam.center_in_world();
+    for (int p = 0; p < P; ++p) {
+      if (!active_parts[p]) continue;
+      const Cone& cone = model_.parts()[p].cone;
+      const Eigen::Isometry3d world_from_cone = fk_.world_from_part[p] * cone.part_from_cone;
+      ContourGenerator gen = SolveContourGenerator(cone, world_from_cone, C);
+      if (!gen.valid) continue;
+      const int ri = RulingIndex(c, p);
+      if (ruling_theta_valid_[ri]) {
+        const double keep = AngleDistance(gen.theta[0], ruling_theta_[ri]) + AngleDistance(gen.theta[1], ruling_theta_[ri + 1]);
+        const double swap = AngleDistance(gen.theta[1], ruling_theta_[ri]) + AngleDistance(gen.theta[0], ruling_theta_[ri + 1]);
+        if (swap < keep) std::swap(gen.theta[0], gen.theta[1]);
+      }
+      for (int r = 0; r < 2; ++r) {
+        const double theta = gen.theta[r];
+        const Eigen::Matrix<double, 1, 6> dtheta =
+            (with_jacobian && options.use_sliding) ? SlidingThetaJacobian(cone, theta, world_from_cone, C) : zero;
+        for (int i = 0; i < S; ++i) {
+          const double z = RulingSampleZ(cone, i, S);
+          if (!ContourPointJacobian(cone, world_from_cone, cam, theta, z, with_jacobian && options.use_sliding, dtheta,
+                                    &pixel, &J))
+            continue;
+          fn(c, p, (ri + r) * S + i, theta, pixel, J);
+        }
+      }
+    }
+  }
+}
+
+void ContourFitProblem::ClearVisibility() {
+  std::fill(hidden_.begin(), hidden_.end(), 0);
+  std::fill(ruling_theta_valid_.begin(), ruling_theta_valid_.end(), 0);
+}
+
+void ContourFitProblem::UpdateVisibility(const Pose& pose) {
+  ClearVisibility();
+  ForwardKinematics(model_, pose, &fk_, false);
+  if (options.visibility) silhouettes_.Compute(model_, fk_, rig_);
+  const int S = options.samples_per_ruling;
+  ForEachPoint(pose, false, [&](int c, int p, int idx, double theta, const Eigen::Vector2d& pixel,
+                                const Eigen::Matrix<double, 2, 6>&) {
+    const int ri = idx / S;  // (RulingIndex + r)
+    ruling_theta_[ri] = theta;
+    ruling_theta_valid_[ri] = 1;
+    if (options.visibility)
+      hidden_[idx] = silhouettes_.Hidden(c, p, pixel, options.visibility_margin_px, &occluders) ? 1 : 0;
+  });
+}
+
+double ContourFitProblem::Evaluate(const Pose& pose, bool with_jacobian, FitStats* stats) {
+  assert(images_ && images_->size() == rig_.cameras.size());
+  const int P = model_.num_parts();
+  if (with_jacobian)
+    for (int p = 0; p < P; ++p) M_[p].setZero(), b_[p].setZero();
+  std::fill(cam_sum_sq_.begin(), cam_sum_sq_.end(), 0.0);
+  std::fill(cam_count_.begin(), cam_count_.end(), 0);
+  double cost = 0;
+  int hidden = 0, outside = 0;
+  const double cap = options.robust_cap_px;
+  const RobustLoss loss = options.robust_loss;
+  Eigen::Vector2d grad;
+  ForEachPoint(pose, with_jacobian, [&](int c, int p, int idx, double, const Eigen::Vector2d& pixel,
+                                        const Eigen::Matrix<double, 2, 6>& J) {
+    if (hidden_[idx]) {
+      ++hidden;
+      return;
+    }
+    double d;
+    const bool inside = (*images_)[c].Lookup(pixel.x(), pixel.y(), &d, &grad);
+    double w;
+    cost += 0.5 * RobustRho(loss, cap, d, &w);
+    if (!inside) {
+      ++outside;
+      return;
+    }
+    cam_sum_sq_[c] += d * d;
+    ++cam_count_[c];
+    if (with_jacobian && w > 0) {
+      const Eigen::Matrix<double, 1, 6> g = grad.transpose() * J;
+      M_[p].noalias() += (w * g.transpose()) * g;
+      b_[p].noalias() += (w * d) * g.transpose();
+    }
+  });
+  if (with_jacobian) {
+    jtj_.setZero();
+    jtr_.setZero();
+    const auto& S = fk_.screws;
+    for (int p = 0; p < P; ++p) {
+      if (!active_parts[p]) continue;
+      const std::vector<int>& idx = part_params_[p];
+      const int n = static_cast<int>(idx.size());
+      for (int a = 0; a < n; ++a) T_.col(a).noalias() = M_[p] * S.col(idx[a]);
+      for (int a = 0; a < n; ++a) {
+        const auto sa = S.col(idx[a]);
+        jtr_[idx[a]] += sa.dot(b_[p]);
+        for (int bb = a; bb < n; ++bb) jtj_(idx[a], idx[bb]) += sa.dot(T_.col(bb));
+      }
+    }
+    jtj_.triangularView<Eigen::StrictlyLower>() = jtj_.transpose();
+  }
+  if (stats) {
+    stats->cost = cost;
+    stats->num_hidden = hidden;
+    stats->num_outside = outside;
+    const int Ncam = static_cast<int>(rig_.cameras.size());
+    stats->rms_px_per_camera.resize(Ncam);
+    double sum = 0;
+    int count = 0;
+    for (int c = 0; c < Ncam; ++c) {
+      stats->rms_px_per_camera[c] = cam_count_[c] ? std::sqrt(cam_sum_sq_[c] / cam_count_[c]) : 0.0;
+      sum += cam_sum_sq_[c];
+      count += cam_count_[c];
+    }
+    stats->num_points = count;
+    stats->rms_px = count ? std::sqrt(sum / count) : 0.0;
+  }
+  return cost;
+}
+
+void ContourFitProblem::Residuals(const Pose& pose, Eigen::VectorXd* r, Eigen::MatrixXd* J, std::vector<char>* valid) {
+  const int n = model_.num_params();
+  const int S = options.samples_per_ruling;
+  const int total = static_cast<int>(rig_.cameras.size()) * model_.num_parts() * 2 * S;
+  r->setZero(total);
+  if (J) J->setZero(total, n);
+  valid->assign(total, 0);
+  Eigen::Vector2d grad;
+  ForEachPoint(pose, J != nullptr, [&](int c, int p, int idx, double, const Eigen::Vector2d& pixel,
+                                       const Eigen::Matrix<double, 2, 6>& Jp) {
+    if (hidden_[idx]) return;
+    double d;
+    if (!(*images_)[c].Lookup(pixel.x(), pixel.y(), &d, &grad)) return;
+    (*r)[idx] = d;
+    (*valid)[idx] = 1;
+    if (J) {
+      const Eigen::Matrix<double, 1, 6> g = grad.transpose() * Jp;
+      for (int j : part_params_[p]) (*J)(idx, j) = g.dot(fk_.screws.col(j));
+    }
+  });
+}
+
+LmSolver::LmSolver(int n) : n_(n), A_(n, n), jtj_(n, n), g_(n), dx_(n), rhs_(n), llt_(n) {}
+
+LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, const std::vector<bool>& free_params,
+                          Pose* pose) {
+  LmSummary sum;
+  const BodyModel& model = problem->model();
+  assert(model.num_params() == n_);
+  candidate_ = *pose;
+  if (opt.update_visibility_each_step) problem->UpdateVisibility(*pose);
+  double cost = problem->Evaluate(*pose, true);
+  ++sum.evaluations;
+  sum.initial_cost = cost;
+  jtj_ = problem->jtj();
+  g_ = problem->jtr();
+  double lambda = opt.initial_lambda, nu = 2.0;
+  auto is_free = [&](int j) { return free_params.empty() || free_params[j]; };
+  for (int it = 0; it < opt.max_iterations; ++it) {
+    A_ = jtj_;
+    for (int j = 0; j < n_; ++j) {
+      if (!is_free(j)) {
+        A_.row(j).setZero();
+        A_.col(j).setZero();
+        A_(j, j) = 1.0;
+        rhs_[j] = 0;
+      } else {
+        A_(j, j) += lambda * std::max(jtj_(j, j), 1e-6);
+        rhs_[j] = -g_[j];
+      }
+    }
+    llt_.compute(A_);
+    ++sum.iterations;
+    if (llt_.info() != Eigen::Success) {
+      lambda *= nu;
+      nu *= 2;
+      continue;
+    }
+    dx_ = llt_.solve(rhs_);
+    candidate_ = *pose;
+    candidate_.Plus(dx_);
+    candidate_.ClampToLimits(model);
+    const double new_cost = problem->Evaluate(candidate_, false);
+    ++sum.evaluations;
+    const double predicted = -(dx_.dot(g_) + 0.5 * dx_.dot(jtj_ * dx_));
+    const double rho = predicted > 0 ? (cost - new_cost) / predicted : -1;
+    if (new_cost < cost && rho > 0) {
+      const double rel = (cost - new_cost) / std::max(cost, 1e-12);
+      *pose = candidate_;
+      cost = new_cost;
+      lambda *= std::max(1.0 / 3.0, 1.0 - std::pow(2 * rho - 1, 3));
+      nu = 2;
+      const bool done = rel < opt.function_tolerance || dx_.norm() < opt.step_tolerance;
+      if (done) {
+        sum.converged = true;
+        break;
+      }
+      if (opt.update_visibility_each_step) problem->UpdateVisibility(*pose);
+      cost = problem->Evaluate(*pose, true);
+      ++sum.evaluations;
+      jtj_ = problem->jtj();
+      g_ = problem->jtr();
+    } else {
+      lambda *= nu;
+      nu *= 2;
+      if (dx_.norm() < opt.step_tolerance) {
+        sum.converged = true;
+        break;
+      }
+    }
+  }
+  sum.final_cost = cost;
+  return sum;
+}
+
+}  // namespace conetrack::tracker

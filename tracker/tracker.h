@@ -1,0 +1,115 @@
+// Tracker: the per-frame extremal-contour tracker of conetrack (paper,
+// sections 2 to 5), with automatic initialisation and recovery.
+//
+// Purpose: given one silhouette mask per calibrated camera, estimate the 54
+// pose parameters Phi of the body model by fitting the predicted extremal
+// contours of its 19 cones (eq. 11-13) to the observed silhouette outlines,
+// minimising the sum of squared (robustified) chamfer distances (eq. 60) by
+// Levenberg-Marquardt with the analytic Jacobian J_D = dD/dx J_I (A + B) J_H
+// (eq. 55, 61). Each frame starts from the previous solution (optionally a
+// constant-velocity prediction). The first frame, and any frame after a loss
+// or Reset(), initialises automatically from the silhouettes alone
+// (initializer.h, paper Fig. 9). A lost track is a residual jump: the RMS
+// after fitting exceeds options.lost_rms_px, or lost_jump_factor times the
+// running RMS of the previous frames; the tracker then re-initialises.
+//
+// Units: metres, radians, pixels, milliseconds (FrameResult timings).
+// Frames: world of the rig (calib::Rig), z up.
+// Thread-safety: a Tracker is NOT thread-safe (it owns per-frame workspaces);
+// use one per thread. It never allocates inside the LM iterations.
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "calib/camera.h"
+#include "tracker/body_model.h"
+#include "tracker/kinematics.h"
+
+namespace conetrack::tracker {
+
+// Robust loss applied to each chamfer residual r (pixels), scale c = robust_cap_px.
+enum class RobustLoss {
+  kNone,       // r^2
+  kHuber,      // r^2 for |r| <= c, 2c|r| - c^2 beyond
+  kCauchy,     // c^2 log(1 + (r/c)^2)
+  kTruncated,  // min(r^2, c^2): points farther than c are ignored
+};
+
+struct TrackerOptions {
+  bool use_sliding = true;           // the B term of eq. 31 (switchable for the ablation)
+  bool visibility = true;            // drop predicted points inside other parts' predicted silhouettes
+  double visibility_margin_px = 1.0; // a point is hidden when inside another silhouette by more than this
+  int max_iterations = 20;           // LM iterations per frame
+  double robust_cap_px = 8.0;        // far-away points are capped (scale of robust_loss)
+  RobustLoss robust_loss = RobustLoss::kHuber;
+  bool constant_velocity = true;     // predict the next frame's start pose
+  int samples_per_ruling = 8;        // contour points per ruling (eq. 12, z uniform in [z1, z2])
+  // Residual: signed distance to the silhouette boundary (sub-pixel, smooth
+  // across the edge) when true; the paper's unsigned chamfer distance to the
+  // outline pixels (eq. 59) when false.
+  bool signed_distance = true;
+  int roi_margin_px = 40;            // distance transform only in the predicted body's box + this margin
+  // LM: stop when the relative cost decrease or the step norm (rad / m) is below these.
+  double function_tolerance = 1e-4;
+  double step_tolerance = 1e-4;
+  double initial_lambda = 1e-4;      // relative to the diagonal of J^T J (Marquardt)
+  // Lost-track detection (residual jump).
+  double lost_rms_px = 4.0;
+  double lost_jump_factor = 3.0;
+  int min_points = 60;               // fewer visible contour points than this: lost
+  bool auto_reinitialise = true;     // re-initialise from the silhouettes after a loss
+  // Initialisation (initializer.h).
+  int init_heading_samples = 12;     // headings tried for the root
+  int init_starts_per_chain = 6;     // starting poses tried per limb chain
+
+  bool IsValid(std::string* error) const;
+};
+
+enum class TrackStatus { kInitialising, kTracking, kLost, kReinitialising };
+const char* TrackStatusName(TrackStatus status);
+
+struct FrameResult {
+  Pose pose;                          // the estimate for this frame
+  TrackStatus status = TrackStatus::kInitialising;
+  double rms_px = 0;                  // RMS chamfer distance of the visible contour points after fitting
+  double initial_rms_px = 0;          // the same at the start pose (before fitting; paper Fig. 5a)
+  std::vector<double> rms_px_per_camera;
+  int iterations = 0;                 // LM iterations (initialisation: all of its iterations)
+  int num_points = 0;                 // visible contour points used in the last iteration
+  int num_hidden = 0;                 // predicted points dropped by the visibility test
+  double ms_distance_transform = 0;   // outline + distance transforms, all cameras
+  double ms_fit = 0;                  // contour prediction + LM
+  double ms_total = 0;
+  bool initialised = false;           // this frame ran the automatic initialisation
+};
+
+class TrackerImpl;
+
+class Tracker {
+ public:
+  Tracker(BodyModel model, calib::Rig rig, TrackerOptions options = {});
+  ~Tracker();
+  Tracker(Tracker&&) noexcept;
+  Tracker& operator=(Tracker&&) noexcept;
+
+  // One CV_8UC1 silhouette mask (0 / 255) per rig camera, each of that camera's size.
+  // The first call (and any call after a loss or Reset()) initialises automatically from the silhouettes.
+  // Throws std::invalid_argument when the masks do not match the rig.
+  FrameResult Track(const std::vector<cv::Mat>& masks);
+  void SetPose(const Pose& pose);  // start from a known pose (tests, ablations)
+  void Reset();
+
+  const BodyModel& model() const;
+  const calib::Rig& rig() const;
+  const TrackerOptions& options() const;
+  // The current estimate (the last frame's result, or the pose given to SetPose).
+  const Pose& pose() const;
+
+ private:
+  std::unique_ptr<TrackerImpl> impl_;
+};
+
+}  // namespace conetrack::tracker

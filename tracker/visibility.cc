@@ -1,0 +1,172 @@
+#include "tracker/visibility.h"
+
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cmath>
+
+namespace conetrack::tracker {
+
+double ConvexPolygon::Depth(const Eigen::Vector2d& p) const {
+  double depth = 1e30;
+  for (int i = 0; i < num_vertices; ++i) {
+    const Eigen::Vector3d& e = edges[i];
+    depth = std::min(depth, e.x() * p.x() + e.y() * p.y() - e.z());
+  }
+  return depth;
+}
+
+bool ConvexPolygon::InsideBy(const Eigen::Vector2d& p, double margin) const {
+  if (num_vertices < 3) return false;
+  if (p.x() < min_x + margin || p.x() > max_x - margin || p.y() < min_y + margin || p.y() > max_y - margin)
+    return false;
+  for (int i = 0; i < num_vertices; ++i) {
+    const Eigen::Vector3d& e = edges[i];
+    if (e.x() * p.x() + e.y() * p.y() - e.z() <= margin) return false;
+  }
+  return true;
+}
+
+static double Cross(const Eigen::Vector2d& o, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
+}
+
+void ConvexHull(std::vector<Eigen::Vector2d>* points, int n, std::vector<Eigen::Vector2d>* hull, int* hull_size) {
+  auto& P = *points;
+  std::sort(P.begin(), P.begin() + n,
+            [](const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y()); });
+  if (static_cast<int>(hull->size()) < 2 * n + 1) hull->resize(2 * n + 1);
+  auto& H = *hull;
+  int k = 0;
+  for (int i = 0; i < n; ++i) {
+    while (k >= 2 && Cross(H[k - 2], H[k - 1], P[i]) <= 0) --k;
+    H[k++] = P[i];
+  }
+  for (int i = n - 2, t = k + 1; i >= 0; --i) {
+    while (k >= t && Cross(H[k - 2], H[k - 1], P[i]) <= 0) --k;
+    H[k++] = P[i];
+  }
+  *hull_size = std::max(0, k - 1);
+}
+
+void MakeConvexPolygon(const std::vector<Eigen::Vector2d>& hull, int n, ConvexPolygon* poly) {
+  poly->num_vertices = n;
+  if (static_cast<int>(poly->vertices.size()) < n) {
+    poly->vertices.resize(n);
+    poly->edges.resize(n);
+  }
+  if (n < 3) return;
+  poly->min_x = poly->min_y = 1e30;
+  poly->max_x = poly->max_y = -1e30;
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector2d& a = hull[i];
+    const Eigen::Vector2d& b = hull[(i + 1) % n];
+    poly->vertices[i] = a;
+    // Monotone chain gives counter-clockwise order in (x, y): the inside is to the left.
+    Eigen::Vector2d nrm(-(b.y() - a.y()), b.x() - a.x());
+    const double len = nrm.norm();
+    if (len > 0) nrm /= len;
+    poly->edges[i] = Eigen::Vector3d(nrm.x(), nrm.y(), nrm.dot(a));
+    poly->min_x = std::min(poly->min_x, a.x());
+    poly->max_x = std::max(poly->max_x, a.x());
+    poly->min_y = std::min(poly->min_y, a.y());
+    poly->max_y = std::max(poly->max_y, a.y());
+  }
+}
+
+void PredictedSilhouettes::Compute(const BodyModel& model, const KinematicsData& fk, const calib::Rig& rig) {
+  num_cameras_ = static_cast<int>(rig.cameras.size());
+  num_parts_ = model.num_parts();
+  const int total = num_cameras_ * num_parts_;
+  if (static_cast<int>(hull_.size()) != total) {
+    hull_.assign(total, ConvexPolygon());
+    cap1_.assign(total, ConvexPolygon());
+    cap2_.assign(total, ConvexPolygon());
+  }
+  const int S = samples_;
+  scratch_.resize(2 * S);
+  scratch_cap_.resize(S);
+  points_in_world_.resize(2 * S);
+  auto& pts = points_in_world_;
+  auto& cap = scratch_cap_;
+  for (int p = 0; p < num_parts_; ++p) {
+    const Cone& cone = model.parts()[p].cone;
+    const Eigen::Isometry3d world_from_cone = fk.world_from_part[p] * cone.part_from_cone;
+    for (int i = 0; i < S; ++i) {
+      const double th = 2 * M_PI * i / S;
+      // Circumscribed polygon of the ellipse (scale 1/cos(pi/S)) so that the hull covers the ellipse.
+      const double grow = 1.0 / std::cos(M_PI / S);
+      pts[i] = world_from_cone * (cone.SurfacePoint(th, cone.z1).cwiseProduct(Eigen::Vector3d(grow, grow, 1)));
+      pts[S + i] = world_from_cone * (cone.SurfacePoint(th, cone.z2).cwiseProduct(Eigen::Vector3d(grow, grow, 1)));
+    }
+    for (int c = 0; c < num_cameras_; ++c) {
+      const calib::Camera& cam = rig.cameras[c];
+      const int idx = Index(c, p);
+      bool ok = true;
+      for (int i = 0; i < 2 * S && ok; ++i) ok = cam.Project(pts[i], &scratch_[i]);
+      if (!ok) {
+        hull_[idx].num_vertices = cap1_[idx].num_vertices = cap2_[idx].num_vertices = 0;
+        continue;
+      }
+      // Caps first (they use the unsorted samples), then the whole hull.
+      std::copy(scratch_.begin(), scratch_.begin() + S, cap.begin());
+      int n = 0;
+      ConvexHull(&cap, S, &scratch_hull_, &n);
+      MakeConvexPolygon(scratch_hull_, n, &cap1_[idx]);
+      std::copy(scratch_.begin() + S, scratch_.begin() + 2 * S, cap.begin());
+      ConvexHull(&cap, S, &scratch_hull_, &n);
+      MakeConvexPolygon(scratch_hull_, n, &cap2_[idx]);
+      ConvexHull(&scratch_, 2 * S, &scratch_hull_, &n);
+      MakeConvexPolygon(scratch_hull_, n, &hull_[idx]);
+    }
+  }
+}
+
+bool PredictedSilhouettes::Hidden(int cam, int part, const Eigen::Vector2d& pixel, double margin,
+                                  const std::vector<bool>* occluders) const {
+  const int base = cam * num_parts_;
+  for (int q = 0; q < num_parts_; ++q) {
+    if (q == part) continue;
+    if (occluders && !(*occluders)[q]) continue;
+    if (hull_[base + q].InsideBy(pixel, margin)) return true;
+  }
+  return cap1_[base + part].InsideBy(pixel, margin) || cap2_[base + part].InsideBy(pixel, margin);
+}
+
+cv::Rect PredictedSilhouettes::BoundingBox(int cam, const std::vector<bool>* use) const {
+  double x0 = 1e30, y0 = 1e30, x1 = -1e30, y1 = -1e30;
+  for (int p = 0; p < num_parts_; ++p) {
+    if (use && !(*use)[p]) continue;
+    const ConvexPolygon& h = hull_[Index(cam, p)];
+    if (!h.valid()) continue;
+    x0 = std::min(x0, h.min_x), y0 = std::min(y0, h.min_y);
+    x1 = std::max(x1, h.max_x), y1 = std::max(y1, h.max_y);
+  }
+  if (x1 < x0) return cv::Rect();
+  x0 = std::clamp(x0, -1e6, 1e6), y0 = std::clamp(y0, -1e6, 1e6);
+  x1 = std::clamp(x1, -1e6, 1e6), y1 = std::clamp(y1, -1e6, 1e6);
+  const int ix = static_cast<int>(std::floor(x0)), iy = static_cast<int>(std::floor(y0));
+  return cv::Rect(ix, iy, static_cast<int>(std::ceil(x1)) - ix + 1, static_cast<int>(std::ceil(y1)) - iy + 1);
+}
+
+void PredictedSilhouettes::Rasterise(int cam, const std::vector<bool>* use, cv::Point offset, int step, cv::Size size,
+                                     cv::Mat* mask) const {
+  mask->create(size, CV_8UC1);
+  mask->setTo(0);
+  std::vector<cv::Point> poly;
+  constexpr int kShift = 4;  // sub-pixel vertices for fillConvexPoly
+  for (int p = 0; p < num_parts_; ++p) {
+    if (use && !(*use)[p]) continue;
+    const ConvexPolygon& h = hull_[Index(cam, p)];
+    if (!h.valid()) continue;
+    poly.resize(h.num_vertices);
+    for (int i = 0; i < h.num_vertices; ++i) {
+      const double x = (h.vertices[i].x() - offset.x) / step, y = (h.vertices[i].y() - offset.y) / step;
+      poly[i] = cv::Point(static_cast<int>(std::lround(std::clamp(x, -1e4, 1e4) * (1 << kShift))),
+                          static_cast<int>(std::lround(std::clamp(y, -1e4, 1e4) * (1 << kShift))));
+    }
+    cv::fillConvexPoly(*mask, poly.data(), h.num_vertices, cv::Scalar(255), cv::LINE_8, kShift);
+  }
+}
+
+}  // namespace conetrack::tracker

@@ -1,0 +1,74 @@
+// Predicted silhouettes of the body parts, for the visibility test of the
+// tracker (ENGINEERING.md: "a predicted contour point that falls inside
+// another part's predicted silhouette cannot be observed").
+//
+// Purpose: for every camera and part, the image of the solid truncated cone
+// as a convex polygon: the convex hull of the projections of its two end
+// ellipses (a pinhole image of a convex solid is convex; with lens
+// distortion the polygon is an approximation within a fraction of a pixel
+// for moderate distortion), and the polygons of its two end caps. A contour
+// point of part p is hidden when it lies inside another (occluding) part's
+// polygon, or inside one of p's own end caps, by more than a margin.
+// Also gives each camera's bounding box of the predicted body (the region of
+// interest of the distance transforms) and a rasteriser of the predicted
+// silhouette (initialisation scores).
+//
+// Units: pixels. Thread-safety: a value; Compute() reuses its buffers.
+#pragma once
+
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
+#include <vector>
+
+#include "calib/camera.h"
+#include "tracker/body_model.h"
+#include "tracker/kinematics.h"
+
+namespace conetrack::tracker {
+
+// A convex polygon as half-planes n . p >= d (n unit, pointing inwards) plus its box.
+struct ConvexPolygon {
+  int num_vertices = 0;
+  std::vector<Eigen::Vector2d> vertices;  // counter-clockwise in image coordinates (y down)
+  std::vector<Eigen::Vector3d> edges;     // (nx, ny, d)
+  double min_x = 0, min_y = 0, max_x = -1, max_y = -1;
+  bool valid() const { return num_vertices >= 3; }
+  // Smallest signed distance to the edges: > 0 inside (pixels).
+  double Depth(const Eigen::Vector2d& p) const;
+  bool InsideBy(const Eigen::Vector2d& p, double margin) const;
+};
+
+class PredictedSilhouettes {
+ public:
+  explicit PredictedSilhouettes(int samples_per_ellipse = 12) : samples_(samples_per_ellipse) {}
+  void Compute(const BodyModel& model, const KinematicsData& fk, const calib::Rig& rig);
+
+  // Whether a contour point of `part` at `pixel` in camera `cam` is hidden: inside an occluding
+  // part's polygon (occluders[q], or every other part when occluders is null) or inside one of
+  // the part's own end caps, by more than margin_px.
+  bool Hidden(int cam, int part, const Eigen::Vector2d& pixel, double margin_px,
+              const std::vector<bool>* occluders = nullptr) const;
+  const ConvexPolygon& PartPolygon(int cam, int part) const { return hull_[Index(cam, part)]; }
+  // Bounding box of the predicted body in a camera (integer pixels, may be empty), parts where use[part].
+  cv::Rect BoundingBox(int cam, const std::vector<bool>* use = nullptr) const;
+  // Fills 255 where the predicted silhouette (parts where use[part]) covers the pixel centre; *mask is CV_8UC1 of
+  // `size` whose pixel (i, j) is image pixel (offset.x + i * step, offset.y + j * step).
+  void Rasterise(int cam, const std::vector<bool>* use, cv::Point offset, int step, cv::Size size, cv::Mat* mask) const;
+  int num_cameras() const { return num_cameras_; }
+  int num_parts() const { return num_parts_; }
+
+ private:
+  int Index(int cam, int part) const { return cam * num_parts_ + part; }
+  int samples_;
+  int num_cameras_ = 0, num_parts_ = 0;
+  std::vector<ConvexPolygon> hull_, cap1_, cap2_;
+  std::vector<Eigen::Vector2d> scratch_, scratch_hull_, scratch_cap_;
+  std::vector<Eigen::Vector3d> points_in_world_;
+};
+
+// Andrew's monotone chain: convex hull of points (counter-clockwise for y up, i.e. clockwise on screen).
+void ConvexHull(std::vector<Eigen::Vector2d>* points, int n, std::vector<Eigen::Vector2d>* hull, int* hull_size);
+// Builds the half-planes of a convex polygon given by its hull vertices.
+void MakeConvexPolygon(const std::vector<Eigen::Vector2d>& hull, int n, ConvexPolygon* polygon);
+
+}  // namespace conetrack::tracker
