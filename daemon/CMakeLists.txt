@@ -6,12 +6,20 @@ find_package(yaml-cpp REQUIRED)
 add_library(conetrack_daemon
   config.cc
   control_server.cc
+  notify.cc
+  pose_files.cc
   pose_message.cc
+  pipeline.cc
   pose_stream.cc
   recording_format.cc
+  recording_session.cc
+  silhouette_stage.cc
+  sim_scene.cc
+  sources.cc
+  tracker_stage.cc
 )
 target_include_directories(conetrack_daemon PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(conetrack_daemon PUBLIC conetrack_calib nlohmann_json::nlohmann_json Threads::Threads
+target_link_libraries(conetrack_daemon PUBLIC conetrack_calib conetrack_tracker conetrack_drivers nlohmann_json::nlohmann_json Threads::Threads
   ${OpenCV_LIBS} PRIVATE yaml-cpp)
 
 conetrack_test(NAME daemon_config_test SOURCES config_test.cc LIBS conetrack_daemon TIMEOUT 60)

@@ -37,25 +37,23 @@ trigger:
 silhouette:
   method: statistical     # statistical (per-pixel mean/sigma) | mog2 (OpenCV MOG2, for comparison)
   background_frames: 10   # empty-scene frames learnt at start-up or on `relearn`
-  threshold_sigma: 4.0    # foreground when |I - mean| > threshold_sigma * sigma
-  min_sigma: 2.0          # floor of the per-pixel sigma, grey levels
-  shadow_tolerance: true  # darker pixels whose ratio I/mean lies in [low, high] are shadow
-  shadow_ratio_low: 0.55
-  shadow_ratio_high: 0.95
+  threshold_sigma: 3.0    # foreground when |I - mean| > threshold_sigma * sigma
+  min_sigma: 3.0          # floor of the per-pixel sigma, grey levels
+  shadow_tolerance: true  # darker pixels with the background's texture are shadow, not body
+  shadow_ratio_low: 0.45  # darkest shadow: I/mean >= this (and texture kept) is background
+  highlight_ratio_max: 1.3  # brightest highlight: I/mean <= this (and texture kept) is background
   open_px: 1              # morphological opening radius (removes specks)
   close_px: 2             # morphological closing radius (fills holes)
-  roi_margin_px: 40       # distance transform only inside the mask's box plus this margin
-  max_distance_px: 50.0   # distance images are clipped at this value
+  roi_margin_px: 40       # outline + distance transform only inside the predicted body's box plus this margin
 
 body_model:
   file: ""                # tracker/ body model file; empty: the built-in default adult
   height_m: 0             # scale the model to this standing height; 0: the model's own
 
 tracker:
-  max_iterations: 15      # Levenberg-Marquardt iterations per frame set
+  max_iterations: 20      # Levenberg-Marquardt iterations per frame set
   sliding_term: true      # the sliding term of section 5 (switchable for measurements)
-  lost_rms_px: 6.0        # a fit with a larger RMS has status "lost"
-  reinit_after_lost: 5    # consecutive lost frame sets before re-initialising
+  lost_rms_px: 4.0        # a fit with a larger RMS has status "lost" (the tracker then re-initialises)
 
 pipeline:
   queue_depth: 3          # frame sets held between two stages; when full the oldest is dropped

@@ -247,14 +247,10 @@ DaemonConfig ParseConfig(const std::string& yaml_text, const std::string& source
     s.Read("min_sigma", &c.min_sigma, 0.1, 100);
     s.Read("shadow_tolerance", &c.shadow_tolerance);
     s.Read("shadow_ratio_low", &c.shadow_ratio_low, 0, 1);
-    s.Read("shadow_ratio_high", &c.shadow_ratio_high, 0, 1);
+    s.Read("highlight_ratio_max", &c.highlight_ratio_max, 1, 10);
     s.Read("open_px", &c.open_px, 0, 20);
     s.Read("close_px", &c.close_px, 0, 20);
     s.Read("roi_margin_px", &c.roi_margin_px, 0, 10000);
-    s.Read("max_distance_px", &c.max_distance_px, 1, 10000);
-    if (c.shadow_ratio_low >= c.shadow_ratio_high)
-      s.Fail(s.node()["shadow_ratio_low"], "silhouette.shadow_ratio_low", "a value below shadow_ratio_high",
-             std::to_string(c.shadow_ratio_low));
     s.CheckUnknown();
   }
   {
@@ -268,7 +264,6 @@ DaemonConfig ParseConfig(const std::string& yaml_text, const std::string& source
     t.Read("max_iterations", &cfg.tracker.max_iterations, 1, 1000);
     t.Read("sliding_term", &cfg.tracker.sliding_term);
     t.Read("lost_rms_px", &cfg.tracker.lost_rms_px, 0.1, 1000);
-    t.Read("reinit_after_lost", &cfg.tracker.reinit_after_lost, 1, 100000);
     t.CheckUnknown();
   }
   {
@@ -382,16 +377,14 @@ std::string ConfigToYaml(const DaemonConfig& c) {
     << si.method << YAML::Key << "background_frames" << YAML::Value << si.background_frames << YAML::Key
     << "threshold_sigma" << YAML::Value << si.threshold_sigma << YAML::Key << "min_sigma" << YAML::Value
     << si.min_sigma << YAML::Key << "shadow_tolerance" << YAML::Value << si.shadow_tolerance << YAML::Key
-    << "shadow_ratio_low" << YAML::Value << si.shadow_ratio_low << YAML::Key << "shadow_ratio_high" << YAML::Value
-    << si.shadow_ratio_high << YAML::Key << "open_px" << YAML::Value << si.open_px << YAML::Key << "close_px"
-    << YAML::Value << si.close_px << YAML::Key << "roi_margin_px" << YAML::Value << si.roi_margin_px << YAML::Key
-    << "max_distance_px" << YAML::Value << si.max_distance_px << YAML::EndMap;
+    << "shadow_ratio_low" << YAML::Value << si.shadow_ratio_low << YAML::Key << "highlight_ratio_max" << YAML::Value
+    << si.highlight_ratio_max << YAML::Key << "open_px" << YAML::Value << si.open_px << YAML::Key << "close_px"
+    << YAML::Value << si.close_px << YAML::Key << "roi_margin_px" << YAML::Value << si.roi_margin_px << YAML::EndMap;
   e << YAML::Key << "body_model" << YAML::Value << YAML::BeginMap << YAML::Key << "file" << YAML::Value
     << c.body_model.file << YAML::Key << "height_m" << YAML::Value << c.body_model.height_m << YAML::EndMap;
   e << YAML::Key << "tracker" << YAML::Value << YAML::BeginMap << YAML::Key << "max_iterations" << YAML::Value
     << c.tracker.max_iterations << YAML::Key << "sliding_term" << YAML::Value << c.tracker.sliding_term << YAML::Key
-    << "lost_rms_px" << YAML::Value << c.tracker.lost_rms_px << YAML::Key << "reinit_after_lost" << YAML::Value
-    << c.tracker.reinit_after_lost << YAML::EndMap;
+    << "lost_rms_px" << YAML::Value << c.tracker.lost_rms_px << YAML::EndMap;
   e << YAML::Key << "pipeline" << YAML::Value << YAML::BeginMap << YAML::Key << "queue_depth" << YAML::Value
     << c.pipeline.queue_depth << YAML::Key << "silhouette_threads" << YAML::Value << c.pipeline.silhouette_threads
     << YAML::EndMap;

@@ -64,15 +64,14 @@ struct TriggerConfig {
 struct SilhouetteConfig {
   std::string method = "statistical";  // statistical | mog2
   int background_frames = 10;          // empty frames learnt at start-up / relearn
-  double threshold_sigma = 4.0;        // foreground when |I - mean| > threshold_sigma * sigma
-  double min_sigma = 2.0;              // grey levels; floor on the per-pixel sigma
-  double shadow_ratio_low = 0.55;      // I/mean in [low, high] with small chroma change -> shadow
-  double shadow_ratio_high = 0.95;
+  double threshold_sigma = 3.0;        // foreground when |I - mean| > threshold_sigma * sigma
+  double min_sigma = 3.0;              // grey levels; floor on the per-pixel sigma
+  double shadow_ratio_low = 0.45;      // darkest shadow: I/mean >= this (with texture kept) is shadow
+  double highlight_ratio_max = 1.3;    // brightest highlight: I/mean <= this can be background
   bool shadow_tolerance = true;
   int open_px = 1;                     // morphological opening radius
   int close_px = 2;                    // morphological closing radius
-  int roi_margin_px = 40;              // distance transform only in bbox(previous mask) + margin
-  double max_distance_px = 50.0;       // distance images are clipped here
+  int roi_margin_px = 40;              // distance transform only in the predicted body's box + margin
 };
 
 struct BodyModelConfig {
@@ -81,10 +80,9 @@ struct BodyModelConfig {
 };
 
 struct TrackerConfig {
-  int max_iterations = 15;
+  int max_iterations = 20;
   bool sliding_term = true;
-  double lost_rms_px = 6.0;     // above this the frame's status is "lost"
-  int reinit_after_lost = 5;    // consecutive lost frames before re-initialising
+  double lost_rms_px = 4.0;     // above this the frame's status is "lost"
 };
 
 struct PipelineConfig {

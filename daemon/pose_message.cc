@@ -41,13 +41,14 @@ const char* TrackStatusName(TrackStatus s) {
     case TrackStatus::kLost: return "lost";
     case TrackStatus::kReinitialising: return "reinitialising";
     case TrackStatus::kNoData: return "no_data";
+    case TrackStatus::kInitialising: return "initialising";
   }
   return "?";
 }
 
 bool ParseTrackStatus(const std::string& name, TrackStatus* s) {
   for (TrackStatus t : {TrackStatus::kTracking, TrackStatus::kLost, TrackStatus::kReinitialising,
-                        TrackStatus::kNoData}) {
+                        TrackStatus::kNoData, TrackStatus::kInitialising}) {
     if (name == TrackStatusName(t)) {
       *s = t;
       return true;

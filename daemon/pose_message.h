@@ -26,7 +26,7 @@ namespace conetrack::daemon {
 constexpr int kPoseProtocolVersion = 1;
 
 // Per-frame tracker status.
-enum class TrackStatus { kTracking, kLost, kReinitialising, kNoData };
+enum class TrackStatus { kTracking, kLost, kReinitialising, kNoData, kInitialising };
 const char* TrackStatusName(TrackStatus s);
 bool ParseTrackStatus(const std::string& name, TrackStatus* s);
 

@@ -143,7 +143,7 @@ void EncodePoseRecord(const PoseSample& p, ByteWriter* w) {
 bool DecodePoseRecord(ByteReader* r, PoseSample* p) {
   uint32_t status, n;
   if (!r->U64(&p->frame) || !r->I64(&p->trigger) || !r->I64(&p->trigger_time_ns) || !r->U32(&status) ||
-      status > 3 || !r->I32(&p->cameras_used) || !r->I32(&p->cameras_total) || !r->F64(&p->rms_px) ||
+      status > 4 || !r->I32(&p->cameras_used) || !r->I32(&p->cameras_total) || !r->F64(&p->rms_px) ||
       !r->I32(&p->iterations) || !r->F64(&p->ground_truth_error_mm) || !r->U32(&n) || n > 4096)
     return false;
   p->status = static_cast<TrackStatus>(status);

@@ -1,0 +1,279 @@
+#include "daemon/sources.h"
+
+#include <chrono>
+#include <thread>
+
+#include "calib/rig_io.h"
+#include "calib/synthetic_rig.h"
+#include "drivers/frame.h"
+#include "tracker/motion.h"
+
+namespace conetrack::daemon {
+
+tracker::BodyModel MakeBodyModel(const DaemonConfig& config) {
+  try {
+    tracker::BodyModel m = config.body_model.file.empty() ? tracker::BodyModel::DefaultAdult()
+                                                          : tracker::BodyModel::Load(config.body_model.file);
+    if (config.body_model.height_m > 0) m = m.Scaled(config.body_model.height_m);
+    return m;
+  } catch (const std::exception& e) {
+    throw ConfigError(config.source + ": key 'body_model.file': " + e.what());
+  }
+}
+
+calib::Rig MakeRig(const DaemonConfig& config) {
+  if (config.rig.simulated && config.rig.calibration.empty()) {
+    const auto& s = config.rig.simulation;
+    const int n = config.rig.cameras.empty() ? s.num_cameras : static_cast<int>(config.rig.cameras.size());
+    calib::Rig rig = calib::MakeRingRig(n, 5.0, 2.5, s.width, s.height);
+    for (std::size_t i = 0; i < config.rig.cameras.size(); ++i) rig.cameras[i].set_name(config.rig.cameras[i].name);
+    return rig;
+  }
+  calib::Rig rig;
+  std::string error;
+  if (!calib::TryLoadRig(config.rig.calibration, &rig, &error))
+    throw ConfigError(config.source + ": key 'rig.calibration': " + error);
+  if (!config.rig.cameras.empty() && rig.cameras.size() != config.rig.cameras.size())
+    throw ConfigError(config.source + ": key 'rig.cameras': " + std::to_string(config.rig.cameras.size()) +
+                      " cameras listed but the calibration " + config.rig.calibration + " has " +
+                      std::to_string(rig.cameras.size()));
+  return rig;
+}
+
+std::shared_ptr<SimulatedScene> MakeSimulatedScene(const DaemonConfig& config, const tracker::BodyModel& model) {
+  const auto& s = config.rig.simulation;
+  if (config.silhouette.background_frames > s.empty_frames)
+    throw ConfigError(config.source + ": key 'silhouette.background_frames': expected at most " +
+                      "rig.simulation.empty_frames (" + std::to_string(s.empty_frames) +
+                      ": the simulated studio is empty only that long), got " +
+                      std::to_string(config.silhouette.background_frames));
+  tracker::Motion motion;
+  if (s.motion == "builtin") {
+    const int frames = static_cast<int>(tracker::BuiltinMotionCycleSeconds() * config.trigger.fps);
+    motion = tracker::BuiltinMotion(model, config.trigger.fps, frames);
+  } else {
+    throw ConfigError(config.source + ": key 'rig.simulation.motion': BVH motions need the tracker's BVH " +
+                      "retargeting (tracker/retarget.h), not available in this build; use \"builtin\"");
+  }
+  return std::make_shared<SimulatedScene>(model, MakeRig(config), std::move(motion), s.empty_frames, s.noise_sigma,
+                                          s.seed);
+}
+
+// ---------------------------------------------------------------------------
+
+LiveSource::LiveSource(const DaemonConfig& config, std::shared_ptr<const SimulatedScene> scene)
+    : config_(config), scene_(std::move(scene)) {
+  drivers::AcquisitionOptions o;
+  const int n = config.rig.simulated ? static_cast<int>(scene_->rig().cameras.size())
+                                     : static_cast<int>(config.rig.cameras.size());
+  for (int i = 0; i < n; ++i) {
+    drivers::CameraConfig c;
+    c.name = i < static_cast<int>(config.rig.cameras.size()) ? config.rig.cameras[i].name : "cam" + std::to_string(i);
+    if (config.rig.simulated) {
+      c.driver = drivers::DriverKind::kSynthetic;
+      c.frame_rate_hz = config.trigger.fps;
+      c.paced = config.trigger.realtime;
+      c.trigger_mode = drivers::TriggerMode::kFreeRun;
+    } else {
+      const CameraConfig& cc = config.rig.cameras[i];
+      nlohmann::json j = {{"name", cc.name}, {"driver", cc.driver}, {"id", cc.id}};
+      for (const auto& [k, v] : cc.settings) {
+        try {
+          std::size_t used = 0;
+          const double d = std::stod(v, &used);
+          if (used == v.size()) {
+            j[k] = d;
+            continue;
+          }
+        } catch (const std::exception&) {
+        }
+        j[k] = v;
+      }
+      if (!j.contains("frame_rate_hz")) j["frame_rate_hz"] = config.trigger.fps;
+      if (!j.contains("trigger"))
+        j["trigger"] = config.trigger.mode == "gpio" ? "hardware" : config.trigger.mode == "software" ? "software" : "free-run";
+      std::string err;
+      if (!drivers::ParseCameraConfig(j, config.source + ": rig.cameras[" + std::to_string(i) + "]", &c, &err))
+        throw ConfigError(err);
+    }
+    names_.push_back(c.name);
+    o.cameras.push_back(c);
+  }
+  if (scene_) {
+    auto scene = scene_;
+    o.source_options.render = [scene](int camera, int64_t frame_index, cv::Mat& grey) {
+      scene->Render(camera, frame_index, grey);
+    };
+    o.source_options.synthetic_width = scene_->rig().cameras[0].width();
+    o.source_options.synthetic_height = scene_->rig().cameras[0].height();
+  }
+  if (!config.rig.simulated) {
+    o.trigger = config.trigger.mode == "gpio" ? drivers::TriggerKind::kGpio
+                : config.trigger.mode == "software" ? drivers::TriggerKind::kSoftware
+                                                    : drivers::TriggerKind::kNone;
+    o.gpio_chip = config.trigger.gpio_chip;
+    o.gpio_line = static_cast<unsigned>(config.trigger.gpio_line);
+  }
+  o.trigger_options.rate_hz = config.trigger.fps;
+  o.output_queue_capacity = 4;
+  disabled_ = std::vector<std::atomic<bool>>(names_.size());
+  acquisition_ = std::make_unique<drivers::Acquisition>(o);
+}
+
+LiveSource::~LiveSource() { Stop(); }
+
+bool LiveSource::Start(std::string* error) {
+  if (!acquisition_->Open(error)) return false;
+  return acquisition_->Start(error);
+}
+
+void LiveSource::Stop() {
+  if (acquisition_) acquisition_->Stop();
+}
+
+void LiveSource::SetCameraDisabled(int camera, bool disabled) {
+  if (camera >= 0 && camera < static_cast<int>(disabled_.size())) disabled_[camera] = disabled;
+}
+
+FrameSetSource::Result LiveSource::Next(FrameSet* out, int timeout_ms) {
+  drivers::FrameSet set;
+  if (!acquisition_->WaitFrameSet(&set, static_cast<int64_t>(timeout_ms) * 1000000)) return Result::kTimeout;
+  out->number = next_number_++;
+  out->trigger = set.by_trigger ? set.key : -1;
+  out->trigger_time_ns = set.reference_host_ns;
+  out->acquired_time_ns = drivers::HostNowNs();
+  if (set.by_trigger && acquisition_->trigger() && acquisition_->trigger()->period_ns() > 0) {
+    const drivers::TriggerPulse last = acquisition_->trigger()->log()->Last();
+    if (last.sequence == set.key) {
+      out->trigger_time_ns = last.host_ns;
+    } else {
+      for (const auto& p : acquisition_->trigger()->log()->Snapshot()) {
+        if (p.sequence == set.key) out->trigger_time_ns = p.host_ns;
+      }
+    }
+  }
+  out->cameras.assign(set.frames.size(), CameraFrame{});
+  int64_t frame_index = -1;
+  for (std::size_t i = 0; i < set.frames.size(); ++i) {
+    const drivers::FrameRef& f = set.frames[i];
+    if (!f || disabled_[i]) continue;
+    CameraFrame& c = out->cameras[i];
+    const drivers::FrameInfo& info = f.info();
+    c.present = true;
+    c.status = static_cast<int>(info.status);
+    c.camera_frame_id = info.camera_frame_id;
+    c.camera_time_ns = info.camera_timestamp_ns;
+    c.host_time_ns = info.host_timestamp_ns;
+    c.trigger = info.trigger_sequence;
+    c.grey = f.grey().clone();
+    if (frame_index < 0) frame_index = static_cast<int64_t>(info.camera_frame_id);
+  }
+  set.frames.clear();  // buffers back to the pools now
+  if (scene_ && frame_index >= 0) out->ground_truth = scene_->GroundTruth(frame_index);
+  {
+    std::lock_guard<std::mutex> lock(stats_mutex_);
+    if (out->acquired_time_ns - stats_time_ns_ > 500000000) {
+      stats_time_ns_ = out->acquired_time_ns;
+      const drivers::AcquisitionStatistics st = acquisition_->statistics();
+      uint64_t d = st.sets_dropped_output;
+      for (const auto& c : st.cameras) d += c.frames_missing + c.frames_dropped_ring + c.frames_dropped_no_buffer;
+      for (const auto& c : st.synchronizer.cameras) d += c.missing + c.late;
+      cached_drops_ = d;
+    }
+    out->camera_frames_dropped = cached_drops_;
+  }
+  return Result::kFrameSet;
+}
+
+nlohmann::json LiveSource::CameraStatus() const {
+  nlohmann::json cams = nlohmann::json::array();
+  const drivers::AcquisitionStatistics st = acquisition_->statistics();
+  for (std::size_t i = 0; i < st.cameras.size(); ++i) {
+    const auto& c = st.cameras[i];
+    nlohmann::json j = {{"name", c.name},
+                        {"state", drivers::ConnectionStateName(c.state)},
+                        {"fps", std::round(c.fps * 10) / 10},
+                        {"frames", c.frames_received},
+                        {"incomplete", c.frames_incomplete},
+                        {"missing", c.frames_missing},
+                        {"dropped", c.frames_dropped_ring + c.frames_dropped_no_buffer},
+                        {"queue_fill", c.queue_fill},
+                        {"queue_capacity", c.queue_capacity},
+                        {"disconnects", c.disconnects},
+                        {"last_error", c.last_error}};
+    if (i < st.synchronizer.cameras.size()) {
+      j["sync_missing"] = st.synchronizer.cameras[i].missing;
+      j["sync_late"] = st.synchronizer.cameras[i].late;
+    }
+    if (i < disabled_.size() && disabled_[i]) j["state"] = "disabled";
+    cams.push_back(j);
+  }
+  return cams;
+}
+
+std::string LiveSource::Describe() const {
+  if (config_.rig.simulated)
+    return "simulated rig: " + std::to_string(names_.size()) + " cameras " +
+           std::to_string(config_.rig.simulation.width) + "x" + std::to_string(config_.rig.simulation.height) + " at " +
+           std::to_string(static_cast<int>(config_.trigger.fps)) + " fps" +
+           (config_.trigger.realtime ? "" : " (unpaced)") + ", motion " + config_.rig.simulation.motion;
+  return std::to_string(names_.size()) + " cameras, trigger " + config_.trigger.mode;
+}
+
+// ---------------------------------------------------------------------------
+
+ReplaySource::ReplaySource(std::unique_ptr<SessionReader> reader, double speed)
+    : reader_(std::move(reader)), speed_(speed) {
+  for (const auto& c : reader_->info().value("cameras", nlohmann::json::array()))
+    names_.push_back(c.value("name", "cam"));
+}
+
+bool ReplaySource::Start(std::string*) {
+  first_replay_ns_ = drivers::HostNowNs();
+  return true;
+}
+
+FrameSetSource::Result ReplaySource::Next(FrameSet* set, int) {
+  FrameSetPtr s;
+  if (!reader_->Next(&s)) return Result::kEnd;
+  *set = *s;
+  if (speed_ > 0) {
+    if (first_recorded_ns_ < 0) first_recorded_ns_ = set->trigger_time_ns;
+    const int64_t due = first_replay_ns_ + static_cast<int64_t>((set->trigger_time_ns - first_recorded_ns_) / speed_);
+    const int64_t now = drivers::HostNowNs();
+    if (due > now) std::this_thread::sleep_for(std::chrono::nanoseconds(due - now));
+  }
+  sets_.fetch_add(1);
+  return Result::kFrameSet;
+}
+
+nlohmann::json ReplaySource::CameraStatus() const {
+  nlohmann::json cams = nlohmann::json::array();
+  for (const auto& n : names_) cams.push_back({{"name", n}, {"state", "replay"}});
+  return cams;
+}
+
+std::string ReplaySource::Describe() const {
+  return "replay of session '" + reader_->info().value("name", std::string("?")) + "'" +
+         (speed_ > 0 ? " at " + std::to_string(speed_) + "x" : " as fast as possible");
+}
+
+ReplayScript MakeReplayScript(const SessionReader& reader) {
+  ReplayScript s;
+  s.initial_background = reader.background_sets();
+  for (const auto& [frame, pose] : reader.poses()) s.tracked.insert(frame);
+  for (const auto& e : reader.events()) {
+    const std::string ev = e.value("event", "");
+    const uint64_t f = e.value("frame", uint64_t{0});
+    if (ev == "learn") {
+      s.learn.insert(f);
+      if (e.value("first", false)) s.learn_first.insert(f);
+      if (e.value("last", false)) s.learn_last.insert(f);
+    } else if (ev == "tracker_reset") {
+      s.resets.insert(f);
+    }
+  }
+  return s;
+}
+
+}  // namespace conetrack::daemon

@@ -1,0 +1,96 @@
+// The pipeline's frame-set sources.
+//
+// LiveSource: drivers::Acquisition (camera sources -> rings -> synchroniser)
+// for the configured rig. For the simulated rig (every camera `synthetic`,
+// or none listed), num_cameras synthetic sources rendered by a
+// SimulatedScene, paced at trigger.fps (trigger.realtime) or as fast as the
+// pipeline takes them; each set then carries the simulation's ground truth.
+// Every set is copied out of the driver pools (so a slow stage or the
+// recorder never starves a camera) and numbered 0, 1, 2... in arrival order.
+// Trigger time: the pulse's host time from the trigger log when the set was
+// grouped by trigger sequence under a software/GPIO trigger, else the arrival
+// of its first frame.
+//
+// ReplaySource: the frame sets of a recorded session (SessionReader), with
+// their recorded numbers; paced at the recorded rate times `speed`, or as fast
+// as the pipeline goes when speed <= 0.
+//
+// Thread-safety: Next() from one thread (the acquisition thread); the status
+// methods from any thread.
+#pragma once
+
+#include <atomic>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "calib/camera.h"
+#include "daemon/config.h"
+#include "daemon/pipeline.h"
+#include "daemon/recording_session.h"
+#include "daemon/sim_scene.h"
+#include "drivers/acquisition.h"
+
+namespace conetrack::daemon {
+
+class LiveSource : public FrameSetSource {
+ public:
+  // scene: the simulated studio (required when config.rig.simulated).
+  LiveSource(const DaemonConfig& config, std::shared_ptr<const SimulatedScene> scene);
+  ~LiveSource() override;
+  bool Start(std::string* error) override;
+  void Stop() override;
+  Result Next(FrameSet* set, int timeout_ms) override;
+  int num_cameras() const override { return static_cast<int>(names_.size()); }
+  std::vector<std::string> camera_names() const override { return names_; }
+  nlohmann::json CameraStatus() const override;
+  std::string Describe() const override;
+  // Test hook: camera i's frames are withheld from the pipeline (as if unplugged).
+  void SetCameraDisabled(int camera, bool disabled);
+
+ private:
+  DaemonConfig config_;
+  std::shared_ptr<const SimulatedScene> scene_;
+  std::vector<std::string> names_;
+  std::unique_ptr<drivers::Acquisition> acquisition_;
+  uint64_t next_number_ = 0;
+  std::vector<std::atomic<bool>> disabled_;
+  mutable std::mutex stats_mutex_;
+  int64_t stats_time_ns_ = 0;
+  uint64_t cached_drops_ = 0;
+};
+
+class ReplaySource : public FrameSetSource {
+ public:
+  ReplaySource(std::unique_ptr<SessionReader> reader, double speed);
+  bool Start(std::string* error) override;
+  void Stop() override {}
+  Result Next(FrameSet* set, int timeout_ms) override;
+  int num_cameras() const override { return static_cast<int>(names_.size()); }
+  std::vector<std::string> camera_names() const override { return names_; }
+  nlohmann::json CameraStatus() const override;
+  std::string Describe() const override;
+  SessionReader& reader() { return *reader_; }
+  uint64_t sets_read() const { return sets_.load(); }
+
+ private:
+  std::unique_ptr<SessionReader> reader_;
+  double speed_;
+  std::vector<std::string> names_;
+  int64_t first_recorded_ns_ = -1, first_replay_ns_ = 0;
+  std::atomic<uint64_t> sets_{0};
+};
+
+// The replay script of a session (what the live pipeline learnt, tracked, reset).
+ReplayScript MakeReplayScript(const SessionReader& reader);
+
+// Builds the simulated studio of a configuration: ring rig, body model, motion
+// (builtin or a BVH file: needs tracker/ BVH retargeting). Throws ConfigError.
+std::shared_ptr<SimulatedScene> MakeSimulatedScene(const DaemonConfig& config, const tracker::BodyModel& model);
+// The body model of a configuration (built-in or file, scaled). Throws ConfigError.
+tracker::BodyModel MakeBodyModel(const DaemonConfig& config);
+// The rig of a configuration: the simulated ring or the calibration file. Throws ConfigError.
+calib::Rig MakeRig(const DaemonConfig& config);
+
+}  // namespace conetrack::daemon

@@ -1,0 +1,122 @@
+#include "daemon/tracker_stage.h"
+
+namespace conetrack::daemon {
+namespace {
+
+TrackStatus FromTracker(tracker::TrackStatus s) {
+  switch (s) {
+    case tracker::TrackStatus::kInitialising: return TrackStatus::kInitialising;
+    case tracker::TrackStatus::kTracking: return TrackStatus::kTracking;
+    case tracker::TrackStatus::kLost: return TrackStatus::kLost;
+    case tracker::TrackStatus::kReinitialising: return TrackStatus::kReinitialising;
+  }
+  return TrackStatus::kNoData;
+}
+
+std::vector<double> ToStd(const Eigen::VectorXd& v) { return std::vector<double>(v.data(), v.data() + v.size()); }
+
+tracker::Pose FromStd(const std::vector<double>& p) {
+  return tracker::Pose::FromVector(Eigen::Map<const Eigen::VectorXd>(p.data(), static_cast<Eigen::Index>(p.size())));
+}
+
+}  // namespace
+
+TrackerStage::TrackerStage(tracker::BodyModel model, calib::Rig rig, const TrackerConfig& config, int roi_margin_px)
+    : model_(std::move(model)), rig_(std::move(rig)) {
+  options_.max_iterations = config.max_iterations;
+  options_.use_sliding = config.sliding_term;
+  options_.lost_rms_px = config.lost_rms_px;
+  options_.auto_reinitialise = true;
+  options_.roi_margin_px = roi_margin_px;
+}
+
+TrackerStage::~TrackerStage() = default;
+
+void TrackerStage::Reset() {
+  trackers_.clear();
+  current_subset_ = 0;
+  have_pose_ = false;
+}
+
+TrackerStage::Output TrackerStage::Track(const std::vector<cv::Mat>& masks) {
+  Output out;
+  uint64_t subset = 0;
+  std::vector<cv::Mat> used;
+  for (std::size_t i = 0; i < masks.size() && i < 64; ++i) {
+    if (!masks[i].empty()) {
+      subset |= uint64_t{1} << i;
+      used.push_back(masks[i]);
+    }
+  }
+  out.cameras_used = static_cast<int>(used.size());
+  if (used.size() < 2) {  // one view cannot constrain depth
+    out.status = TrackStatus::kNoData;
+    if (have_pose_) out.params = ToStd(last_pose_.ToVector());
+    return out;
+  }
+  auto it = trackers_.find(subset);
+  if (it == trackers_.end()) {
+    calib::Rig sub;
+    sub.world_frame = rig_.world_frame;
+    for (std::size_t i = 0; i < masks.size(); ++i) {
+      if (subset & (uint64_t{1} << i)) sub.cameras.push_back(rig_.cameras[i]);
+    }
+    it = trackers_.emplace(subset, std::make_unique<tracker::Tracker>(model_, sub, options_)).first;
+    if (have_pose_) it->second->SetPose(last_pose_);
+  } else if (subset != current_subset_ && have_pose_) {
+    it->second->SetPose(last_pose_);
+  }
+  current_subset_ = subset;
+  tracker::FrameResult r = it->second->Track(used);
+  last_pose_ = r.pose;
+  have_pose_ = true;
+  out.params = ToStd(r.pose.ToVector());
+  out.status = FromTracker(r.status);
+  out.rms_px = r.rms_px;
+  out.iterations = r.iterations;
+  out.ms_distance = r.ms_distance_transform;
+  out.ms_fit = r.ms_fit;
+  return out;
+}
+
+void TrackerStage::PartsAndJoints(const std::vector<double>& params, std::vector<PartPose>* parts,
+                                  std::vector<Eigen::Vector3d>* joints_m) const {
+  parts->clear();
+  joints_m->clear();
+  if (static_cast<int>(params.size()) != model_.num_params()) return;
+  tracker::KinematicsData fk(model_);
+  tracker::ForwardKinematics(model_, FromStd(params), &fk);
+  for (const auto& w : fk.world_from_part) {
+    PartPose p;
+    p.rotation = Eigen::Quaterniond(w.rotation());
+    p.translation_m = w.translation();
+    parts->push_back(p);
+  }
+  *joints_m = tracker::JointCentres(fk);
+}
+
+SkeletonInfo TrackerStage::Skeleton() const {
+  SkeletonInfo s;
+  for (const auto& p : model_.parts()) {
+    s.part_names.push_back(p.name);
+    s.parents.push_back(p.parent);
+    s.joint_in_parent_m.push_back(p.parent < 0 ? Eigen::Vector3d::Zero() : p.joint_in_parent);
+    s.end_in_part_m.push_back(p.cone.part_from_cone * Eigen::Vector3d(0, 0, p.cone.z2));
+  }
+  s.param_names = model_.ParamNames();
+  return s;
+}
+
+double JointCentreErrorMm(const tracker::BodyModel& model, const std::vector<double>& a,
+                          const std::vector<double>& b) {
+  if (a.size() != b.size() || static_cast<int>(a.size()) != model.num_params()) return -1;
+  tracker::KinematicsData fa(model), fb(model);
+  tracker::ForwardKinematics(model, FromStd(a), &fa);
+  tracker::ForwardKinematics(model, FromStd(b), &fb);
+  const auto ja = tracker::JointCentres(fa), jb = tracker::JointCentres(fb);
+  double sum = 0;
+  for (std::size_t i = 0; i < ja.size(); ++i) sum += (ja[i] - jb[i]).norm();
+  return ja.empty() ? -1 : 1000.0 * sum / static_cast<double>(ja.size());
+}
+
+}  // namespace conetrack::daemon
