@@ -136,6 +136,48 @@ double MedianCornerSpacing(const std::vector<cv::Point2f>& c, int cols) {
   return d[d.size() / 2];
 }
 
+// Puts detected checkerboard corners in the canonical order of board.h:
+// handedness first (board X x Y points away from the camera: in image
+// coordinates, x right and y down, the column direction turned towards the
+// row direction is positive), then colour (the square diagonally before
+// corner 0, and every square (a, b) with a + b even, is dark). Colour cannot
+// tell a half turn apart on boards that look the same after one
+// (BoardSpec::IsHalfTurnAmbiguous); those keep the detector's choice.
+void CanonicalizeCheckerboardOrder(const cv::Mat& gray, const BoardSpec& board, std::vector<cv::Point2f>* corners) {
+  const int cols = board.cols, rows = board.rows;
+  auto at = [&](int i, int j) -> cv::Point2f& { return (*corners)[j * cols + i]; };
+  const cv::Point2f di = at(cols - 1, 0) - at(0, 0), dj = at(0, rows - 1) - at(0, 0);
+  if (di.x * dj.y - di.y * dj.x < 0) {
+    // Mirror: reverse each row.
+    for (int j = 0; j < rows; ++j)
+      for (int i = 0; i < cols / 2; ++i) std::swap(at(i, j), at(cols - 1 - i, j));
+  }
+  if (board.IsHalfTurnAmbiguous()) return;
+  std::vector<cv::Point2f> grid, img;
+  for (int j = 0; j < rows; ++j)
+    for (int i = 0; i < cols; ++i) grid.emplace_back(static_cast<float>(i), static_cast<float>(j)), img.push_back(at(i, j));
+  const cv::Mat H = cv::findHomography(grid, img, 0);
+  if (H.empty()) return;
+  std::vector<cv::Point2f> centers, centers_img;
+  std::vector<int> sign;
+  for (int b = 0; b <= rows; ++b)
+    for (int a = 0; a <= cols; ++a) {
+      centers.emplace_back(a - 0.5f, b - 0.5f);
+      sign.push_back((a + b) % 2 == 0 ? 1 : -1);
+    }
+  cv::perspectiveTransform(centers, centers_img, H);
+  double score = 0;  // > 0 when the "dark" squares are bright
+  for (size_t k = 0; k < centers_img.size(); ++k) {
+    const int u = static_cast<int>(std::lround(centers_img[k].x)), v = static_cast<int>(std::lround(centers_img[k].y));
+    if (u < 1 || v < 1 || u >= gray.cols - 1 || v >= gray.rows - 1) continue;
+    double sum = 0;
+    for (int dv = -1; dv <= 1; ++dv)
+      for (int du = -1; du <= 1; ++du) sum += gray.at<uint8_t>(v + dv, u + du);
+    score += sign[k] * sum;
+  }
+  if (score > 0) std::reverse(corners->begin(), corners->end());  // half turn
+}
+
 }  // namespace
 
 std::optional<BoardDetection> DetectBoard(const cv::Mat& image, const BoardSpec& board, const DetectOptions& options) {
@@ -163,6 +205,7 @@ std::optional<BoardDetection> DetectBoard(const cv::Mat& image, const BoardSpec&
       found = cv::findChessboardCornersSB(work, pattern, corners, cv::CALIB_CB_EXHAUSTIVE | cv::CALIB_CB_ACCURACY);
     }
     if (!found || static_cast<int>(corners.size()) != board.NumCorners()) return std::nullopt;
+    CanonicalizeCheckerboardOrder(work, board, &corners);
     try {
       det.edge_width_px = cv::estimateChessboardSharpness(work, pattern, corners)[0] / s;
     } catch (const cv::Exception&) {

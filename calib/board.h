@@ -2,9 +2,13 @@
 // and synthetic rendering through a known camera (for tests).
 //
 // Board frame: origin at inner corner 0, X along the columns (corner index
-// i = 0..cols-1), Y along the rows (j = 0..rows-1), Z = X x Y (into the
-// board for a board seen from its printed side with OpenCV's ordering),
-// metres. Corner id k = j * cols + i sits at (i * square, j * square, 0).
+// i = 0..cols-1), Y along the rows (j = 0..rows-1), Z = X x Y pointing away
+// from the camera that sees the printed side (so a board lying on the floor
+// has Z down), metres. Corner id k = j * cols + i sits at
+// (i * square, j * square, 0). Detected checkerboard corners are put in this
+// canonical order: handedness from the image, and the square diagonally
+// before corner 0 dark (every square (a, b), a + b even, of the
+// (cols+1) x (rows+1) squares is dark).
 //
 // Specs (COLSxROWS always counts INNER corners, as the command line does):
 //   checkerboard:COLSxROWS:SQUARE_MM
