@@ -6,6 +6,11 @@
 // resulting FrameSets in a bounded output queue (drop oldest, counted). The
 // daemon calls WaitFrameSet() from its processing thread.
 //
+// Start(): sources first; with a software trigger, each camera is then primed
+// with unnumbered triggers until it has delivered one frame (discarded, and
+// counted in primed_frames), because cameras may ignore or merge the first
+// triggers after AcquisitionStart; then the collector and the trigger.
+//
 // The trigger (GPIO / software / free-run) is created from AcquisitionOptions
 // unless the caller passes one (e.g. a GpioTrigger on a FakeGpioOutputLine in
 // tests). Triggered sources get the trigger's log so that every frame carries
@@ -41,6 +46,9 @@ struct AcquisitionOptions {
   std::string gpio_chip = "gpiochip0";  // TriggerKind::kGpio
   unsigned gpio_line = 0;
   int output_queue_capacity = 4;        // frame sets waiting for the consumer
+  // Software trigger: at most this long is spent priming the cameras (see
+  // Acquisition::Start) before the first numbered pulse.
+  int64_t trigger_settle_ns = 2'000'000'000;
   bool IsValid(std::string* error) const;
 };
 
@@ -50,6 +58,7 @@ struct AcquisitionStatistics {
   uint64_t sets_output = 0;          // sets queued for the consumer
   uint64_t sets_dropped_output = 0;  // dropped oldest because the consumer was slow
   int64_t trigger_pulses = 0;
+  uint64_t primed_frames = 0;  // frames discarded while priming software-triggered cameras
 };
 
 class Acquisition {
@@ -76,6 +85,8 @@ class Acquisition {
 
  private:
   void CollectorLoop();
+  void PrimeSoftwareTriggered();
+  uint64_t primed_frames_ = 0;
 
   AcquisitionOptions options_;
   std::vector<std::unique_ptr<CameraSource>> sources_;

@@ -22,6 +22,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -73,6 +74,11 @@ struct CameraConfig {
   int socket_buffer_bytes = 0;  // GigE: 0 = Aravis automatic
   int ring_capacity = 8;        // frames queued before dropping the oldest
   int stream_buffers = 8;       // buffers lent to the driver (Aravis/DMA ring)
+  // Pooled buffers allowed to be held downstream of the ring (synchroniser
+  // open sets, output queue, consumer). Pool size = stream_buffers +
+  // ring_capacity + downstream_buffers.
+  int downstream_buffers = 24;
+  int pool_size() const { return stream_buffers + ring_capacity + downstream_buffers; }
   // A camera is declared lost after this long without a frame while frames are
   // expected; 0 = automatic: max(250 ms, 6 frame periods).
   double stall_timeout_ms = 0;
@@ -149,23 +155,42 @@ class CameraSource {
   const CameraConfig& config() const { return config_; }
   int camera_index() const { return camera_index_; }
 
-  // Software trigger (GenICam TriggerSoftware); false when not supported or on
-  // a communication error. Safe to call from the trigger thread.
-  virtual bool FireSoftwareTrigger() { return false; }
+  // Software trigger (GenICam TriggerSoftware) for pulse `sequence`; false
+  // when not supported or on a communication error. Safe to call from the
+  // trigger thread. A successful fire is remembered so that the frame it
+  // produces gets exactly this trigger_sequence (see TriggerSequenceFor).
+  virtual bool FireSoftwareTrigger(int64_t sequence) { return false; }
   // Frames get trigger_sequence from this log (software/hardware trigger).
   void SetTriggerLog(std::shared_ptr<const TriggerLog> log, int64_t trigger_period_ns) {
     std::atomic_store(&trigger_log_, std::move(log));
     trigger_period_ns_ = trigger_period_ns;
   }
+  // Forget recorded fires and the frame-counter continuity (after a
+  // reconnection, or after priming a software-triggered camera).
+  void ResetTriggerAssociation();
   // Called by the consumer after each ring pop (latency bookkeeping).
   void NotePopped(const FrameRef& frame);
+  LatencySummary pop_latency() const { return pop_latency_.Summary(); }
 
  protected:
   CameraSource(CameraConfig config, int camera_index)
       : config_(std::move(config)), camera_index_(camera_index),
         ring_(std::make_unique<FrameRing>(config_.ring_capacity)) {}
-  // trigger_sequence for a frame that arrived at host_ns (-1 without a log).
-  int64_t TriggerSequenceFor(int64_t host_ns) const;
+  // trigger_sequence for the next frame, which arrived at host_ns after
+  // `skipped` frames the camera sent but we never received (frame-id gap).
+  // Software trigger: the sequence of the matching fire (the camera makes one
+  // frame per trigger, in order); fires older than one trigger period at the
+  // frame's arrival produced no frame (the camera missed them) and are
+  // discarded, so a frame must arrive within one period of its trigger. Hardware trigger: the
+  // first frame is matched by time to the trigger log, the following ones by
+  // continuity of the camera's frame counter (checked against the log).
+  // Free run: -1. Called from the receive thread only.
+  int64_t TriggerSequenceFor(int64_t host_ns, uint64_t skipped);
+  // Records a software trigger about to be sent (from the trigger thread,
+  // before sending: the frame may arrive before the command returns), and
+  // withdraws it when the command failed and the record is still unused.
+  void NoteTriggerFired(int64_t sequence);
+  void WithdrawTriggerFired(int64_t sequence);
 
   CameraConfig config_;
   int camera_index_;
@@ -173,6 +198,16 @@ class CameraSource {
   std::shared_ptr<const TriggerLog> trigger_log_;
   std::atomic<int64_t> trigger_period_ns_{0};
   LatencyWindow pop_latency_;
+
+ private:
+  std::mutex fired_mutex_;
+  struct Fired {
+    int64_t sequence = -1;
+    int64_t host_ns = 0;
+  };
+  std::vector<Fired> fired_ = std::vector<Fired>(256);  // circular FIFO of fired triggers
+  int fired_head_ = 0, fired_count_ = 0;
+  int64_t last_sequence_ = -1;
 };
 
 // Synthetic source: renders frame `frame_index` of camera `camera` into

@@ -42,6 +42,7 @@ struct FakeRigOptions {
   int height = 600;
   std::string serial_prefix = "CT";  // serial = prefix + index ("CT0", "CT1", ...)
   RenderFn render;          // optional synthetic images
+  bool realtime_priority = true;  // SCHED_FIFO for the fake cameras' threads when allowed
 };
 
 // Per-mille packet loss -> ratio helper used by the CLI.

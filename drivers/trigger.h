@@ -18,7 +18,10 @@
 //     that the synchronisation of the pulse train can be checked.
 //   - SoftwareTrigger: calls a list of fire functions (one per camera, e.g.
 //     CameraSource::FireSoftwareTrigger, which executes GenICam TriggerSoftware)
-//     for every pulse; numbered the same way.
+//     for every pulse, each from its own worker thread so that one slow
+//     control channel does not delay the others; numbered the same way. A
+//     worker that is still busy when the next pulse comes skips the missed
+//     pulse and counts it in fire_errors().
 //   - FreeRunTrigger: emits nothing; cameras run on their own clocks and frames
 //     carry trigger_sequence -1 (the synchroniser then groups by timestamp).
 //
@@ -31,6 +34,7 @@
 #pragma once
 
 #include <atomic>
+#include <condition_variable>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -215,9 +219,14 @@ class SoftwareTrigger : public Trigger {
 
  private:
   void Run();
+  void Worker(size_t index);
   std::vector<FireFn> fire_;
   TriggerOptions options_;
   std::thread thread_;
+  std::vector<std::thread> workers_;  // one per fire function: cameras are triggered in parallel
+  std::mutex mutex_;
+  std::condition_variable cv_;
+  int64_t pending_ = -1;  // latest pulse to fire
   std::atomic<bool> running_{false};
   std::atomic<bool> stop_{false};
   std::unique_ptr<std::atomic<int64_t>[]> fire_errors_;

@@ -1,0 +1,79 @@
+// Internal to drivers/: factories of the concrete sources and small helpers
+// shared by their receive threads. Not part of the public interface.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "drivers/camera_source.h"
+
+namespace conetrack::drivers::internal {
+
+std::unique_ptr<CameraSource> CreateAravisSource(const CameraConfig& config, int camera_index);
+std::unique_ptr<CameraSource> CreateVideoSource(const CameraConfig& config, int camera_index);
+std::unique_ptr<CameraSource> CreateSyntheticSource(const CameraConfig& config, int camera_index,
+                                                    const SourceOptions& options);
+// Null (and *error set) when libdc1394 was not found at build time.
+std::unique_ptr<CameraSource> CreateDc1394Source(const CameraConfig& config, int camera_index,
+                                                 std::string* error);
+
+// Frames per second over a sliding ~1 s window of arrival times. Add() on the
+// receive thread, Fps() from anywhere.
+class FpsMeter {
+ public:
+  void Add(int64_t host_ns);
+  double Fps(int64_t now_ns) const;
+
+ private:
+  static constexpr int kN = 512;
+  mutable std::mutex mutex_;
+  int64_t times_[kN] = {};
+  int next_ = 0;
+  int size_ = 0;
+};
+
+// Counts frames missing from a sequence of camera frame ids. GigE Vision 1.x
+// block ids are 16 bits and skip 0 when they wrap; wider ids are taken as is.
+class FrameIdGapCounter {
+ public:
+  // Returns the number of ids skipped before `id` (0 for the first frame or
+  // for a reset, e.g. after reconnection: call Reset()).
+  uint64_t Add(uint64_t id);
+  void Reset() { have_last_ = false; }
+
+ private:
+  bool have_last_ = false;
+  uint64_t last_ = 0;
+};
+
+// Common counters of every source (atomics: written by the receive thread,
+// read by statistics()).
+struct SourceCounters {
+  std::atomic<uint64_t> received{0}, incomplete{0}, missing{0}, dropped_no_buffer{0};
+  std::atomic<uint64_t> disconnects{0}, reconnects{0};
+  std::atomic<int64_t> last_frame_host_ns{0};
+  std::atomic<int> state{static_cast<int>(ConnectionState::kClosed)};
+  FpsMeter fps;
+  mutable std::mutex error_mutex;
+  std::string last_error;
+  void SetError(const std::string& e) {
+    std::lock_guard<std::mutex> lock(error_mutex);
+    last_error = e;
+  }
+  void SetState(ConnectionState s) { state.store(static_cast<int>(s)); }
+  ConnectionState GetState() const { return static_cast<ConnectionState>(state.load()); }
+  // Fills the common fields of `s`.
+  void Fill(const CameraSource& source, CameraStatistics* s) const;
+};
+
+// Puts a filled frame into the ring (drop-oldest policy) and updates counters.
+void PublishFrame(FrameRef frame, FrameRing* ring, SourceCounters* counters);
+
+// Gets a writable buffer: a free one from the pool, else the oldest frame
+// still waiting in the ring (dropped, counted by the ring), else none.
+FrameRef AcquireWritable(FramePool* pool, FrameRing* ring);
+
+}  // namespace conetrack::drivers::internal
