@@ -5,6 +5,8 @@ find_package(yaml-cpp REQUIRED)
 
 add_library(conetrack_daemon
   config.cc
+  control_commands.cc
+  console.cc
   control_server.cc
   notify.cc
   pose_files.cc
@@ -21,6 +23,10 @@ add_library(conetrack_daemon
 target_include_directories(conetrack_daemon PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(conetrack_daemon PUBLIC conetrack_calib conetrack_tracker conetrack_drivers nlohmann_json::nlohmann_json Threads::Threads
   ${OpenCV_LIBS} PRIVATE yaml-cpp)
+
+add_executable(conetrackd conetrackd_main.cc)
+target_link_libraries(conetrackd PRIVATE conetrack_daemon)
+install(TARGETS conetrackd RUNTIME DESTINATION ${CMAKE_INSTALL_SBINDIR})
 
 conetrack_test(NAME daemon_config_test SOURCES config_test.cc LIBS conetrack_daemon TIMEOUT 60)
 conetrack_test(NAME daemon_pose_message_test SOURCES pose_message_test.cc LIBS conetrack_daemon TIMEOUT 60)

@@ -101,13 +101,6 @@ bool Pipeline::Start(std::string* error) {
   t_trk_ = std::thread([this] { TrackerLoop(); });
   t_sil_ = std::thread([this] { SilhouetteLoop(); });
   t_acq_ = std::thread([this] { AcquisitionLoop(); });
-  if (!config_.recording.auto_start.empty() && !options_.replay) {
-    std::string e;
-    if (!StartRecording(config_.recording.auto_start, &e)) {
-      std::lock_guard<std::mutex> lock(stats_mutex_);
-      state_ = "running";  // keep going; the status says why
-    }
-  }
   return true;
 }
 
@@ -350,7 +343,7 @@ nlohmann::json Pipeline::SessionInfo() const {
           {"parts", skeleton_.part_names}};
 }
 
-bool Pipeline::StartRecording(const std::string& name, std::string* error) {
+bool Pipeline::StartRecording(const std::string& name, std::string* error, bool raw_frames) {
   if (options_.replay) {
     *error = "cannot record while replaying";
     return false;
@@ -364,7 +357,9 @@ bool Pipeline::StartRecording(const std::string& name, std::string* error) {
     }
     bg = background_sets_;
   }
-  if (!recorder_.Start(name, MakeRecorderOptions(), SessionInfo(), skeleton_, config_.trigger.fps, bg, error))
+  RecorderOptions ro = MakeRecorderOptions();
+  ro.raw_frames = raw_frames;
+  if (!recorder_.Start(name, ro, SessionInfo(), skeleton_, config_.trigger.fps, bg, error))
     return false;
   recording_first_pending_ = true;
   return true;
@@ -419,6 +414,11 @@ nlohmann::json Pipeline::StageCosts() const {
           {"silhouette", cost_silhouette_.Summary()},
           {"tracker", cost_tracker_.Summary()},
           {"output", cost_output_.Summary()}};
+}
+
+std::string Pipeline::state() const {
+  std::lock_guard<std::mutex> lock(stats_mutex_);
+  return state_;
 }
 
 nlohmann::json Pipeline::Status() const {

@@ -110,7 +110,7 @@ class Pipeline {
 
   // Commands (control API).
   nlohmann::json Status() const;
-  bool StartRecording(const std::string& name, std::string* error);
+  bool StartRecording(const std::string& name, std::string* error, bool raw_frames = true);
   RecorderStatus StopRecording(const std::string& reason = "stopped by request");
   void RelearnBackground();
   void ReinitialiseTracker();
@@ -119,6 +119,8 @@ class Pipeline {
   nlohmann::json Reload(const DaemonConfig& config);
 
   int stream_port() const { return stream_.port(); }
+  // starting | learning_background | running | stopping | finished
+  std::string state() const;
   const DaemonConfig& config() const { return config_; }
   uint64_t frame_sets_acquired() const { return acquired_.load(); }
   uint64_t poses_published() const { return published_.load(); }

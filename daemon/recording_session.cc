@@ -91,6 +91,7 @@ bool SessionRecorder::Start(const std::string& name, const RecorderOptions& opti
   info_["name"] = name;
   info_["started_utc"] = UtcNow();
   info_["complete"] = false;
+  info_["raw_frames"] = options.raw_frames;
   if (!WriteJsonFile(dir + "/session.json", info_)) {
     *error = "cannot write " + dir + "/session.json";
     return false;
@@ -99,7 +100,7 @@ bool SessionRecorder::Start(const std::string& name, const RecorderOptions& opti
   if (!frames_.Open(dir + "/frames.ctrk", header, error)) return false;
   nlohmann::json theader = {{"file", "track"}, {"session", name}};
   if (!track_.Open(dir + "/track.ctrk", theader, error)) return false;
-  for (const auto& bg : background_sets) {
+  for (const auto& bg : options.raw_frames ? background_sets : std::vector<FrameSetPtr>{}) {
     ByteWriter w;
     EncodeFrameSet(*bg, &w);
     frames_.Add(static_cast<RecordType>(RecordKind::kBackgroundSet), w.bytes());
@@ -130,7 +131,7 @@ bool SessionRecorder::Start(const std::string& name, const RecorderOptions& opti
 }
 
 void SessionRecorder::AddFrameSet(const FrameSetPtr& set) {
-  if (!recording_) return;
+  if (!recording_ || !options_.raw_frames) return;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     if (queued_sets_ >= options_.queue_depth) {

@@ -53,6 +53,7 @@ struct RecorderOptions {
   bool pose_tsv = true;
   bool pose_bvh = true;
   std::string pose_directory;   // empty: the session directory
+  bool raw_frames = true;       // false: poses and events only (no replay possible)
 };
 
 struct RecorderStatus {

@@ -1,6 +1,7 @@
 #include "daemon/sources.h"
 
 #include <chrono>
+#include <fstream>
 #include <thread>
 
 #include "calib/rig_io.h"
@@ -274,6 +275,66 @@ ReplayScript MakeReplayScript(const SessionReader& reader) {
     }
   }
   return s;
+}
+
+}  // namespace conetrack::daemon
+
+namespace conetrack::daemon {
+
+LivePipeline BuildLivePipeline(const DaemonConfig& config, PipelineOptions options) {
+  LivePipeline lp;
+  tracker::BodyModel model = MakeBodyModel(config);
+  calib::Rig rig;
+  if (config.rig.simulated) {
+    lp.scene = MakeSimulatedScene(config, model);
+    rig = lp.scene->rig();
+  } else {
+    rig = MakeRig(config);
+  }
+  auto source = std::make_unique<LiveSource>(config, lp.scene);
+  lp.source = source.get();
+  auto tracker = std::make_unique<TrackerStage>(model, rig, config.tracker, config.silhouette.roi_margin_px);
+  lp.pipeline = std::make_unique<Pipeline>(config, std::move(source), std::move(tracker), std::move(options));
+  return lp;
+}
+
+bool ConfigFromSession(const std::string& session_dir, DaemonConfig* config, std::string* error) {
+  SessionReader r;
+  std::ifstream in(session_dir + "/session.json");
+  if (!in) {
+    *error = session_dir + ": not a session directory (no session.json)";
+    return false;
+  }
+  try {
+    nlohmann::json j = nlohmann::json::parse(in);
+    *config = ParseConfig(j.at("config_yaml").get<std::string>(), session_dir + "/session.json:config_yaml");
+  } catch (const std::exception& e) {
+    *error = std::string(e.what());
+    return false;
+  }
+  return true;
+}
+
+std::unique_ptr<Pipeline> BuildReplayPipeline(const std::string& session_dir, const DaemonConfig& config,
+                                              double speed, bool publish_tcp, ReplaySource** source_out,
+                                              std::string* error) {
+  auto reader = std::make_unique<SessionReader>();
+  if (!reader->Open(session_dir, error)) return nullptr;
+  if (!reader->info().value("raw_frames", true)) {
+    *error = session_dir + ": this session holds poses only (recorded with raw_frames false); nothing to replay";
+    return nullptr;
+  }
+  auto script = std::make_shared<ReplayScript>(MakeReplayScript(*reader));
+  tracker::BodyModel model = MakeBodyModel(config);
+  calib::Rig rig = config.rig.simulated ? MakeRig(config) : MakeRig(config);
+  auto source = std::make_unique<ReplaySource>(std::move(reader), speed);
+  if (source_out) *source_out = source.get();
+  auto tracker = std::make_unique<TrackerStage>(model, rig, config.tracker, config.silhouette.roi_margin_px);
+  PipelineOptions o;
+  o.deterministic = true;
+  o.publish_tcp = publish_tcp;
+  o.replay = script;
+  return std::make_unique<Pipeline>(config, std::move(source), std::move(tracker), o);
 }
 
 }  // namespace conetrack::daemon

@@ -94,3 +94,24 @@ tracker::BodyModel MakeBodyModel(const DaemonConfig& config);
 calib::Rig MakeRig(const DaemonConfig& config);
 
 }  // namespace conetrack::daemon
+
+namespace conetrack::daemon {
+
+// A live pipeline built from a configuration (throws ConfigError).
+struct LivePipeline {
+  std::unique_ptr<Pipeline> pipeline;
+  LiveSource* source = nullptr;  // owned by pipeline
+  std::shared_ptr<SimulatedScene> scene;  // null for real cameras
+};
+LivePipeline BuildLivePipeline(const DaemonConfig& config, PipelineOptions options);
+
+// A deterministic replay pipeline of a session. `config`: the configuration
+// to replay with (normally the session's own, ConfigFromSession()). Null with
+// *error when the session cannot be read.
+std::unique_ptr<Pipeline> BuildReplayPipeline(const std::string& session_dir, const DaemonConfig& config,
+                                              double speed, bool publish_tcp, ReplaySource** source,
+                                              std::string* error);
+// The configuration a session was recorded with (session.json: config_yaml).
+bool ConfigFromSession(const std::string& session_dir, DaemonConfig* config, std::string* error);
+
+}  // namespace conetrack::daemon

@@ -1,0 +1,172 @@
+// conetrackd: the conetrack capture service (daemon/README.md).
+//   conetrackd [--config FILE] [--frames N | --duration S] [--motion FILE.bvh] [--record NAME] [--no-record]
+#include <signal.h>
+#include <time.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+
+#include "daemon/console.h"
+#include "daemon/control_commands.h"
+#include "daemon/notify.h"
+#include "daemon/sources.h"
+
+using namespace conetrack::daemon;
+
+static const char kUsage[] =
+    "usage: conetrackd [--config FILE] [--frames N | --duration S] [--motion FILE.bvh]\n"
+    "                  [--record NAME] [--no-record] [--quiet] [--print-config]\n"
+    "  --config FILE   YAML configuration (default: the embedded simulated six-camera rig;\n"
+    "                  every key is documented in daemon/conetrackd.example.yaml)\n"
+    "  --frames N      stop cleanly after N published poses (scripted runs)\n"
+    "  --duration S    stop cleanly after S seconds\n"
+    "  --motion FILE   BVH motion for the simulated rig (rig.simulation.motion)\n"
+    "  --record NAME   record a full session (raw frames + poses) named NAME once the background is learnt\n"
+    "  --no-record     scripted runs otherwise write a poses-only session (poses.tsv, poses.bvh)\n"
+    "  --quiet         no status lines\n"
+    "  --print-config  print the effective configuration as YAML and exit\n"
+    "Control: `conetrack ctl status` (Unix socket); poses: `conetrack ctl stream` (TCP, default 127.0.0.1:7400).\n";
+
+static std::string UtcStamp() {
+  std::time_t t = std::time(nullptr);
+  char b[32];
+  std::strftime(b, sizeof b, "%Y%m%d-%H%M%S", std::gmtime(&t));
+  return b;
+}
+
+int main(int argc, char** argv) {
+  std::string config_path, motion, record_name;
+  long frames = -1;
+  double duration = -1;
+  bool quiet = false, no_record = false, print_config = false;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&](const char* what) -> std::string {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "conetrackd: %s needs %s\n%s", a.c_str(), what, kUsage);
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    if (a == "--help" || a == "-h") { std::fputs(kUsage, stdout); return 0; }
+    else if (a == "--config") config_path = value("a file");
+    else if (a == "--frames") frames = std::strtol(value("a count").c_str(), nullptr, 10);
+    else if (a == "--duration") duration = std::strtod(value("seconds").c_str(), nullptr);
+    else if (a == "--motion") motion = value("a BVH file");
+    else if (a == "--record") record_name = value("a session name");
+    else if (a == "--no-record") no_record = true;
+    else if (a == "--quiet") quiet = true;
+    else if (a == "--print-config") print_config = true;
+    else { std::fprintf(stderr, "conetrackd: unknown option '%s'\n%s", a.c_str(), kUsage); return 2; }
+  }
+  if ((frames >= 0 && duration >= 0) || frames == 0 || duration == 0) {
+    std::fprintf(stderr, "conetrackd: give either --frames N (N > 0) or --duration S (S > 0), not both\n");
+    return 2;
+  }
+  Notifier notifier;
+  auto load = [&]() {
+    DaemonConfig c = config_path.empty() ? LoadDefaultConfig() : LoadConfigFile(config_path);
+    if (!motion.empty()) c.rig.simulation.motion = motion;
+    return c;
+  };
+  DaemonConfig config;
+  LivePipeline live;
+  try {
+    config = load();
+    if (print_config) { std::fputs(ConfigToYaml(config).c_str(), stdout); return 0; }
+    live = BuildLivePipeline(config, PipelineOptions{});
+  } catch (const ConfigError& e) {
+    std::fprintf(stderr, "conetrackd: configuration error: %s\n", e.what());
+    notifier.Notify(std::string("STATUS=configuration error: ") + e.what());
+    return 78;  // EX_CONFIG
+  }
+  Pipeline& pipeline = *live.pipeline;
+  // Signals are taken synchronously by this thread only (blocked before any thread starts).
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGHUP);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  signal(SIGPIPE, SIG_IGN);
+
+  std::string error;
+  if (!pipeline.Start(&error)) {
+    std::fprintf(stderr, "conetrackd: cannot start: %s\n", error.c_str());
+    return 1;
+  }
+  ControlServer control;
+  auto reload = [&]() {
+    DaemonConfig c = load();  // throws ConfigError: reported to the client, old configuration kept
+    return pipeline.Reload(c);
+  };
+  if (!control.Start(config.ControlSocketPath(), config.outputs.control_socket_mode,
+                     MakeControlHandler(&pipeline, reload), &error)) {
+    std::fprintf(stderr, "conetrackd: cannot start the control API: %s\n", error.c_str());
+    pipeline.Stop("start-up failure");
+    return 1;
+  }
+  std::printf("conetrackd: %s\n", pipeline.Status()["source"].get<std::string>().c_str());
+  std::printf("conetrackd: configuration %s; pose stream on %s:%d; control socket %s\n", config.source.c_str(),
+              config.outputs.tcp_bind.c_str(), pipeline.stream_port(), control.path().c_str());
+  std::fflush(stdout);
+  notifier.Ready("learning the background");
+  const bool scripted = frames > 0 || duration > 0;
+  if (record_name.empty() && !config.recording.auto_start.empty()) record_name = config.recording.auto_start;
+  bool raw = true;
+  if (record_name.empty() && scripted && !no_record) { record_name = "run-" + UtcStamp(); raw = false; }
+  const uint64_t watchdog_us = Notifier::WatchdogIntervalUs();
+  const auto t0 = std::chrono::steady_clock::now();
+  auto last_line = t0, last_ping = t0;
+  bool sample_shown = false, recording_started = record_name.empty();
+  std::string stop_reason = "finished";
+  pipeline.SetPoseCallback([&](const PoseSample& s) {
+    if (!sample_shown && s.status == TrackStatus::kTracking && !quiet) {
+      sample_shown = true;
+      std::printf("pose stream sample: %s\n", FormatPoseSample(EncodePose(s)).c_str());
+    }
+  });
+  for (;;) {
+    timespec wait{0, 100 * 1000 * 1000};
+    const int sig = sigtimedwait(&signals, nullptr, &wait);
+    if (sig == SIGTERM || sig == SIGINT) { stop_reason = sig == SIGTERM ? "SIGTERM" : "SIGINT"; break; }
+    if (sig == SIGHUP) {
+      try { pipeline.Reload(load()); std::printf("conetrackd: configuration reloaded (SIGHUP)\n"); }
+      catch (const ConfigError& e) { std::fprintf(stderr, "conetrackd: reload refused: %s\n", e.what()); }
+    }
+    const auto now = std::chrono::steady_clock::now();
+    if (!recording_started && pipeline.state() == "running") {
+      recording_started = true;
+      if (pipeline.StartRecording(record_name, &error, raw))
+        std::printf("conetrackd: recording session '%s'%s in %s\n", record_name.c_str(), raw ? "" : " (poses only)",
+                    pipeline.recording_directory().c_str());
+      else
+        std::fprintf(stderr, "conetrackd: cannot record: %s\n", error.c_str());
+    }
+    if (watchdog_us > 0 && now - last_ping >= std::chrono::microseconds(watchdog_us)) {
+      notifier.Watchdog();
+      last_ping = now;
+    }
+    if (now - last_line >= std::chrono::seconds(1)) {
+      last_line = now;
+      const nlohmann::json st = pipeline.Status();
+      const std::string line = FormatStatusLine(st);
+      if (!quiet) { std::printf("%s\n", line.c_str()); std::fflush(stdout); }
+      notifier.Status(line.substr(0, 200));
+    }
+    if (frames > 0 && pipeline.poses_published() >= static_cast<uint64_t>(frames)) break;
+    if (duration > 0 && std::chrono::duration<double>(now - t0).count() >= duration) break;
+    if (pipeline.finished()) break;
+  }
+  notifier.Stopping("stopping (" + stop_reason + ")");
+  std::printf("conetrackd: stopping (%s)\n", stop_reason.c_str());
+  const nlohmann::json final_status = pipeline.Status();
+  control.Stop();
+  pipeline.Stop(stop_reason);
+  std::printf("%s", FormatSummary(final_status, pipeline.last_recording_files()).c_str());
+  std::fflush(stdout);
+  return 0;
+}
