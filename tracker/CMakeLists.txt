@@ -22,20 +22,37 @@ conetrack_test(NAME tracker_kinematics_test SOURCES kinematics_test.cc LIBS cone
 # Silhouette extraction, subject fitting and the track report (silhouette/utrecht engineer).
 target_sources(conetrack_tracker PRIVATE
   silhouette.cc
+  track_report.cc
 )
+# track_report.cc drives tracker::Tracker once tracker.cc is part of the library
+# (checked at the end of this directory, whatever the order of the blocks).
+function(conetrack_sil_check_tracker)
+  get_target_property(_srcs conetrack_tracker SOURCES)
+  if("tracker.cc" IN_LIST _srcs)
+    set_property(SOURCE track_report.cc APPEND PROPERTY COMPILE_DEFINITIONS CONETRACK_HAVE_TRACKER=1)
+  endif()
+endfunction()
+cmake_language(DEFER CALL conetrack_sil_check_tracker)
 # MOG2 (cv::BackgroundSubtractorMOG2), the reference the silhouette stage is compared with.
 if(TARGET opencv_video)
   target_link_libraries(conetrack_tracker PUBLIC opencv_video)
 endif()
+target_link_libraries(conetrack_tracker PRIVATE nlohmann_json::nlohmann_json)
 conetrack_test(NAME tracker_silhouette_test SOURCES silhouette_test.cc LIBS conetrack_tracker TIMEOUT 120)
 
 # Synthetic rig, motions, BVH import, evaluation (synth/eval engineer).
 target_sources(conetrack_tracker PRIVATE
   render.cc
   motion.cc
+  synthetic_scene.cc
+  bvh.cc
+  retarget.cc
 )
 conetrack_test(NAME tracker_render_test SOURCES render_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_motion_test SOURCES motion_test.cc LIBS conetrack_tracker)
+conetrack_test(NAME tracker_synthetic_scene_test SOURCES synthetic_scene_test.cc LIBS conetrack_tracker)
+conetrack_test(NAME tracker_bvh_test SOURCES bvh_test.cc LIBS conetrack_tracker)
+conetrack_test(NAME tracker_retarget_test SOURCES retarget_test.cc LIBS conetrack_tracker)
 
 # Tracker core (owner: tracker-core): extremal contours, chamfer, visibility, LM solver, tracker, initialisation, drawing.
 target_sources(conetrack_tracker PRIVATE
@@ -43,6 +60,11 @@ target_sources(conetrack_tracker PRIVATE
   chamfer.cc
   visibility.cc
   solver.cc
+  tracker.cc
+  initializer.cc
+  contour_draw.cc
 )
 conetrack_test(NAME tracker_extremal_contour_test SOURCES extremal_contour_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_chamfer_test SOURCES chamfer_test.cc LIBS conetrack_tracker)
+conetrack_test(NAME tracker_tracker_test SOURCES tracker_test.cc LIBS conetrack_tracker)
+conetrack_test(NAME tracker_initializer_test SOURCES initializer_test.cc LIBS conetrack_tracker)

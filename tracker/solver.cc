@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 
 #include "tracker/extremal_contour.h"
 
@@ -225,12 +227,32 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
   const BodyModel& model = problem->model();
   assert(model.num_params() == n_);
   candidate_ = *pose;
+  start_ = *pose;
+  const double w = opt.prior_weight;
+  const int nj = static_cast<int>(pose->joint_angles_rad.size());
+  // Cost with the prior; with_jacobian also loads jtj_ and g_ (prior included).
+  auto evaluate = [&](const Pose& q, bool with_jacobian) {
+    double c = problem->Evaluate(q, with_jacobian);
+    ++sum.evaluations;
+    double prior = 0;
+    for (int i = 0; i < nj; ++i) {
+      const double d = q.joint_angles_rad[i] - start_.joint_angles_rad[i];
+      prior += d * d;
+    }
+    c += 0.5 * w * prior;
+    if (with_jacobian) {
+      jtj_ = problem->jtj();
+      g_ = problem->jtr();
+      for (int i = 0; i < nj; ++i) {
+        jtj_(6 + i, 6 + i) += w;
+        g_[6 + i] += w * (q.joint_angles_rad[i] - start_.joint_angles_rad[i]);
+      }
+    }
+    return c;
+  };
   if (opt.update_visibility_each_step) problem->UpdateVisibility(*pose);
-  double cost = problem->Evaluate(*pose, true);
-  ++sum.evaluations;
+  double cost = evaluate(*pose, true);
   sum.initial_cost = cost;
-  jtj_ = problem->jtj();
-  g_ = problem->jtr();
   double lambda = opt.initial_lambda, nu = 2.0;
   auto is_free = [&](int j) { return free_params.empty() || free_params[j]; };
   for (int it = 0; it < opt.max_iterations; ++it) {
@@ -254,13 +276,17 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
       continue;
     }
     dx_ = llt_.solve(rhs_);
+    const double biggest = dx_.cwiseAbs().maxCoeff();
+    if (biggest > opt.max_step_rad) dx_ *= opt.max_step_rad / biggest;
     candidate_ = *pose;
     candidate_.Plus(dx_);
     candidate_.ClampToLimits(model);
-    const double new_cost = problem->Evaluate(candidate_, false);
-    ++sum.evaluations;
+    const double new_cost = evaluate(candidate_, false);
     const double predicted = -(dx_.dot(g_) + 0.5 * dx_.dot(jtj_ * dx_));
     const double rho = predicted > 0 ? (cost - new_cost) / predicted : -1;
+    if (std::getenv("CONETRACK_LM_TRACE"))
+      std::fprintf(stderr, "lm it %d cost %.3f new %.3f rho %.2f lambda %.1e |dx| %.4f\n", it, cost, new_cost, rho, lambda,
+                   dx_.norm());
     if (new_cost < cost && rho > 0) {
       const double rel = (cost - new_cost) / std::max(cost, 1e-12);
       *pose = candidate_;
@@ -273,10 +299,7 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
         break;
       }
       if (opt.update_visibility_each_step) problem->UpdateVisibility(*pose);
-      cost = problem->Evaluate(*pose, true);
-      ++sum.evaluations;
-      jtj_ = problem->jtj();
-      g_ = problem->jtr();
+      cost = evaluate(*pose, true);
     } else {
       lambda *= nu;
       nu *= 2;

@@ -117,6 +117,11 @@ struct LmOptions {
   double step_tolerance = 1e-4;      // |dx| (rad, m)
   double initial_lambda = 1e-4;
   bool update_visibility_each_step = true;
+  // Weak prior 1/2 w |lambda - lambda_start|^2 on the joint angles (px^2 / rad^2): holds the DOFs that the
+  // silhouettes do not observe (e.g. the twist of a round limb) at their previous value; negligible for the
+  // others (a visible limb's J^T J diagonal is ~1e4-1e5 px^2 / rad^2).
+  double prior_weight = 100.0;
+  double max_step_rad = 0.25;  // the largest change of one parameter in one step (m for translations)
 };
 
 struct LmSummary {
@@ -137,7 +142,7 @@ class LmSolver {
   Eigen::MatrixXd A_, jtj_;
   Eigen::VectorXd g_, dx_, rhs_;
   Eigen::LLT<Eigen::MatrixXd> llt_;
-  Pose candidate_;
+  Pose candidate_, start_;
 };
 
 }  // namespace conetrack::tracker

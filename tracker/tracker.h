@@ -55,7 +55,9 @@ struct TrackerOptions {
   // LM: stop when the relative cost decrease or the step norm (rad / m) is below these.
   double function_tolerance = 1e-4;
   double step_tolerance = 1e-4;
-  double initial_lambda = 1e-4;      // relative to the diagonal of J^T J (Marquardt)
+  double initial_lambda = 1e-3;      // relative to the diagonal of J^T J (Marquardt)
+  double prior_weight = 100.0;       // px^2/rad^2 pull of each joint angle to the frame's start (unobserved DOFs)
+  double max_step_rad = 0.25;        // largest change of one parameter per LM step (rad, m)
   // Lost-track detection (residual jump).
   double lost_rms_px = 4.0;
   double lost_jump_factor = 3.0;

@@ -1,0 +1,197 @@
+// conetrack track: track a recorded multi-view video end to end and write a report.
+//
+//   conetrack track --videos V1 V2 ... --calib C1 [C2 ... | RIG] --background B1 B2 ...
+//                   [--frames N] [--masks M1 M2 ...] --report DIR [options]
+//
+// The library code path is tracker::RunTrackSession (tracker/track_report.h);
+// this file parses arguments, loads the calibration (calib::LoadRig), puts the
+// rig in the tracker's z-up world, and writes the BVH with the daemon's pose
+// file writer (daemon/pose_files.h).
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "calib/rig_io.h"
+#include "command.h"
+#include "daemon/pose_files.h"
+#include "tracker/track_report.h"
+
+namespace {
+
+using namespace conetrack;
+
+const char* kUsage =
+    "usage: conetrack track --videos V1 V2 ... --calib C1 [C2 ... | RIG] --background B1 B2 ...\n"
+    "                       [--frames N] [--masks M1 M2 ...] --report DIR [options]\n"
+    "\n"
+    "Tracks a recorded multi-view video with the calibrated rig and writes a report folder\n"
+    "(summary.json, frames.csv, poses.csv, poses.bvh, contact_sheet.png, overlays.avi, body_views.png).\n"
+    "\n"
+    "  --videos V...        one input per camera, in calibration order: video files, image files or\n"
+    "                       printf-style image sequences (frame_%04d.png), as OpenCV's VideoCapture reads them\n"
+    "  --calib C...         per-camera calibration files (OpenCV config.xml, one per camera) or one rig file\n"
+    "                       (.json, .xml with a Cameras sequence, Pose2Sim .toml); millimetres are converted\n"
+    "  --background B...    empty-scene inputs, one per camera (the background model is learnt from them)\n"
+    "  --masks M...         silhouette masks (same kinds of input) fed straight to the tracker, instead of\n"
+    "                       --background\n"
+    "  --frames N           track the first N frames only (default: all)\n"
+    "  --report DIR         output folder (created)\n"
+    "options:\n"
+    "  --world-up AXIS      the calibration's up axis: auto (default), +z, -z, +y, -y, +x, -x; the rig is\n"
+    "                       rotated so that up is +z (the body model is z-up)\n"
+    "  --model FILE         body model file (default: the built-in adult)\n"
+    "  --no-subject-fit     do not estimate the subject's scale from the first frames\n"
+    "  --no-static-model    do not model static foreground objects (e.g. a chair)\n"
+    "  --background-frames N  use at most N background frames (default: all)\n"
+    "  --contact-every N    contact sheet: every Nth frame (default 25)\n"
+    "  --video-frames N     overlays.avi: first N frames only (default: all; 0 disables the video)\n"
+    "  --quiet              no progress line\n";
+
+bool IsOption(const char* a) { return std::strncmp(a, "--", 2) == 0; }
+
+int Fail(const std::string& msg) {
+  std::fprintf(stderr, "conetrack track: %s\n(run `conetrack track --help` for the usage)\n", msg.c_str());
+  return 2;
+}
+
+int RunTrack(int argc, char** argv) {
+  std::vector<std::string> videos, calibs, backgrounds, masks;
+  std::string report, world_up = "auto", model_file;
+  int frames = 0, bg_frames = 0, contact_every = 25, video_frames = -1;
+  bool subject_fit = true, static_model = true, quiet = false;
+  auto list = [&](int& i, std::vector<std::string>* out) {
+    while (i + 1 < argc && !IsOption(argv[i + 1])) out->push_back(argv[++i]);
+  };
+  auto integer = [&](int& i, const char* name, int* out) -> bool {
+    if (i + 1 >= argc) return false;
+    char* end = nullptr;
+    const long v = std::strtol(argv[++i], &end, 10);
+    if (*end || v < 0) {
+      std::fprintf(stderr, "conetrack track: %s expects a non-negative integer, got '%s'\n", name, argv[i]);
+      return false;
+    }
+    *out = static_cast<int>(v);
+    return true;
+  };
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--help" || a == "-h") {
+      std::fputs(kUsage, stdout);
+      return 0;
+    } else if (a == "--videos") list(i, &videos);
+    else if (a == "--calib") list(i, &calibs);
+    else if (a == "--background") list(i, &backgrounds);
+    else if (a == "--masks") list(i, &masks);
+    else if (a == "--report" && i + 1 < argc) report = argv[++i];
+    else if (a == "--world-up" && i + 1 < argc) world_up = argv[++i];
+    else if (a == "--model" && i + 1 < argc) model_file = argv[++i];
+    else if (a == "--frames") { if (!integer(i, "--frames", &frames)) return 2; }
+    else if (a == "--background-frames") { if (!integer(i, "--background-frames", &bg_frames)) return 2; }
+    else if (a == "--contact-every") { if (!integer(i, "--contact-every", &contact_every)) return 2; }
+    else if (a == "--video-frames") { if (!integer(i, "--video-frames", &video_frames)) return 2; }
+    else if (a == "--no-subject-fit") subject_fit = false;
+    else if (a == "--no-static-model") static_model = false;
+    else if (a == "--quiet") quiet = true;
+    else return Fail("unknown or incomplete argument '" + a + "'");
+  }
+  if (videos.empty()) return Fail("--videos: give one input per camera");
+  if (calibs.empty()) return Fail("--calib: give the per-camera calibration files or one rig file");
+  if (report.empty()) return Fail("--report DIR is required");
+  if (masks.empty() && backgrounds.empty()) return Fail("give --background B1 ... (empty scene) or --masks M1 ...");
+  if (!masks.empty() && !backgrounds.empty()) return Fail("give either --background or --masks, not both");
+  if (!masks.empty() && masks.size() != videos.size())
+    return Fail(std::to_string(masks.size()) + " --masks for " + std::to_string(videos.size()) + " --videos");
+  if (!backgrounds.empty() && backgrounds.size() != videos.size())
+    return Fail(std::to_string(backgrounds.size()) + " --background inputs for " + std::to_string(videos.size()) +
+                " --videos: one per camera");
+
+  tracker::TrackSessionOptions o;
+  try {
+    calib::Rig rig = calibs.size() == 1 ? calib::LoadRig(calibs[0]) : calib::LoadRig(calibs);
+    if (rig.cameras.size() != videos.size())
+      return Fail("the calibration has " + std::to_string(rig.cameras.size()) + " cameras but " +
+                  std::to_string(videos.size()) + " --videos were given");
+    const std::string up = world_up == "auto" ? tracker::DetectWorldUp(rig) : world_up;
+    if (!quiet) std::fprintf(stderr, "world up axis of the calibration: %s%s\n", up.c_str(),
+                             world_up == "auto" ? " (detected from the camera positions; --world-up to force)" : "");
+    o.rig = tracker::RigInZUpWorld(rig, tracker::ZUpFromWorld(up));
+    if (!model_file.empty()) o.model = tracker::BodyModel::Load(model_file);
+  } catch (const std::exception& e) {
+    return Fail(e.what());
+  }
+  o.videos = videos;
+  o.backgrounds = backgrounds;
+  o.masks = masks;
+  o.max_frames = frames;
+  o.max_background_frames = bg_frames;
+  o.contact_sheet_every = std::max(1, contact_every);
+  o.write_video = video_frames != 0;
+  o.video_max_frames = video_frames < 0 ? 0 : video_frames;
+  o.estimate_subject = subject_fit;
+  o.static_object_model = static_model;
+  o.report_dir = report;
+  if (!quiet)
+    o.progress = [](const std::string& line, bool final) {
+      if (final) std::fprintf(stderr, "\r%-100s\n", line.c_str());
+      else std::fprintf(stderr, "\r%-100s", line.c_str());
+      std::fflush(stderr);
+    };
+
+  tracker::TrackSessionResult r;
+  try {
+    r = tracker::RunTrackSession(o);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "\nconetrack track: %s\n", e.what());
+    return 1;
+  }
+
+  // BVH through the daemon's pose-file writer (same file format as live sessions).
+  if (!r.frames.empty() && r.frames.front().tracked) {
+    daemon::SkeletonInfo s;
+    for (const auto& p : r.model.parts()) {
+      s.part_names.push_back(p.name);
+      s.parents.push_back(p.parent);
+      s.joint_in_parent_m.push_back(p.parent < 0 ? Eigen::Vector3d::Zero() : p.joint_in_parent);
+      s.end_in_part_m.push_back(p.cone.part_from_cone * Eigen::Vector3d(0, 0, p.cone.z2));
+    }
+    s.param_names = r.model.ParamNames();
+    std::vector<std::vector<double>> rows;
+    tracker::KinematicsData fk(r.model);
+    for (const auto& f : r.frames) {
+      tracker::ForwardKinematics(r.model, f.pose, &fk);
+      daemon::PoseSample sample;
+      sample.frame = f.frame;
+      for (const auto& x : fk.world_from_part) {
+        daemon::PartPose pp;
+        pp.rotation = Eigen::Quaterniond(x.linear());
+        pp.translation_m = x.translation();
+        sample.parts.push_back(pp);
+      }
+      rows.push_back(daemon::BvhRow(s, sample));
+    }
+    std::string error;
+    if (daemon::WriteBvh(report + "/poses.bvh", s, r.fps, rows, &error)) r.files.push_back(report + "/poses.bvh");
+    else std::fprintf(stderr, "conetrack track: %s\n", error.c_str());
+  }
+
+  const auto& m = r.summary;
+  std::printf("frames %d  lost %d  median rms %.2f px  max rms %.2f px  median IoU %.3f  p99 joint step %.1f mm  "
+              "%.1f ms/frame (silhouettes %.1f, tracker %.1f)\n",
+              m.frames, m.lost_frames, m.median_rms_px, m.max_rms_px, m.median_iou, m.p99_joint_step_mm,
+              m.ms_per_frame, m.ms_silhouette, m.ms_track);
+  for (size_t c = 0; c < m.median_iou_per_camera.size(); ++c)
+    std::printf("  %s: median IoU %.3f\n", r.camera_names[c].c_str(), m.median_iou_per_camera[c]);
+  if (!m.notes.empty()) std::printf("notes: %s\n", m.notes.c_str());
+  std::printf("report written to %s:\n", report.c_str());
+  for (const auto& f : r.files) std::printf("  %s\n", f.c_str());
+  return 0;
+}
+
+}  // namespace
+
+CONETRACK_COMMAND("track", "track a recorded multi-view video (videos + calibration + background) and write a report",
+                  RunTrack);

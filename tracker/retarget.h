@@ -1,0 +1,142 @@
+// Retargeting a BVH clip to the body model: the ground-truth 54-parameter
+// trajectory of a real motion.
+//
+// Purpose: turn motion capture (tracker/bvh.h) into a Motion of a BodyModel
+// (tracker/motion.h), so that the synthetic rig can render it and the
+// evaluation can compare the tracker with it.
+//
+// Method (orientation transfer with a constant rest correction per part):
+//  1. Axes and units: BVH positions (file units, Y up by default) map to the
+//     model's world (metres, Z up) by p_m = s W p_b, rotations by W R_b W^T,
+//     with W = (x, y, z) -> (x, -z, y) and s the unit scale (auto-detected
+//     from the subject's rest height, or given).
+//  2. Each model part p is driven by one BVH joint j(p) (the joint whose
+//     rotation orients the bone), with a bone end e(p) (a child joint or the
+//     End Site). A constant correction C_p maps the model's zero-pose part
+//     frame to the BVH rest pose of that bone: C_p = MinRot(H d_model(p) ->
+//     W d_bvh(p)) H, where d_* are the bone directions in the two rest poses
+//     and H the heading that turns the model's facing (+y) into the BVH rest
+//     pose's facing (from the hips' right-left axis).
+//  3. Per frame: world rotation of part p = W R_b(j(p)) W^T C_p; the root
+//     (pelvis) takes it directly, with its position from the BVH root joint;
+//     every other part gets its joint angles from FitJointAngles(model, p,
+//     achieved_parent^T * desired_p, clamp) with the ACHIEVED rotation of
+//     its parent (so that approximations do not accumulate down a chain).
+//  4. Optionally the model is first scaled to the subject's rest height
+//     (BodyModel::Scaled) and the clip is re-centred horizontally on the
+//     origin (the centre of its horizontal range), then resampled to the rig's
+//     frame rate (ResampleMotion).
+// Residuals are reported: model joint centres against the BVH joint
+// positions (mm) and model bone directions against the BVH bones (degrees).
+//
+// Naming: the CMU conversion (Hips, LHipJoint, LeftUpLeg, LeftLeg, LeftFoot,
+// LowerBack, Spine, Spine1, Neck, Neck1, Head, LeftShoulder, LeftArm,
+// LeftForeArm, LeftHand, ...; also Mixamo-like Spine/Spine1/Spine2), the
+// common Hips/Chest/LeftCollar/LeftShoulder/LeftElbow/LeftWrist/LeftHip/
+// LeftKnee/LeftAnkle naming, or a user mapping file. Joint names are matched
+// after stripping a namespace prefix ("mixamorig:LeftArm" -> "LeftArm").
+//
+// Mapping file format (one statement per line, '#' comments):
+//   conetrack-bvh-map 1
+//   map <model part> <bvh joint> [<bvh bone-end joint> | end]
+//   scale <metres per BVH unit>          (optional)
+//   up y|z                               (optional, BVH up axis; default y)
+// Parts not mapped keep zero joint angles. Errors name the file and line.
+//
+// Units: metres, radians (model); file units and degrees (BVH).
+// Thread-safety: pure functions.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "calib/camera.h"
+#include "tracker/body_model.h"
+#include "tracker/bvh.h"
+#include "tracker/motion.h"
+
+namespace conetrack::tracker {
+
+struct RetargetMapEntry {
+  std::string part;       // model part name
+  std::string joint;      // BVH joint (alternatives separated by '|', first present wins)
+  std::string end_joint;  // BVH bone end ('|' alternatives), "end" for the End Site, "" = first child
+  int line = 0;           // line in the mapping file (0 for built-in tables)
+};
+
+struct RetargetMapping {
+  std::string source;     // "cmu", "common" or the mapping file name
+  std::vector<RetargetMapEntry> entries;
+  double scale_m_per_unit = 0;  // 0: not given
+  char up_axis = 'y';
+};
+
+// The built-in tables.
+RetargetMapping CmuMapping();
+RetargetMapping CommonMapping();
+// Parses a user mapping file's text (`source` names it in errors); throws BvhError.
+RetargetMapping ParseRetargetMapping(const std::string& text, const std::string& source);
+RetargetMapping LoadRetargetMapping(const std::string& path);
+
+struct RetargetOptions {
+  double scale_m_per_unit = 0;     // 0: mapping's scale, else auto-detect from the rest height
+  bool scale_model_to_subject = true;
+  int skip_frames = -1;            // -1: auto (drop frame 0 when it is an added T-pose, as in the CMU clips)
+  double target_fps = 30;          // 0: keep the BVH rate
+  bool recentre = true;            // centre the horizontal range of the root on the origin
+  bool clamp_to_limits = true;
+  int max_frames = 0;              // 0: all (counted after resampling)
+  double capture_volume_m = 3.0;   // warn when the horizontal range exceeds this
+};
+
+struct RetargetReport {
+  std::string naming;              // "cmu", "common" or the mapping file
+  std::vector<std::pair<std::string, std::string>> mapping;  // (part, joint) actually used
+  double scale_m_per_unit = 0;
+  bool scale_auto_detected = false;
+  double subject_height_m = 0;     // rest-pose height of the BVH subject
+  int skipped_frames = 0;
+  int bvh_frames_used = 0;
+  double bvh_fps = 0;
+  Eigen::Vector2d recentre_offset_m = Eigen::Vector2d::Zero();
+  Eigen::Vector2d horizontal_range_m = Eigen::Vector2d::Zero();  // extent of the root in x and y
+  // Residuals over the BVH frames used (before resampling).
+  double mean_joint_residual_mm = 0, max_joint_residual_mm = 0;
+  double mean_bone_direction_error_deg = 0, max_bone_direction_error_deg = 0;
+  int clamped_angles = 0;          // joint-angle values moved into the limits
+  std::vector<std::string> warnings;
+  std::string Summary() const;     // a few human-readable lines
+};
+
+struct RetargetResult {
+  BodyModel model;                 // the model the motion is for (scaled if asked)
+  Motion motion;
+  RetargetReport report;
+};
+
+// Retargets a parsed BVH to `model`. `mapping` null: CMU or common naming,
+// auto-detected from the joint names (throws BvhError when neither fits).
+RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model, const RetargetOptions& options = {},
+                           const RetargetMapping* mapping = nullptr);
+
+// Writes a motion of the model as BVH text (Y up): one BVH joint per part at
+// the part's joint, rest pose = the model's zero pose, End Sites at the far
+// ends of the terminal cones. Used for round-trip tests and to export tracked
+// motions to animation software.
+struct BvhExportOptions {
+  double units_per_m = 100;              // centimetres
+  std::string rotation_order = "ZXY";    // any permutation of "XYZ" (channel order = composition order)
+  bool common_naming = true;             // Hips/Chest/LeftShoulder/...; false: the model's part names
+  std::string name_prefix;               // e.g. "mixamorig:" (tests of the prefix handling)
+  bool position_channels_on_all_joints = false;
+  bool position_channels_add_to_offset = false;  // with the above: write deltas instead of full positions
+  bool crlf = false;
+};
+std::string MotionToBvh(const BodyModel& model, const Motion& motion, const BvhExportOptions& options = {});
+
+// Per-camera visibility of a motion: one warning per camera and part that
+// leaves the image (with the first frame and the number of frames), empty
+// when the whole body stays inside every view.
+std::vector<std::string> CheckMotionInViews(const BodyModel& model, const Motion& motion, const calib::Rig& rig);
+
+}  // namespace conetrack::tracker

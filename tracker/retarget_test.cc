@@ -1,0 +1,193 @@
+#include "tracker/retarget.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+
+#include "calib/synthetic_rig.h"
+
+namespace conetrack::tracker {
+namespace {
+
+Motion TestMotion(const BodyModel& m) {
+  // Every 4th frame of the built-in motion over its whole cycle: all phases.
+  const Motion full = BuiltinMotion(m, 30, static_cast<int>(BuiltinMotionCycleSeconds() * 30));
+  Motion out;
+  out.fps = 7.5;
+  for (int i = 0; i < full.num_frames(); i += 4) out.poses.push_back(full.poses[i]);
+  return out;
+}
+
+void ExpectRoundTrip(const BodyModel& m, const Motion& truth, const RetargetResult& r, double tol_mm) {
+  ASSERT_EQ(r.motion.num_frames(), truth.num_frames());
+  KinematicsData a(m), b(r.model);
+  double max_mm = 0, max_angle = 0;
+  for (int f = 0; f < truth.num_frames(); ++f) {
+    ForwardKinematics(m, truth.poses[f], &a);
+    ForwardKinematics(r.model, r.motion.poses[f], &b);
+    for (int p = 0; p < m.num_parts(); ++p)
+      max_mm = std::max(max_mm, 1000 * (a.world_from_part[p].translation() - b.world_from_part[p].translation()).norm());
+    max_angle = std::max(max_angle, (truth.poses[f].joint_angles_rad - r.motion.poses[f].joint_angles_rad).cwiseAbs().maxCoeff());
+  }
+  EXPECT_LT(max_mm, tol_mm);
+  EXPECT_LT(max_angle, 1e-6);
+  EXPECT_LT(r.report.mean_bone_direction_error_deg, 1e-4);
+  EXPECT_LT(r.report.max_joint_residual_mm, tol_mm);
+  EXPECT_EQ(r.report.clamped_angles, 0);
+}
+
+TEST(RetargetTest, RoundTripThroughBvhWithCommonNaming) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  const Motion truth = TestMotion(m);
+  for (const char* order : {"ZXY", "XYZ", "YZX", "ZYX"}) {
+    for (const bool pos_all : {false, true}) {
+      BvhExportOptions eo;
+      eo.rotation_order = order;
+      eo.position_channels_on_all_joints = pos_all;
+      eo.crlf = pos_all;
+      const Bvh bvh = ParseBvh(MotionToBvh(m, truth, eo), std::string("roundtrip_") + order + ".bvh");
+      RetargetOptions ro;
+      ro.recentre = false;
+      ro.skip_frames = 0;
+      ro.target_fps = 0;
+      const RetargetResult r = RetargetBvh(bvh, m, ro);
+      EXPECT_EQ(r.report.naming, "common");
+      EXPECT_EQ(r.report.mapping.size(), 19u);
+      EXPECT_TRUE(r.report.scale_auto_detected);
+      EXPECT_DOUBLE_EQ(r.report.scale_m_per_unit, 0.01);  // centimetres detected
+      EXPECT_NEAR(r.report.subject_height_m, m.height_m(), 1e-9);
+      ExpectRoundTrip(m, truth, r, 0.01);
+    }
+  }
+  // Translation channels written as deltas need the other convention.
+  BvhExportOptions eo;
+  eo.position_channels_on_all_joints = true;
+  eo.position_channels_add_to_offset = true;
+  BvhOptions bo;
+  bo.position_channels_add_to_offset = true;
+  RetargetOptions ro;
+  ro.recentre = false;
+  ro.skip_frames = 0;
+  ro.target_fps = 0;
+  ExpectRoundTrip(m, truth, RetargetBvh(ParseBvh(MotionToBvh(m, truth, eo), "delta.bvh", bo), m, ro), 0.01);
+}
+
+TEST(RetargetTest, RoundTripWithAUserMappingAndPrefixedNames) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  const Motion truth = TestMotion(m);
+  BvhExportOptions eo;
+  eo.common_naming = false;
+  eo.name_prefix = "Bob_";
+  eo.units_per_m = 1000;  // millimetres
+  const Bvh bvh = ParseBvh(MotionToBvh(m, truth, eo), "bob.bvh");
+  // The pelvis and thorax have several children: give their bone ends.
+  std::string fixed;
+  for (const auto& p : m.parts()) {
+    std::string end;
+    if (p.name == "pelvis") end = " Bob_abdomen";
+    if (p.name == "thorax") end = " Bob_neck";
+    fixed += "map " + p.name + " Bob_" + p.name + end + "\n";
+  }
+  const RetargetMapping mapping = ParseRetargetMapping("conetrack-bvh-map 1\nscale 0.001\n" + fixed, "bob.map");
+  RetargetOptions ro;
+  ro.recentre = false;
+  ro.skip_frames = 0;
+  ro.target_fps = 0;
+  const RetargetResult r = RetargetBvh(bvh, m, ro, &mapping);
+  EXPECT_EQ(r.report.naming, "bob.map");
+  EXPECT_FALSE(r.report.scale_auto_detected);
+  ExpectRoundTrip(m, truth, r, 0.01);
+
+  // The automatic naming detection refuses this skeleton with a useful message.
+  try {
+    RetargetBvh(bvh, m, ro);
+    FAIL();
+  } catch (const BvhError& e) {
+    EXPECT_NE(std::string(e.what()).find("mapping file"), std::string::npos) << e.what();
+  }
+  // Mapping errors name the mapping file and line.
+  auto expect_map_error = [&](const std::string& text, const std::string& where, const std::string& what) {
+    try {
+      const RetargetMapping bad = ParseRetargetMapping(text, "bad.map");
+      RetargetBvh(bvh, m, ro, &bad);
+      FAIL() << what;
+    } catch (const BvhError& e) {
+      EXPECT_EQ(std::string(e.what()).rfind(where, 0), 0u) << e.what();
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  expect_map_error("conetrack-bvh-map 2\n", "bad.map:1: ", "header");
+  expect_map_error("conetrack-bvh-map 1\n\nmap pelvis\n", "bad.map:3: ", "expected 'map");
+  expect_map_error("conetrack-bvh-map 1\nmap torso Bob_pelvis\n", "bad.map:2: ", "unknown model part 'torso'");
+  expect_map_error("conetrack-bvh-map 1\nmap pelvis Bob_pelvis\nmap head Bob_skull\n", "bad.map:3: ",
+                   "no joint 'Bob_skull'");
+  expect_map_error("conetrack-bvh-map 1\nmap pelvis Bob_pelvis Bob_head_x\n", "bad.map:2: ", "no bone end");
+  expect_map_error("conetrack-bvh-map 1\nscale -1\n", "bad.map:2: ", "scale");
+  expect_map_error("conetrack-bvh-map 1\nmove pelvis Bob_pelvis\n", "bad.map:2: ", "unknown statement");
+}
+
+TEST(RetargetTest, RecentresResamplesAndWarnsWhenLeavingTheViews) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  Motion truth = BuiltinMotion(m, 120, 241);  // 2 s at 120 fps
+  // Walk 4 m along x: more than the capture volume.
+  for (int f = 0; f < truth.num_frames(); ++f) truth.poses[f].root_translation_m.x() += 10.0 + 4.0 * f / 240.0;
+  const Bvh bvh = ParseBvh(MotionToBvh(m, truth), "walk.bvh");
+  RetargetOptions ro;
+  ro.skip_frames = 0;
+  const RetargetResult r = RetargetBvh(bvh, m, ro);
+  EXPECT_EQ(r.motion.num_frames(), 61);  // 2 s at 30 fps
+  EXPECT_DOUBLE_EQ(r.motion.fps, 30.0);
+  EXPECT_NEAR(r.report.horizontal_range_m.x(), 4.0, 0.05);
+  EXPECT_NEAR(r.motion.poses.front().root_translation_m.x(), -2.0, 0.05);
+  EXPECT_NEAR(r.motion.poses.back().root_translation_m.x(), 2.0, 0.05);
+  bool warned = false;
+  for (const auto& w : r.report.warnings) warned |= w.find("capture volume") != std::string::npos;
+  EXPECT_TRUE(warned);
+  // Frame 30 at 30 fps is frame 120 at 120 fps.
+  EXPECT_LT((r.motion.poses[30].joint_angles_rad - truth.poses[120].joint_angles_rad).norm(), 1e-6);
+
+  const calib::Rig rig = calib::MakeRingRig();
+  EXPECT_FALSE(CheckMotionInViews(r.model, r.motion, rig).empty());
+  // The built-in motion stays inside every view of the default rig.
+  const Motion builtin = BuiltinMotion(m, 30, static_cast<int>(BuiltinMotionCycleSeconds() * 30));
+  const auto w = CheckMotionInViews(m, builtin, rig);
+  EXPECT_TRUE(w.empty()) << w[0];
+}
+
+TEST(RetargetTest, CmuClipsRetargetWithSmallResiduals) {
+  const char* data = std::getenv("CONETRACK_DATA");
+  if (!data || !std::filesystem::exists(std::string(data) + "/motions/07_01.bvh"))
+    GTEST_SKIP() << "CONETRACK_DATA/motions not available (set CONETRACK_DATA to the shared data folder)";
+  const BodyModel m = BodyModel::DefaultAdult();
+  for (const char* name : {"07_01.bvh", "09_01.bvh", "16_07.bvh", "05_04.bvh", "115_06.bvh"}) {
+    const Bvh bvh = LoadBvh(std::string(data) + "/motions/" + name);
+    const RetargetResult r = RetargetBvh(bvh, m);
+    SCOPED_TRACE(name);
+    SCOPED_TRACE(r.report.Summary());
+    EXPECT_EQ(r.report.naming, "cmu");
+    EXPECT_EQ(r.report.mapping.size(), 19u);
+    EXPECT_EQ(r.report.skipped_frames, 1);  // the added T-pose
+    EXPECT_NEAR(r.report.scale_m_per_unit, 0.0254 / 0.45, 1e-12);
+    EXPECT_GT(r.report.subject_height_m, 1.5);
+    EXPECT_LT(r.report.subject_height_m, 2.0);
+    EXPECT_EQ(r.motion.num_frames(), static_cast<int>(std::floor((bvh.num_frames() - 2) / 4.0)) + 1);
+    // Bone directions follow the capture closely; joint centres differ by the
+    // proportions of the CMU skeleton (its torso is short) and the model.
+    EXPECT_LT(r.report.mean_bone_direction_error_deg, 4.0);
+    EXPECT_LT(r.report.mean_joint_residual_mm, 120.0);
+    for (const auto& p : r.motion.poses) {
+      EXPECT_TRUE(p.ToVector().allFinite());
+      for (int d = 0; d < m.num_joint_dofs(); ++d) {
+        EXPECT_GE(p.joint_angles_rad[d], r.model.dofs()[d].lower_rad - 1e-9);
+        EXPECT_LE(p.joint_angles_rad[d], r.model.dofs()[d].upper_rad + 1e-9);
+      }
+    }
+    // The subject faces the model's way at the start (+-90 degrees of +y is
+    // not required, only that the pelvis is upright).
+    EXPECT_GT(r.motion.poses[0].root_rotation(2, 2), 0.7);
+  }
+}
+
+}  // namespace
+}  // namespace conetrack::tracker

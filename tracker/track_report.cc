@@ -1,0 +1,572 @@
+// Track session and report; see track_report.h.
+#include "tracker/track_report.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <stdexcept>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "calib/synthetic_rig.h"
+#include "tracker/render.h"
+
+namespace conetrack::tracker {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+double NowMs() {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  auto mid = v.begin() + v.size() / 2;
+  std::nth_element(v.begin(), mid, v.end());
+  if (v.size() % 2 == 1) return *mid;
+  const double hi = *mid;
+  const double lo = *std::max_element(v.begin(), mid);
+  return 0.5 * (lo + hi);
+}
+
+double Percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const double pos = p / 100.0 * (v.size() - 1);
+  const size_t i = static_cast<size_t>(std::floor(pos));
+  const size_t j = std::min(i + 1, v.size() - 1);
+  return v[i] + (pos - i) * (v[j] - v[i]);
+}
+
+cv::Mat ToBgr(const cv::Mat& img) {
+  cv::Mat out;
+  if (img.channels() == 1) cv::cvtColor(img, out, cv::COLOR_GRAY2BGR);
+  else out = img.clone();
+  return out;
+}
+
+const char* StatusName(TrackStatus s) {
+  switch (s) {
+    case TrackStatus::kInitialising: return "initialising";
+    case TrackStatus::kTracking: return "tracking";
+    case TrackStatus::kLost: return "lost";
+    case TrackStatus::kReinitialising: return "reinitialising";
+  }
+  return "?";
+}
+
+cv::Mat ToMask(const cv::Mat& img) {
+  cv::Mat g;
+  if (img.channels() == 3) cv::cvtColor(img, g, cv::COLOR_BGR2GRAY);
+  else g = img;
+  return g > 127;
+}
+
+}  // namespace
+
+// ---- World frame ----------------------------------------------------------
+
+Eigen::Matrix3d ZUpFromWorld(const std::string& up) {
+  // Rows: the new x, y, z axes expressed in the old world; z_new = up.
+  Eigen::Matrix3d R;
+  if (up == "+z" || up == "z") R.setIdentity();
+  else if (up == "-z") R = Eigen::Vector3d(1, -1, -1).asDiagonal();  // 180 deg about x
+  else if (up == "+y" || up == "y") R << 1, 0, 0, 0, 0, -1, 0, 1, 0;  // -90 deg about x: y -> z
+  else if (up == "-y") R << 1, 0, 0, 0, 0, 1, 0, -1, 0;
+  else if (up == "+x" || up == "x") R << 0, 0, -1, 0, 1, 0, 1, 0, 0;
+  else if (up == "-x") R << 0, 0, 1, 0, 1, 0, -1, 0, 0;
+  else throw std::invalid_argument("world up must be one of +x -x +y -y +z -z, got '" + up + "'");
+  return R;
+}
+
+std::string DetectWorldUp(const calib::Rig& rig) {
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const calib::Camera& c : rig.cameras) mean += c.center_in_world();
+  if (!rig.cameras.empty()) mean /= rig.cameras.size();
+  // Floor-plane origin: up is the axis of the largest mean offset; ties prefer z.
+  int axis = 2;
+  for (int a = 0; a < 2; ++a)
+    if (std::abs(mean[a]) > 1.5 * std::abs(mean[axis])) axis = a;
+  const char* names = "xyz";
+  return std::string(mean[axis] < 0 ? "-" : "+") + names[axis];
+}
+
+calib::Rig RigInZUpWorld(const calib::Rig& rig, const Eigen::Matrix3d& zup_from_world) {
+  calib::Rig out = rig;
+  Eigen::Isometry3d world_from_zup = Eigen::Isometry3d::Identity();
+  world_from_zup.linear() = zup_from_world.transpose();
+  for (calib::Camera& c : out.cameras)
+    c = calib::Camera(c.name(), c.width(), c.height(), c.intrinsics(), c.cam_from_world() * world_from_zup);
+  out.world_frame = rig.world_frame + " (rotated so that up is +z)";
+  return out;
+}
+
+// ---- Inputs ---------------------------------------------------------------
+
+struct FrameSources::Impl {
+  std::vector<std::unique_ptr<cv::VideoCapture>> caps;
+};
+
+FrameSources::FrameSources(const std::vector<std::string>& paths) : paths_(paths), impl_(new Impl) {
+  for (const std::string& p : paths) {
+    if (p.find('%') == std::string::npos && !fs::exists(p)) {
+      delete impl_;
+      throw std::runtime_error(p + ": no such file (expected a video, an image or a printf-style sequence)");
+    }
+    auto cap = std::make_unique<cv::VideoCapture>(p);
+    if (!cap->isOpened()) {
+      delete impl_;
+      throw std::runtime_error(p + ": OpenCV's VideoCapture cannot open it (unsupported codec or pattern?)");
+    }
+    impl_->caps.push_back(std::move(cap));
+  }
+}
+
+FrameSources::~FrameSources() { delete impl_; }
+
+bool FrameSources::Read(std::vector<cv::Mat>* frames) {
+  frames->resize(impl_->caps.size());
+  for (size_t i = 0; i < impl_->caps.size(); ++i) {
+    cv::Mat f;
+    if (!impl_->caps[i]->read(f) || f.empty()) return false;
+    (*frames)[i] = f;  // VideoCapture returns a fresh buffer per read
+  }
+  return true;
+}
+
+std::vector<int> FrameSources::FrameCounts() const {
+  std::vector<int> n;
+  for (const auto& c : impl_->caps) {
+    const double v = c->get(cv::CAP_PROP_FRAME_COUNT);
+    n.push_back(v > 0 ? static_cast<int>(v) : -1);
+  }
+  return n;
+}
+
+// ---- Drawing --------------------------------------------------------------
+
+cv::Mat DrawOverlay(const cv::Mat& image, const cv::Mat& observed, const cv::Mat& predicted) {
+  cv::Mat out = ToBgr(image);
+  std::vector<std::vector<cv::Point>> contours;
+  if (!observed.empty()) {
+    cv::findContours(observed.clone(), contours, cv::RETR_LIST, cv::CHAIN_APPROX_NONE);
+    cv::drawContours(out, contours, -1, cv::Scalar(0, 255, 0), 1, cv::LINE_8);
+  }
+  if (!predicted.empty()) {
+    contours.clear();
+    cv::findContours(predicted.clone(), contours, cv::RETR_LIST, cv::CHAIN_APPROX_NONE);
+    cv::drawContours(out, contours, -1, cv::Scalar(0, 0, 255), 1, cv::LINE_8);
+  }
+  return out;
+}
+
+namespace {
+
+cv::Mat Tile(const std::vector<cv::Mat>& views, double scale, const std::string& label) {
+  // Views side by side in a grid of 2 columns when there are 4, else one row.
+  const int n = static_cast<int>(views.size());
+  const int cols = n == 4 ? 2 : n;
+  const int rows = (n + cols - 1) / cols;
+  const cv::Size cell(static_cast<int>(views[0].cols * scale), static_cast<int>(views[0].rows * scale));
+  cv::Mat out(rows * cell.height, cols * cell.width, CV_8UC3, cv::Scalar(0, 0, 0));
+  for (int i = 0; i < n; ++i) {
+    cv::Mat r;
+    cv::resize(views[i], r, cell, 0, 0, cv::INTER_AREA);
+    r.copyTo(out(cv::Rect((i % cols) * cell.width, (i / cols) * cell.height, cell.width, cell.height)));
+  }
+  if (!label.empty())
+    cv::putText(out, label, cv::Point(6, 18), cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(255, 255, 255), 1,
+                cv::LINE_AA);
+  return out;
+}
+
+cv::Mat Row(const std::vector<cv::Mat>& views, double scale, const std::string& label) {
+  std::vector<cv::Mat> r;
+  for (const cv::Mat& v : views) {
+    cv::Mat s;
+    cv::resize(v, s, cv::Size(), scale, scale, cv::INTER_AREA);
+    r.push_back(s);
+  }
+  cv::Mat out;
+  cv::hconcat(r, out);
+  cv::putText(out, label, cv::Point(6, 18), cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(255, 255, 255), 1,
+              cv::LINE_AA);
+  return out;
+}
+
+// The fitted body seen from above and from the side (virtual cameras).
+cv::Mat BodyViews(const BodyModel& model, const Pose& pose, const std::string& label) {
+  KinematicsData fk(model);
+  ForwardKinematics(model, pose, &fk);
+  const std::vector<Eigen::Vector3d> joints = JointCentres(fk);
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  for (const auto& j : joints) centre += j;
+  centre /= joints.size();
+  calib::Intrinsics in;
+  in.fx = in.fy = 1300;
+  in.cx = 200;
+  in.cy = 200;
+  const double d = 8.0;
+  const calib::Camera top("top", 400, 400, in,
+                          calib::LookAt(centre + Eigen::Vector3d(0, 0, d), centre, Eigen::Vector3d::UnitY()));
+  const calib::Camera side("side", 400, 400, in, calib::LookAt(centre + Eigen::Vector3d(d, 0, 0), centre));
+  const calib::Camera front("front", 400, 400, in, calib::LookAt(centre + Eigen::Vector3d(0, d, 0), centre));
+  std::vector<cv::Mat> views;
+  for (const calib::Camera* c : {&top, &side, &front}) {
+    cv::Mat labels;
+    RenderPartLabels(model, fk, *c, &labels);
+    cv::Mat img(labels.size(), CV_8UC3, cv::Scalar(40, 40, 40));
+    for (int y = 0; y < labels.rows; ++y)
+      for (int x = 0; x < labels.cols; ++x) {
+        const int l = labels.at<uint8_t>(y, x);
+        if (!l) continue;
+        const std::string& name = model.parts()[l - 1].name;
+        cv::Vec3b col(170, 170, 170);
+        if (name.rfind("l_", 0) == 0) col = cv::Vec3b(220, 120, 60);   // left: blue
+        if (name.rfind("r_", 0) == 0) col = cv::Vec3b(60, 120, 220);   // right: orange
+        const int shade = 25 * (l % 3);
+        img.at<cv::Vec3b>(y, x) = cv::Vec3b(std::max(0, col[0] - shade), std::max(0, col[1] - shade),
+                                            std::max(0, col[2] - shade));
+      }
+    for (const auto& j : joints) {
+      Eigen::Vector2d px;
+      if (c->Project(j, &px)) cv::circle(img, cv::Point(px.x(), px.y()), 2, cv::Scalar(255, 255, 255), cv::FILLED);
+    }
+    // 0.5 m scale bar.
+    const Eigen::Vector3d dir = c == &side ? Eigen::Vector3d(0, -1, 0) : Eigen::Vector3d(1, 0, 0);
+    Eigen::Vector2d a, b;
+    if (c->Project(centre, &a) && c->Project(centre + 0.5 * dir, &b))
+      cv::line(img, cv::Point(10, 390), cv::Point(10 + static_cast<int>((b - a).norm()), 390),
+               cv::Scalar(255, 255, 255), 2);
+    cv::putText(img, c->name(), cv::Point(6, 380), cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(255, 255, 255), 1);
+    views.push_back(img);
+  }
+  return Row(views, 1.0, label);
+}
+
+}  // namespace
+
+// ---- Summary ----------------------------------------------------------------
+
+TrackSummary Summarise(const std::vector<FrameRecord>& frames, int num_cameras) {
+  TrackSummary s;
+  s.frames = static_cast<int>(frames.size());
+  std::vector<double> rms, steps, ms, ms_sil, ms_trk, iou_all;
+  std::vector<std::vector<double>> iou(num_cameras);
+  bool first = true;
+  for (const FrameRecord& f : frames) {
+    ms.push_back(f.ms_silhouette + f.ms_track);
+    ms_sil.push_back(f.ms_silhouette);
+    ms_trk.push_back(f.ms_track);
+    if (!f.tracked) continue;
+    if (!first) {
+      if (f.status == TrackStatus::kLost || f.status == TrackStatus::kReinitialising) ++s.lost_frames;
+      if (f.initialised) ++s.reinitialisations;
+      steps.push_back(f.joint_step_mm);
+    }
+    first = false;
+    rms.push_back(f.rms_px);
+    for (int c = 0; c < num_cameras && c < static_cast<int>(f.iou_per_camera.size()); ++c) {
+      iou[c].push_back(f.iou_per_camera[c]);
+      iou_all.push_back(f.iou_per_camera[c]);
+    }
+  }
+  s.median_rms_px = Median(rms);
+  s.max_rms_px = rms.empty() ? 0 : *std::max_element(rms.begin(), rms.end());
+  for (int c = 0; c < num_cameras; ++c) s.median_iou_per_camera.push_back(Median(iou[c]));
+  s.median_iou = Median(iou_all);
+  s.p99_joint_step_mm = Percentile(steps, 99);
+  s.max_joint_step_mm = steps.empty() ? 0 : *std::max_element(steps.begin(), steps.end());
+  s.ms_per_frame = Median(ms);
+  s.ms_silhouette = Median(ms_sil);
+  s.ms_track = Median(ms_trk);
+  return s;
+}
+
+std::string SummaryJson(const TrackSessionResult& r) {
+  const TrackSummary& s = r.summary;
+  nlohmann::json j;
+  j["frames"] = s.frames;
+  j["lost_frames"] = s.lost_frames;
+  j["reinitialisations"] = s.reinitialisations;
+  j["median_rms_px"] = s.median_rms_px;
+  j["max_rms_px"] = s.max_rms_px;
+  nlohmann::json iou;
+  for (size_t c = 0; c < s.median_iou_per_camera.size(); ++c)
+    iou[c < r.camera_names.size() ? r.camera_names[c] : "cam" + std::to_string(c)] = s.median_iou_per_camera[c];
+  iou["overall"] = s.median_iou;
+  j["median_iou"] = iou;
+  j["p99_joint_step_mm"] = s.p99_joint_step_mm;
+  j["max_joint_step_mm"] = s.max_joint_step_mm;
+  j["ms_per_frame"] = s.ms_per_frame;
+  j["ms_per_frame_stages"] = {{"silhouettes", s.ms_silhouette}, {"tracker", s.ms_track}};
+  j["cameras"] = r.camera_names;
+  j["subject_scale"] = s.subject_scale;
+  j["model_height_m"] = r.model.height_m();
+  j["fps"] = r.fps;
+  j["tracked"] = !r.frames.empty() && r.frames.front().tracked;
+  j["notes"] = s.notes;
+  return j.dump(2) + "\n";
+}
+
+// ---- Session ----------------------------------------------------------------
+
+namespace {
+
+struct Segmenter {
+  std::vector<BackgroundModel> models;  // empty when masks are given
+  std::vector<cv::Mat> static_masks;    // per camera: static foreground (chair), may be empty
+
+  void Run(const std::vector<cv::Mat>& inputs, std::vector<cv::Mat>* masks) const {
+    masks->resize(inputs.size());
+    for (size_t c = 0; c < inputs.size(); ++c) {
+      if (models.empty()) (*masks)[c] = ToMask(inputs[c]);
+      else models[c].Segment(inputs[c], &(*masks)[c]);
+    }
+  }
+};
+
+void CheckSizes(const std::vector<cv::Mat>& frames, const calib::Rig& rig, const std::vector<std::string>& paths) {
+  for (size_t c = 0; c < frames.size(); ++c) {
+    const calib::Camera& cam = rig.cameras[c];
+    if (frames[c].cols != cam.width() || frames[c].rows != cam.height()) {
+      std::ostringstream e;
+      e << paths[c] << ": frames are " << frames[c].cols << "x" << frames[c].rows << " but camera " << c << " ("
+        << cam.name() << ") of the calibration is " << cam.width() << "x" << cam.height()
+        << "; give the inputs in the calibration's camera order";
+      throw std::runtime_error(e.str());
+    }
+  }
+}
+
+}  // namespace
+
+TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
+  const size_t n = o.videos.size();
+  if (n == 0) throw std::runtime_error("no input video given");
+  if (o.rig.cameras.size() != n) {
+    std::ostringstream e;
+    e << n << " inputs given but the calibration has " << o.rig.cameras.size()
+      << " cameras: give one input per calibrated camera, in the same order";
+    throw std::runtime_error(e.str());
+  }
+  if (!o.masks.empty() && o.masks.size() != n)
+    throw std::runtime_error("--masks: " + std::to_string(o.masks.size()) + " given, one per camera (" +
+                             std::to_string(n) + ") expected");
+  if (o.masks.empty() && o.backgrounds.size() != n)
+    throw std::runtime_error("--background: " + std::to_string(o.backgrounds.size()) +
+                             " given, one per camera (" + std::to_string(n) + ") expected (or give --masks)");
+  auto progress = [&](const std::string& s, bool final) {
+    if (o.progress) o.progress(s, final);
+  };
+
+  TrackSessionResult result{o.model, o.rig, {}, {}, {}, {}, 25};
+  for (const auto& c : o.rig.cameras) result.camera_names.push_back(c.name());
+  if (!o.report_dir.empty()) fs::create_directories(o.report_dir);
+
+  // Background models.
+  Segmenter seg;
+  if (o.masks.empty()) {
+    FrameSources bg(o.backgrounds);
+    seg.models.assign(n, BackgroundModel(o.silhouette));
+    std::vector<cv::Mat> frames;
+    int count = 0;
+    while ((o.max_background_frames == 0 || count < o.max_background_frames) && bg.Read(&frames)) {
+      if (count == 0) CheckSizes(frames, o.rig, o.backgrounds);
+      for (size_t c = 0; c < n; ++c) seg.models[c].AddFrame(frames[c]);
+      ++count;
+    }
+    if (count == 0) throw std::runtime_error("--background: no frame could be read from " + o.backgrounds[0]);
+    for (auto& m : seg.models) m.Finish();
+    progress("background learnt from " + std::to_string(count) + " frames per camera", true);
+  }
+
+  FrameSources src(o.masks.empty() ? o.videos : o.masks);
+  std::unique_ptr<FrameSources> images;  // the videos, for overlays, when masks are the input
+  if (!o.masks.empty()) images = std::make_unique<FrameSources>(o.videos);
+  {
+    cv::VideoCapture probe(o.videos[0]);
+    const double fps = probe.get(cv::CAP_PROP_FPS);
+    result.fps = o.fps > 0 ? o.fps : (fps > 1 && fps < 1000 ? fps : 25.0);
+  }
+  const std::vector<int> counts = src.FrameCounts();
+  int total = o.max_frames;
+  if (counts[0] > 0) total = total > 0 ? std::min(total, counts[0]) : counts[0];
+
+  // Report outputs.
+  std::ofstream frames_csv, poses_csv;
+  cv::VideoWriter video;
+  std::vector<cv::Mat> sheet_rows, body_views;
+  const bool report = !o.report_dir.empty();
+  const auto param_names = o.model.ParamNames();
+  if (report) {
+    frames_csv.open(o.report_dir + "/frames.csv");
+    frames_csv << "frame,status,initialised,iterations,rms_px";
+    for (const auto& c : result.camera_names) frames_csv << ",rms_px_" << c;
+    for (const auto& c : result.camera_names) frames_csv << ",iou_" << c;
+    for (const auto& c : result.camera_names) frames_csv << ",mask_area_px_" << c;
+    frames_csv << ",joint_step_mm,ms_silhouette,ms_track\n";
+  }
+
+  std::unique_ptr<Tracker> tracker;
+#ifdef CONETRACK_HAVE_TRACKER
+  tracker = std::make_unique<Tracker>(result.model, o.rig, o.tracker);
+#else
+  result.summary.notes += "tracker not available in this build: silhouettes only. ";
+#endif
+  if (report && tracker) {
+    poses_csv.open(o.report_dir + "/poses.csv");
+    poses_csv << "frame";
+    for (const auto& p : param_names) poses_csv << "," << p;
+    for (const auto& part : result.model.parts())
+      poses_csv << "," << part.name << ".x," << part.name << ".y," << part.name << ".z";
+    poses_csv << "\n";
+    poses_csv << std::setprecision(9);
+  }
+
+  KinematicsData fk(result.model);
+  std::vector<cv::Mat> inputs, frames_img, masks, predicted(n);
+  std::vector<Eigen::Vector3d> prev_joints;
+  const double t_start = NowMs();
+  for (int f = 0; total <= 0 || f < total; ++f) {
+    if (!src.Read(&inputs)) break;
+    if (images) {
+      if (!images->Read(&frames_img)) break;
+    } else {
+      frames_img = inputs;
+    }
+    if (f == 0) CheckSizes(inputs, o.rig, o.masks.empty() ? o.videos : o.masks);
+    FrameRecord rec;
+    rec.frame = f;
+    double t0 = NowMs();
+    seg.Run(inputs, &masks);
+    double t1 = NowMs();
+    rec.ms_silhouette = t1 - t0;
+    for (const cv::Mat& m : masks) rec.mask_area_px.push_back(cv::countNonZero(m));
+    if (tracker) {
+      const FrameResult fr = tracker->Track(masks);
+      rec.ms_track = NowMs() - t1;
+      rec.tracked = true;
+      rec.status = fr.status;
+      rec.initialised = fr.initialised;
+      rec.rms_px = fr.rms_px;
+      rec.rms_px_per_camera = fr.rms_px_per_camera;
+      rec.iterations = fr.iterations;
+      rec.pose = fr.pose;
+      ForwardKinematics(result.model, fr.pose, &fk);
+      rec.joints_in_world = JointCentres(fk);
+      for (size_t c = 0; c < n; ++c) {
+        RenderSilhouette(result.model, fk, o.rig.cameras[c], &predicted[c]);
+        rec.iou_per_camera.push_back(MaskIoU(predicted[c], masks[c]));
+      }
+      if (!prev_joints.empty())
+        for (size_t j = 0; j < rec.joints_in_world.size(); ++j)
+          rec.joint_step_mm = std::max(rec.joint_step_mm, 1000 * (rec.joints_in_world[j] - prev_joints[j]).norm());
+      prev_joints = rec.joints_in_world;
+    }
+    // Report rows.
+    if (report) {
+      frames_csv << f << "," << (rec.tracked ? StatusName(rec.status) : "silhouette_only") << ","
+                 << rec.initialised << "," << rec.iterations << "," << rec.rms_px;
+      for (size_t c = 0; c < n; ++c)
+        frames_csv << "," << (c < rec.rms_px_per_camera.size() ? rec.rms_px_per_camera[c] : 0.0);
+      for (size_t c = 0; c < n; ++c) frames_csv << "," << (c < rec.iou_per_camera.size() ? rec.iou_per_camera[c] : 0.0);
+      for (size_t c = 0; c < n; ++c) frames_csv << "," << rec.mask_area_px[c];
+      frames_csv << "," << rec.joint_step_mm << "," << rec.ms_silhouette << "," << rec.ms_track << "\n";
+      if (rec.tracked) {
+        const Eigen::VectorXd v = rec.pose.ToVector();
+        poses_csv << f;
+        for (int i = 0; i < v.size(); ++i) poses_csv << "," << v[i];
+        for (const auto& j : rec.joints_in_world) poses_csv << "," << j.x() << "," << j.y() << "," << j.z();
+        poses_csv << "\n";
+      }
+      const bool sheet = f % std::max(1, o.contact_sheet_every) == 0;
+      const bool vid = o.write_video && (o.video_max_frames <= 0 || f < o.video_max_frames);
+      if (sheet || vid) {
+        std::vector<cv::Mat> views;
+        for (size_t c = 0; c < n; ++c)
+          views.push_back(DrawOverlay(frames_img[c], masks[c], rec.tracked ? predicted[c] : cv::Mat()));
+        std::ostringstream label;
+        label << "frame " << f;
+        if (rec.tracked)
+          label << "  " << StatusName(rec.status) << "  rms " << std::fixed << std::setprecision(2)
+                << rec.rms_px << " px";
+        if (sheet) sheet_rows.push_back(Row(views, 0.5, label.str()));
+        if (vid) {
+          cv::Mat tile = Tile(views, n == 4 ? 0.5 : 1.0, label.str());
+          if (!video.isOpened()) {
+            video.open(o.report_dir + "/overlays.avi", cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), result.fps,
+                       tile.size());
+            if (!video.isOpened()) result.summary.notes += "overlays.avi could not be opened for writing. ";
+          }
+          if (video.isOpened()) video.write(tile);
+        }
+      }
+      if (f == 0) {
+        for (size_t c = 0; c < n; ++c)
+          cv::imwrite(o.report_dir + "/silhouette_" + result.camera_names[c] + "_f0.png", masks[c]);
+      }
+    }
+    result.frames.push_back(std::move(rec));
+    const FrameRecord& r = result.frames.back();
+    std::ostringstream line;
+    line << "frame " << f + 1 << "/" << (total > 0 ? std::to_string(total) : "?") << "  ";
+    if (r.tracked)
+      line << StatusName(r.status) << "  rms " << std::fixed << std::setprecision(2) << r.rms_px << " px  iter "
+           << r.iterations << "  ";
+    line << std::fixed << std::setprecision(1) << (r.ms_silhouette + r.ms_track) << " ms/frame";
+    progress(line.str(), false);
+  }
+  if (result.frames.empty()) throw std::runtime_error(o.videos[0] + ": no frame could be read");
+  result.summary = [&] {
+    TrackSummary s = Summarise(result.frames, static_cast<int>(n));
+    s.notes = result.summary.notes;
+    s.subject_scale = result.summary.subject_scale;
+    return s;
+  }();
+  progress("tracked " + std::to_string(result.frames.size()) + " frames in " +
+               std::to_string(static_cast<int>((NowMs() - t_start) / 1000)) + " s",
+           true);
+
+  if (report) {
+    const std::string d = o.report_dir;
+    result.files = {d + "/summary.json", d + "/frames.csv"};
+    if (poses_csv.is_open()) result.files.push_back(d + "/poses.csv");
+    if (!sheet_rows.empty()) {
+      cv::Mat sheet;
+      cv::vconcat(sheet_rows, sheet);
+      cv::imwrite(d + "/contact_sheet.png", sheet);
+      result.files.push_back(d + "/contact_sheet.png");
+    }
+    if (video.isOpened()) {
+      video.release();
+      result.files.push_back(d + "/overlays.avi");
+    }
+    if (tracker) {
+      std::vector<cv::Mat> rows;
+      const int nf = static_cast<int>(result.frames.size());
+      for (int k : {0, nf / 3, 2 * nf / 3, nf - 1})
+        rows.push_back(BodyViews(result.model, result.frames[k].pose, "frame " + std::to_string(k)));
+      cv::Mat bv;
+      cv::vconcat(rows, bv);
+      cv::imwrite(d + "/body_views.png", bv);
+      result.files.push_back(d + "/body_views.png");
+    }
+    std::ofstream(d + "/summary.json") << SummaryJson(result);
+  }
+  return result;
+}
+
+}  // namespace conetrack::tracker

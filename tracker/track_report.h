@@ -1,0 +1,149 @@
+// Track session: multi-view video (or masks) -> silhouettes -> tracker -> report.
+//
+// Purpose: the library code path of `conetrack track` (tools/cmd_track.cc)
+// and of its ctest: reads one input per camera (video file, image file or
+// printf-style image sequence, anything cv::VideoCapture opens), learns a
+// BackgroundModel per camera from empty-scene inputs (or takes silhouette
+// masks as given), runs tracker::Tracker on every frame set, evaluates each
+// frame (RMS chamfer per camera from the tracker; IoU of the rendered
+// predicted union mask against the observed mask; joint-centre motion), and
+// writes a report folder:
+//   summary.json   frames, lost_frames, median/max RMS, median IoU per camera
+//                  and overall, p99 joint step, ms per frame (and per stage)
+//   frames.csv     per frame: status, iterations, RMS per camera and overall,
+//                  IoU per camera, stage timings
+//   poses.csv      frame + the 54 parameters + joint centres (world, m)
+//   contact_sheet.png  every Nth frame, all views: image, observed outline
+//                  (green), fitted model outline (red)
+//   overlays.avi   MJPG video of the same overlays (all frames, views tiled)
+//   body_views.png the fitted body from above and from the side at a few frames
+//   silhouette_*.png  learnt background and first masks (diagnostics)
+//
+// World frame: the tracker's body model is z-up (body_model.h). A rig whose
+// world "up" is another axis (the Utrecht calibration: up = -z) is rotated
+// once, here, by RigInZUpWorld(); poses and joint centres in the report are in
+// that z-up world (same origin, metres).
+//
+// Units: metres, radians, pixels, milliseconds. Thread-safety: free functions,
+// no shared state.
+#pragma once
+
+#include <Eigen/Core>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "calib/camera.h"
+#include "tracker/body_model.h"
+#include "tracker/kinematics.h"
+#include "tracker/silhouette.h"
+#include "tracker/tracker.h"
+
+namespace conetrack::tracker {
+
+// ---- World frame ----------------------------------------------------------
+// The rotation zup_from_world that maps the given world "up" axis ("+x", "-x",
+// "+y", "-y", "+z", "-z") onto +z (a proper rotation; 180 deg about x for "-z").
+// Throws std::invalid_argument for anything else.
+Eigen::Matrix3d ZUpFromWorld(const std::string& world_up);
+// Guesses the world up axis of a rig: studio cameras hang above the floor,
+// so "up" is the signed coordinate axis along which the camera centres lie
+// furthest from the origin plane on average (ties prefer z). Returns e.g. "-z".
+std::string DetectWorldUp(const calib::Rig& rig);
+// The same rig with world coordinates rotated: point_in_zup = zup_from_world * point_in_world.
+calib::Rig RigInZUpWorld(const calib::Rig& rig, const Eigen::Matrix3d& zup_from_world);
+
+// ---- Inputs ---------------------------------------------------------------
+// Opens every input (video, image, image sequence). Throws std::runtime_error
+// naming the path when one cannot be opened.
+class FrameSources {
+ public:
+  explicit FrameSources(const std::vector<std::string>& paths);
+  ~FrameSources();
+  // Reads the next frame of every input; false when any input is exhausted.
+  bool Read(std::vector<cv::Mat>* frames);
+  // Frame counts reported by the inputs (-1 unknown).
+  std::vector<int> FrameCounts() const;
+  size_t size() const { return paths_.size(); }
+
+ private:
+  std::vector<std::string> paths_;
+  struct Impl;
+  Impl* impl_;
+};
+
+// ---- Session --------------------------------------------------------------
+struct TrackSessionOptions {
+  std::vector<std::string> videos;       // one per camera, rig order
+  std::vector<std::string> backgrounds;  // one per camera (empty scene), or empty when masks given
+  std::vector<std::string> masks;        // one per camera: silhouettes fed straight to the tracker
+  calib::Rig rig;                        // in the tracker's z-up world (RigInZUpWorld)
+  BodyModel model = BodyModel::DefaultAdult();
+  int max_frames = 0;                    // 0: all frames
+  int max_background_frames = 0;         // 0: all frames of the background inputs
+  SilhouetteOptions silhouette;
+  TrackerOptions tracker;
+  bool estimate_subject = true;          // overall scale (and part scales) from the first frames
+  bool static_object_model = true;       // chair: foreground that stays and the model does not explain
+  std::string report_dir;                // empty: no report files
+  int contact_sheet_every = 25;
+  bool write_video = true;
+  int video_max_frames = 0;              // 0: all frames in overlays.avi
+  double fps = 0;                        // 0: from the first video (else 25)
+  std::function<void(const std::string& line, bool final)> progress;  // progress lines (may be null)
+};
+
+struct FrameRecord {
+  int frame = 0;
+  bool tracked = false;               // the tracker ran (false: silhouettes only)
+  TrackStatus status = TrackStatus::kInitialising;
+  bool initialised = false;           // automatic (re-)initialisation ran on this frame
+  double rms_px = 0;
+  std::vector<double> rms_px_per_camera;
+  std::vector<double> iou_per_camera;  // rendered prediction vs observed mask
+  std::vector<double> mask_area_px;    // observed mask area per camera
+  int iterations = 0;
+  double ms_silhouette = 0, ms_track = 0;
+  double joint_step_mm = 0;           // max joint-centre displacement since the previous frame
+  Pose pose;
+  std::vector<Eigen::Vector3d> joints_in_world;
+};
+
+struct TrackSummary {
+  int frames = 0;
+  int lost_frames = 0;                // frames whose status is kLost or kReinitialising after the first
+  int reinitialisations = 0;          // automatic initialisations after the first frame
+  double median_rms_px = 0, max_rms_px = 0;
+  std::vector<double> median_iou_per_camera;
+  double median_iou = 0;              // over all cameras and frames
+  double p99_joint_step_mm = 0, max_joint_step_mm = 0;
+  double ms_per_frame = 0;            // silhouettes + tracking, per frame set (median)
+  double ms_silhouette = 0, ms_track = 0;  // medians
+  double subject_scale = 1;           // overall scale applied to the default model
+  std::string notes;
+};
+
+struct TrackSessionResult {
+  BodyModel model;                    // the (subject-fitted) model tracked with
+  calib::Rig rig;
+  std::vector<std::string> camera_names;
+  std::vector<FrameRecord> frames;
+  TrackSummary summary;
+  std::vector<std::string> files;     // report files written
+  double fps = 25;
+};
+
+// Runs the whole session; throws std::runtime_error with a clear message on
+// bad input (unreadable file, size mismatch with the calibration, ...).
+TrackSessionResult RunTrackSession(const TrackSessionOptions& options);
+
+// Summary statistics of a list of frame records (exposed for tests).
+TrackSummary Summarise(const std::vector<FrameRecord>& frames, int num_cameras);
+// The summary as JSON text.
+std::string SummaryJson(const TrackSessionResult& result);
+
+// Overlay of one view: the image, the observed outline (green) and the
+// outline of the rendered model (red) when fk is given.
+cv::Mat DrawOverlay(const cv::Mat& image, const cv::Mat& observed_mask, const cv::Mat& predicted_mask);
+
+}  // namespace conetrack::tracker

@@ -1,0 +1,220 @@
+#include "tracker/tracker.h"
+
+#include <chrono>
+#include <stdexcept>
+
+#include "tracker/chamfer.h"
+#include "tracker/initializer.h"
+#include "tracker/solver.h"
+#include "tracker/visibility.h"
+
+namespace conetrack::tracker {
+
+bool TrackerOptions::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& m) {
+    if (error) *error = "TrackerOptions: " + m;
+    return false;
+  };
+  if (max_iterations < 1) return fail("max_iterations must be >= 1, got " + std::to_string(max_iterations));
+  if (!(robust_cap_px > 0)) return fail("robust_cap_px must be > 0, got " + std::to_string(robust_cap_px));
+  if (samples_per_ruling < 1 || samples_per_ruling > 64)
+    return fail("samples_per_ruling must be in [1, 64], got " + std::to_string(samples_per_ruling));
+  if (roi_margin_px < 2) return fail("roi_margin_px must be >= 2, got " + std::to_string(roi_margin_px));
+  if (!(visibility_margin_px >= 0)) return fail("visibility_margin_px must be >= 0");
+  if (!(function_tolerance > 0) || !(step_tolerance > 0)) return fail("function_tolerance and step_tolerance must be > 0");
+  if (!(initial_lambda > 0)) return fail("initial_lambda must be > 0");
+  if (!(lost_rms_px > 0) || !(lost_jump_factor > 1)) return fail("lost_rms_px must be > 0 and lost_jump_factor > 1");
+  if (min_points < 0) return fail("min_points must be >= 0");
+  if (init_heading_samples < 1 || init_starts_per_chain < 1)
+    return fail("init_heading_samples and init_starts_per_chain must be >= 1");
+  if (error) error->clear();
+  return true;
+}
+
+const char* TrackStatusName(TrackStatus s) {
+  switch (s) {
+    case TrackStatus::kInitialising: return "initialising";
+    case TrackStatus::kTracking: return "tracking";
+    case TrackStatus::kLost: return "lost";
+    case TrackStatus::kReinitialising: return "reinitialising";
+  }
+  return "?";
+}
+
+class TrackerImpl {
+ public:
+  TrackerImpl(BodyModel m, calib::Rig r, TrackerOptions o)
+      : model(std::move(m)), rig(std::move(r)), options(o), problem(model, rig), lm(model.num_params()),
+        initializer(model, rig, options), fk(model) {
+    std::string err;
+    if (!options.IsValid(&err)) throw std::invalid_argument(err);
+    if (rig.cameras.empty()) throw std::invalid_argument("Tracker: the rig has no camera");
+    problem.options.use_sliding = options.use_sliding;
+    problem.options.visibility = options.visibility;
+    problem.options.visibility_margin_px = options.visibility_margin_px;
+    problem.options.samples_per_ruling = options.samples_per_ruling;
+    problem.options.robust_loss = options.robust_loss;
+    problem.options.robust_cap_px = options.robust_cap_px;
+    images.resize(rig.cameras.size());
+    problem.SetDistanceImages(&images);
+    pose = Pose::Zero(model);
+  }
+
+  FrameResult Track(const std::vector<cv::Mat>& masks);
+  FrameResult Initialise(const std::vector<cv::Mat>& masks, TrackStatus status);
+
+  BodyModel model;
+  calib::Rig rig;
+  TrackerOptions options;
+  ContourFitProblem problem;
+  LmSolver lm;
+  Initializer initializer;
+  KinematicsData fk;
+  PredictedSilhouettes roi_silhouettes;
+  std::vector<DistanceImage> images;
+  Pose pose, prev_pose, start;
+  bool has_pose = false, has_prev = false;
+  double running_rms = -1;
+};
+
+using Clock = std::chrono::steady_clock;
+static double Ms(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+FrameResult TrackerImpl::Initialise(const std::vector<cv::Mat>& masks, TrackStatus status) {
+  FrameResult res;
+  const auto t0 = Clock::now();
+  const InitResult init = initializer.Run(masks);
+  res.initialised = true;
+  res.ms_fit = Ms(t0, Clock::now());
+  res.ms_total = res.ms_fit;
+  res.iterations = init.iterations;
+  if (!init.ok) {
+    res.status = TrackStatus::kLost;
+    res.pose = pose;
+    has_pose = false;
+    return res;
+  }
+  pose = init.pose;
+  has_pose = true;
+  has_prev = false;
+  running_rms = -1;
+  res.pose = pose;
+  res.rms_px = res.initial_rms_px = init.rms_px;
+  res.status = init.rms_px <= options.lost_rms_px ? TrackStatus::kTracking : status;
+  if (res.status != TrackStatus::kTracking) has_pose = false;  // try again next frame
+  return res;
+}
+
+FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
+  if (masks.size() != rig.cameras.size())
+    throw std::invalid_argument("Tracker::Track: " + std::to_string(masks.size()) + " masks for a rig of " +
+                                std::to_string(rig.cameras.size()) + " cameras");
+  for (size_t c = 0; c < masks.size(); ++c) {
+    const calib::Camera& cam = rig.cameras[c];
+    if (masks[c].type() != CV_8UC1 || masks[c].cols != cam.width() || masks[c].rows != cam.height())
+      throw std::invalid_argument("Tracker::Track: mask " + std::to_string(c) + " (camera " + cam.name() +
+                                  ") must be CV_8UC1 " + std::to_string(cam.width()) + "x" +
+                                  std::to_string(cam.height()));
+  }
+  if (!has_pose) return Initialise(masks, TrackStatus::kInitialising);
+
+  FrameResult res;
+  const auto t0 = Clock::now();
+  // Start pose: the previous solution, optionally with a constant-velocity prediction.
+  start = pose;
+  if (options.constant_velocity && has_prev) {
+    start.Plus(pose.Minus(prev_pose));
+    start.ClampToLimits(model);
+  }
+  // Distance transforms inside the predicted body's box + margin.
+  ForwardKinematics(model, start, &fk, false);
+  roi_silhouettes.Compute(model, fk, rig);
+  for (size_t c = 0; c < rig.cameras.size(); ++c) {
+    cv::Rect box = roi_silhouettes.BoundingBox(static_cast<int>(c));
+    const int m = options.roi_margin_px;
+    if (box.area() > 0) box = cv::Rect(box.x - m, box.y - m, box.width + 2 * m, box.height + 2 * m);
+    box &= cv::Rect(0, 0, masks[c].cols, masks[c].rows);
+    if (box.area() == 0) box = cv::Rect(0, 0, 2, 2);
+    images[c].Compute(masks[c], box, options.signed_distance);
+  }
+  const auto t1 = Clock::now();
+  res.ms_distance_transform = Ms(t0, t1);
+
+  problem.UpdateVisibility(start);
+  FitStats st;
+  problem.Evaluate(start, false, &st);
+  res.initial_rms_px = st.rms_px;
+  Pose fitted = start;
+  LmOptions lo;
+  lo.max_iterations = options.max_iterations;
+  lo.function_tolerance = options.function_tolerance;
+  lo.step_tolerance = options.step_tolerance;
+  lo.initial_lambda = options.initial_lambda;
+  lo.update_visibility_each_step = true;
+  lo.prior_weight = options.prior_weight;
+  lo.max_step_rad = options.max_step_rad;
+  const LmSummary sum = lm.Solve(&problem, lo, {}, &fitted);
+  problem.Evaluate(fitted, false, &st);
+  const auto t2 = Clock::now();
+  res.ms_fit = Ms(t1, t2);
+  res.ms_total = Ms(t0, t2);
+  res.iterations = sum.iterations;
+  res.rms_px = st.rms_px;
+  res.rms_px_per_camera = st.rms_px_per_camera;
+  res.num_points = st.num_points;
+  res.num_hidden = st.num_hidden;
+  res.pose = fitted;
+
+  const bool jump = running_rms > 0 && st.rms_px > options.lost_jump_factor * std::max(running_rms, 0.5);
+  const bool lost = st.rms_px > options.lost_rms_px || jump || st.num_points < options.min_points;
+  if (lost) {
+    res.status = TrackStatus::kLost;
+    if (options.auto_reinitialise) {
+      FrameResult re = Initialise(masks, TrackStatus::kReinitialising);
+      re.ms_distance_transform += res.ms_distance_transform;
+      re.ms_total += res.ms_total;
+      re.iterations += res.iterations;
+      re.initial_rms_px = res.initial_rms_px;
+      if (re.status != TrackStatus::kTracking) re.status = TrackStatus::kReinitialising;
+      return re;
+    }
+    has_pose = false;
+    return res;
+  }
+  res.status = TrackStatus::kTracking;
+  prev_pose = pose;
+  has_prev = true;
+  pose = fitted;
+  running_rms = running_rms < 0 ? st.rms_px : 0.8 * running_rms + 0.2 * st.rms_px;
+  return res;
+}
+
+Tracker::Tracker(BodyModel model, calib::Rig rig, TrackerOptions options)
+    : impl_(std::make_unique<TrackerImpl>(std::move(model), std::move(rig), options)) {}
+Tracker::~Tracker() = default;
+Tracker::Tracker(Tracker&&) noexcept = default;
+Tracker& Tracker::operator=(Tracker&&) noexcept = default;
+
+FrameResult Tracker::Track(const std::vector<cv::Mat>& masks) { return impl_->Track(masks); }
+
+void Tracker::SetPose(const Pose& pose) {
+  impl_->pose = pose;
+  impl_->has_pose = true;
+  impl_->has_prev = false;
+  impl_->running_rms = -1;
+}
+
+void Tracker::Reset() {
+  impl_->has_pose = false;
+  impl_->has_prev = false;
+  impl_->running_rms = -1;
+}
+
+const BodyModel& Tracker::model() const { return impl_->model; }
+const calib::Rig& Tracker::rig() const { return impl_->rig; }
+const TrackerOptions& Tracker::options() const { return impl_->options; }
+const Pose& Tracker::pose() const { return impl_->pose; }
+
+}  // namespace conetrack::tracker
