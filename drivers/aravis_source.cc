@@ -155,7 +155,17 @@ class AravisSource : public CameraSource {
   bool OpenDevice(std::string* error) {
     std::lock_guard<std::mutex> lock(control_mutex_);
     GError* err = nullptr;
+    // Aravis matches the id against device ids ("Aravis-Fake-CT0"),
+    // vendor-serial, user-defined names, physical ids and addresses, but not
+    // the bare serial number: resolve a serial through the device list.
     ArvCamera* camera = arv_camera_new(config_.id.c_str(), &err);
+    if (!camera) {
+      const std::string by_serial = DeviceIdForSerial(config_.id);
+      if (!by_serial.empty()) {
+        g_clear_error(&err);
+        camera = arv_camera_new(by_serial.c_str(), &err);
+      }
+    }
     if (!camera) {
       std::string m = err ? TakeError(&err) : "not found";
       std::string found;
@@ -174,6 +184,17 @@ class AravisSource : public CameraSource {
       return false;
     }
     return true;
+  }
+
+  static std::string DeviceIdForSerial(const std::string& serial) {
+    arv_update_device_list();
+    const unsigned n = arv_get_n_devices();
+    for (unsigned i = 0; i < n; ++i) {
+      const char* s = arv_get_device_serial_nbr(i);
+      const char* id = arv_get_device_id(i);
+      if (s && id && serial == s) return id;
+    }
+    return "";
   }
 
   void CloseDevice() {

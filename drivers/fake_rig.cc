@@ -135,7 +135,7 @@ struct FakeGigeRig::Impl {
   std::string address, serial;
   RenderFn render;
   int width = 0, height = 0;
-  bool realtime = true;
+  bool realtime = false;
   ArvGvFakeCamera* camera = nullptr;
   std::atomic<uint64_t> frames{0};
   double lost_ratio = 0;
@@ -145,8 +145,8 @@ struct FakeGigeRig::Impl {
                    ArvPixelFormat pixel_format) {
     auto* self = static_cast<Impl*>(user);
     // The fake camera's thread (GVCP, trigger polling and GVSP sending) is
-    // Aravis's; raise it to real-time the first time it runs our code, so a
-    // loaded host does not make the fake rig itself miss triggers.
+    // Aravis's; optionally raise it to real-time the first time it runs our
+    // code (see FakeRigOptions::realtime_priority for why this is off).
     thread_local bool raised = false;
     if (!raised && self->realtime) raised = RaiseThreadPriority(15, nullptr) || true;
     const uint64_t counter = self->frames.fetch_add(1);
@@ -263,6 +263,15 @@ FakeCameraStats FakeGigeRig::stats(int i) const {
   FakeCameraStats s;
   s.frames_generated = cameras_.at(i)->frames.load();
   return s;
+}
+
+bool FakeGigeRig::ReadRegister(int i, uint32_t address, uint32_t* value) const {
+  ArvGvFakeCamera* camera = cameras_.at(i)->camera;
+  if (!camera) return false;
+  guint32 v = 0;
+  if (!arv_fake_camera_read_register(arv_gv_fake_camera_get_fake_camera(camera), address, &v)) return false;
+  *value = v;
+  return true;
 }
 
 std::vector<CameraConfig> FakeGigeRig::CameraConfigs(double frame_rate_hz, TriggerMode mode) const {

@@ -42,10 +42,14 @@ struct FakeRigOptions {
   int height = 600;
   std::string serial_prefix = "CT";  // serial = prefix + index ("CT0", "CT1", ...)
   RenderFn render;          // optional synthetic images
-  bool realtime_priority = true;  // SCHED_FIFO for the fake cameras' threads when allowed
+  // SCHED_FIFO for the fake cameras' threads when allowed. Off by default:
+  // ArvGvFakeCamera's thread polls for triggers, and six of them at SCHED_FIFO
+  // starve the receivers' stream threads on a 2-core host (measured: 0 of
+  // ~300 frames per camera received).
+  bool realtime_priority = false;
 };
 
-// Per-mille packet loss -> ratio helper used by the CLI.
+// What one fake camera did (read from its side, for tests and the CLI).
 struct FakeCameraStats {
   uint64_t frames_generated = 0;  // fill-pattern calls (frames the camera built)
 };
@@ -73,6 +77,11 @@ class FakeGigeRig {
   std::string serial(int i) const;
   int num_cameras() const { return options_.num_cameras; }
   FakeCameraStats stats(int i) const;
+  // Reads one register of fake camera i as the camera sees it (the
+  // ARV_FAKE_CAMERA_REGISTER_* addresses of arvfakecamera.h: width, x offset,
+  // exposure, trigger mode, ...), to check what a client configured. False
+  // when the camera is not running.
+  bool ReadRegister(int i, uint32_t address, uint32_t* value) const;
 
   // Camera configs for this rig (driver aravis, id = address, Mono8, full
   // width x height ROI), ready for Acquisition.

@@ -324,6 +324,11 @@ bool SoftwareTrigger::Start(std::string* error) {
 void SoftwareTrigger::Stop() {
   stop_ = true;
   if (thread_.joinable()) thread_.join();
+  {
+    // Take the mutex so that a worker between its predicate check and its
+    // wait cannot miss this notification.
+    std::lock_guard<std::mutex> lock(mutex_);
+  }
   cv_.notify_all();
   for (auto& w : workers_)
     if (w.joinable()) w.join();
