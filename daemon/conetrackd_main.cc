@@ -21,7 +21,7 @@ static const char kUsage[] =
     "                  [--record NAME] [--no-record] [--quiet] [--print-config]\n"
     "  --config FILE   YAML configuration (default: the embedded simulated six-camera rig;\n"
     "                  every key is documented in daemon/conetrackd.example.yaml)\n"
-    "  --frames N      stop cleanly after N published poses (scripted runs)\n"
+    "  --frames N      stop cleanly after N frame sets past the background learning (scripted runs)\n"
     "  --duration S    stop cleanly after S seconds\n"
     "  --motion FILE   BVH motion for the simulated rig (rig.simulation.motion)\n"
     "  --record NAME   record a full session (raw frames + poses) named NAME once the background is learnt\n"
@@ -115,6 +115,7 @@ int main(int argc, char** argv) {
   std::fflush(stdout);
   notifier.Ready("learning the background");
   const bool scripted = frames > 0 || duration > 0;
+  const long background_frames = config.silhouette.background_frames;
   if (record_name.empty() && !config.recording.auto_start.empty()) record_name = config.recording.auto_start;
   bool raw = true;
   if (record_name.empty() && scripted && !no_record) { record_name = "run-" + UtcStamp(); raw = false; }
@@ -157,7 +158,7 @@ int main(int argc, char** argv) {
       if (!quiet) { std::printf("%s\n", line.c_str()); std::fflush(stdout); }
       notifier.Status(line.substr(0, 200));
     }
-    if (frames > 0 && pipeline.poses_published() >= static_cast<uint64_t>(frames)) break;
+    if (frames > 0 && pipeline.frame_sets_acquired() >= static_cast<uint64_t>(frames + background_frames)) break;
     if (duration > 0 && std::chrono::duration<double>(now - t0).count() >= duration) break;
     if (pipeline.finished()) break;
   }

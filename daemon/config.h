@@ -83,10 +83,15 @@ struct TrackerConfig {
   int max_iterations = 20;
   bool sliding_term = true;
   double lost_rms_px = 4.0;     // above this the frame's status is "lost"
+  // How a track starts (first frame, after a loss or a reset): "silhouettes"
+  // (the tracker's automatic initialisation) or "ground_truth" (simulated rig
+  // only: start from the simulation's true pose; for measuring the pipeline
+  // and the frame-to-frame tracker without the initialisation's cost).
+  std::string init = "silhouettes";
 };
 
 struct PipelineConfig {
-  int queue_depth = 3;          // frame sets per inter-stage queue
+  int queue_depth = 1;          // frame sets per inter-stage queue (1: a stage always takes the newest set)
   int silhouette_threads = 2;   // threads of the silhouette stage (cameras in parallel)
 };
 

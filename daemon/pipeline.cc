@@ -247,7 +247,7 @@ void Pipeline::TrackerLoop() {
       ++reinit_count_;
     }
     const int64_t t0 = NowNs();
-    w->track = tracker_->Track(w->masks);
+    w->track = tracker_->Track(w->masks, w->set->ground_truth);
     cost_tracker_.Add(Ms(NowNs() - t0));
     tracked_.fetch_add(1);
     w->masks.clear();

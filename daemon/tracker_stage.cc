@@ -26,7 +26,8 @@ TrackerStage::TrackerStage(tracker::BodyModel model, calib::Rig rig, const Track
   options_.max_iterations = config.max_iterations;
   options_.use_sliding = config.sliding_term;
   options_.lost_rms_px = config.lost_rms_px;
-  options_.auto_reinitialise = true;
+  init_from_truth_ = config.init == "ground_truth";
+  options_.auto_reinitialise = !init_from_truth_;
   options_.roi_margin_px = roi_margin_px;
 }
 
@@ -38,8 +39,14 @@ void TrackerStage::Reset() {
   have_pose_ = false;
 }
 
-TrackerStage::Output TrackerStage::Track(const std::vector<cv::Mat>& masks) {
+TrackerStage::Output TrackerStage::Track(const std::vector<cv::Mat>& masks, const std::vector<double>& ground_truth) {
   Output out;
+  bool seeded = false;
+  if (init_from_truth_ && !have_pose_ && static_cast<int>(ground_truth.size()) == model_.num_params()) {
+    last_pose_ = FromStd(ground_truth);
+    have_pose_ = true;
+    seeded = true;
+  }
   uint64_t subset = 0;
   std::vector<cv::Mat> used;
   for (std::size_t i = 0; i < masks.size() && i < 64; ++i) {
@@ -63,13 +70,16 @@ TrackerStage::Output TrackerStage::Track(const std::vector<cv::Mat>& masks) {
     }
     it = trackers_.emplace(subset, std::make_unique<tracker::Tracker>(model_, sub, options_)).first;
     if (have_pose_) it->second->SetPose(last_pose_);
-  } else if (subset != current_subset_ && have_pose_) {
+  } else if ((subset != current_subset_ || seeded) && have_pose_) {
     it->second->SetPose(last_pose_);
   }
   current_subset_ = subset;
   tracker::FrameResult r = it->second->Track(used);
   last_pose_ = r.pose;
   have_pose_ = true;
+  // Without automatic re-initialisation the tracker forgets its pose on a
+  // loss; the next frame then starts from the ground truth again.
+  if (init_from_truth_ && r.status == tracker::TrackStatus::kLost) have_pose_ = false;
   out.params = ToStd(r.pose.ToVector());
   out.status = FromTracker(r.status);
   out.rms_px = r.rms_px;

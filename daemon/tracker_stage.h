@@ -44,8 +44,10 @@ class TrackerStage {
   TrackerStage(tracker::BodyModel model, calib::Rig rig, const TrackerConfig& config, int roi_margin_px = 40);
   ~TrackerStage();
   // masks[i]: camera i's CV_8UC1 0/255 silhouette, or an empty Mat when the
-  // camera delivered nothing.
-  Output Track(const std::vector<cv::Mat>& masks);
+  // camera delivered nothing. ground_truth: the simulation's true parameters
+  // of this set (empty for real cameras); used only with tracker.init
+  // "ground_truth", to start a track (first frame, after a loss or a reset).
+  Output Track(const std::vector<cv::Mat>& masks, const std::vector<double>& ground_truth = {});
   // Forget the track: the next frame initialises from the silhouettes.
   void Reset();
   void PartsAndJoints(const std::vector<double>& params, std::vector<PartPose>* parts,
@@ -62,6 +64,7 @@ class TrackerStage {
   std::map<uint64_t, std::unique_ptr<tracker::Tracker>> trackers_;  // by camera subset bitmask
   uint64_t current_subset_ = 0;
   bool have_pose_ = false;
+  bool init_from_truth_ = false;
   tracker::Pose last_pose_;
 };
 

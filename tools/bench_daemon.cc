@@ -1,0 +1,114 @@
+// bench_daemon: end-to-end throughput and latency of conetrackd's pipeline on
+// the simulated rig (in process, no sockets: the TCP stream's encoding is
+// included in the output stage, the send is not).
+//
+//   bench_daemon [--width W] [--height H] [--cameras N] [--fps F] [--seconds S]
+//                [--init ground_truth|silhouettes] [--mode paced|unpaced|both]
+//
+// paced:   the rig triggers at F fps (default 30) for S seconds, live queues
+//          (drop-oldest): published poses/s, frame sets dropped, latency from
+//          the trigger to the pose leaving the output stage (median, p99), and
+//          each stage's cost in ms per frame set.
+// unpaced: the rig delivers as fast as the pipeline takes frames and the
+//          queues wait (nothing dropped): the pipeline's maximum throughput.
+// The tracker starts from the simulation's true pose (tracker.init
+// ground_truth) unless --init silhouettes: this measures frame-to-frame
+// tracking, not the automatic initialisation.
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <thread>
+
+#include "daemon/sources.h"
+
+using namespace conetrack::daemon;
+
+namespace {
+
+struct Args {
+  int width = 800, height = 600, cameras = 6;
+  double fps = 30, seconds = 20;
+  std::string init = "ground_truth", mode = "both";
+};
+
+double J(const nlohmann::json& j, const char* a, const char* b) { return j[a][b].get<double>(); }
+
+void RunOnce(const Args& a, bool paced) {
+  DaemonConfig c = LoadDefaultConfig();
+  c.rig.simulation.width = a.width;
+  c.rig.simulation.height = a.height;
+  c.rig.simulation.num_cameras = a.cameras;
+  c.trigger.fps = a.fps;
+  c.trigger.realtime = paced;
+  c.tracker.init = a.init;
+  c.outputs.tcp_enabled = false;
+  c.outputs.control_socket = "/tmp/bench_daemon-" + std::to_string(getpid()) + ".sock";
+  PipelineOptions o;
+  o.deterministic = !paced;
+  o.publish_tcp = false;
+  LivePipeline lp = BuildLivePipeline(c, o);
+  std::string error;
+  if (!lp.pipeline->Start(&error)) {
+    std::fprintf(stderr, "bench_daemon: %s\n", error.c_str());
+    std::exit(1);
+  }
+  // Warm-up: background learning and the first tracked frames.
+  while (lp.pipeline->poses_published() < 5) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  const uint64_t p0 = lp.pipeline->poses_published(), a0 = lp.pipeline->frame_sets_acquired(),
+                 d0 = lp.pipeline->frame_sets_dropped();
+  const auto t0 = std::chrono::steady_clock::now();
+  std::this_thread::sleep_for(std::chrono::duration<double>(a.seconds));
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const uint64_t p1 = lp.pipeline->poses_published(), a1 = lp.pipeline->frame_sets_acquired(),
+                 d1 = lp.pipeline->frame_sets_dropped();
+  const nlohmann::json st = lp.pipeline->Status();
+  lp.pipeline->Stop("benchmark done");
+  const nlohmann::json& sm = st["stage_ms"];
+  std::printf("%-8s %4dx%-4d %d cams  in %6.1f sets/s  out %6.1f poses/s  dropped %5.1f%%  latency med %7.1f p99 %7.1f ms"
+              "  | ms/set med (p99): copy %.2f (%.2f) silhouette %.1f (%.1f) tracker %.1f (%.1f) output %.2f (%.2f)"
+              "  | tracker %s rms %.2f px, %.0f it, vs truth median %.0f mm\n",
+              paced ? "paced" : "unpaced", a.width, a.height, a.cameras, (a1 - a0) / secs, (p1 - p0) / secs,
+              a1 > a0 ? 100.0 * (d1 - d0) / (a1 - a0) : 0.0, J(st, "latency_ms", "median"), J(st, "latency_ms", "p99"),
+              J(sm, "acquisition_tap", "median"), J(sm, "acquisition_tap", "p99"), J(sm, "silhouette", "median"),
+              J(sm, "silhouette", "p99"), J(sm, "tracker", "median"), J(sm, "tracker", "p99"), J(sm, "output", "median"),
+              J(sm, "output", "p99"), st["tracker"]["status"].get<std::string>().c_str(),
+              J(st["tracker"], "rms_px_recent", "median"), st["tracker"]["iterations"].get<double>(),
+              st["accuracy"].contains("median") ? st["accuracy"]["median"].get<double>() : -1.0);
+  std::fflush(stdout);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Args a;
+  for (int i = 1; i < argc; ++i) {
+    const std::string k = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) { std::fprintf(stderr, "bench_daemon: %s needs a value\n", k.c_str()); std::exit(2); }
+      return argv[++i];
+    };
+    if (k == "--width") a.width = std::atoi(next().c_str());
+    else if (k == "--height") a.height = std::atoi(next().c_str());
+    else if (k == "--cameras") a.cameras = std::atoi(next().c_str());
+    else if (k == "--fps") a.fps = std::atof(next().c_str());
+    else if (k == "--seconds") a.seconds = std::atof(next().c_str());
+    else if (k == "--init") a.init = next();
+    else if (k == "--mode") a.mode = next();
+    else { std::fprintf(stderr, "usage: bench_daemon [--width W] [--height H] [--cameras N] [--fps F] [--seconds S] "
+                                "[--init ground_truth|silhouettes] [--mode paced|unpaced|both]\n"); return 2; }
+  }
+  std::printf("bench_daemon: simulated rig, %d cameras %dx%d, %.0f fps trigger (paced), %.0f s per run, tracker.init %s, "
+              "%u hardware threads\n", a.cameras, a.width, a.height, a.fps, a.seconds, a.init.c_str(),
+              std::thread::hardware_concurrency());
+  try {
+    if (a.mode == "paced" || a.mode == "both") RunOnce(a, true);
+    if (a.mode == "unpaced" || a.mode == "both") RunOnce(a, false);
+  } catch (const ConfigError& e) {
+    std::fprintf(stderr, "bench_daemon: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
