@@ -15,8 +15,8 @@
 //    and of the solver's screw-space J^T J accumulation (Evaluate with_jacobian).
 //
 // Usage: bench_tracker [--frames N] [--bvh FILE] [--no-sliding] [--no-visibility]
-//                      [--auto-init] [--unsigned] [--samples S] [--prior W]
-//                      [--csv FILE] [--verbose]
+//                      [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W]
+//                      [--floor F] [--min-lambda L] [--ftol T] [--max-iterations N] [--csv FILE] [--verbose]
 // Benchmarks print figures; nothing here is a timed test.
 #include <opencv2/core.hpp>
 
@@ -55,7 +55,8 @@ double Median(std::vector<double> v) {
 [[noreturn]] void Usage(const char* why) {
   std::fprintf(stderr,
                "bench_tracker: %s\nusage: bench_tracker [--frames N] [--bvh FILE] [--no-sliding] [--no-visibility]\n"
-               "                     [--auto-init] [--unsigned] [--samples S] [--prior W] [--csv FILE] [--verbose]\n",
+               "                     [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W] [--floor F]\n"
+               "                     [--min-lambda L] [--ftol T] [--max-iterations N] [--csv FILE] [--verbose]\n",
                why);
   std::exit(2);
 }
@@ -82,6 +83,11 @@ int main(int argc, char** argv) {
     else if (a == "--unsigned") options.signed_distance = false;
     else if (a == "--samples") options.samples_per_ruling = std::atoi(value().c_str());
     else if (a == "--prior") options.prior_weight = std::atof(value().c_str());
+    else if (a == "--rest") options.rest_prior_weight = std::atof(value().c_str());
+    else if (a == "--floor") options.lm_diagonal_floor = std::atof(value().c_str());
+    else if (a == "--min-lambda") options.lm_min_lambda = std::atof(value().c_str());
+    else if (a == "--ftol") options.function_tolerance = std::atof(value().c_str());
+    else if (a == "--max-iterations") options.max_iterations = std::atoi(value().c_str());
     else if (a == "--verbose") verbose = true;
     else Usage(("unknown option " + a).c_str());
   }
@@ -106,11 +112,12 @@ int main(int argc, char** argv) {
   frames = std::min(frames, motion.num_frames());
   const calib::Rig rig = calib::MakeRingRig();
   std::printf("sequence: %s, %d frames at %.0f fps, %zu cameras %dx%d, sliding %s, visibility %s, %s distance, "
-              "%d samples/ruling, prior %.0f\n",
+              "%d samples/ruling, prior %.0f, rest prior %.1f, LM floor %.0f min lambda %.0e ftol %.0e\n",
               bvh_path.empty() ? "built-in motion" : bvh_path.c_str(), frames, motion.fps, rig.cameras.size(),
               rig.cameras[0].width(), rig.cameras[0].height(), options.use_sliding ? "on" : "off",
               options.visibility ? "on" : "off", options.signed_distance ? "signed" : "unsigned",
-              options.samples_per_ruling, options.prior_weight);
+              options.samples_per_ruling, options.prior_weight, options.rest_prior_weight, options.lm_diagonal_floor,
+              options.lm_min_lambda, options.function_tolerance);
 
   Tracker tracker(model, rig, options);
   KinematicsData fk_true(model), fk_est(model);

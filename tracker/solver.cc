@@ -123,7 +123,7 @@ void ContourFitProblem::UpdateVisibility(const Pose& pose) {
     ruling_theta_[ri] = theta;
     ruling_theta_valid_[ri] = 1;
     if (options.visibility)
-      hidden_[idx] = silhouettes_.Hidden(c, p, pixel, options.visibility_margin_px, &occluders) ? 1 : 0;
+      hidden_[idx] = silhouettes_.Hidden(c, p, pixel, -options.visibility_margin_px, &occluders) ? 1 : 0;
   });
 }
 
@@ -240,12 +240,19 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
       prior += d * d;
     }
     c += 0.5 * w * prior;
+    const bool rest = static_cast<int>(opt.rest_prior.size()) == nj;
+    if (rest)
+      for (int i = 0; i < nj; ++i) c += 0.5 * opt.rest_prior[i] * q.joint_angles_rad[i] * q.joint_angles_rad[i];
     if (with_jacobian) {
       jtj_ = problem->jtj();
       g_ = problem->jtr();
       for (int i = 0; i < nj; ++i) {
         jtj_(6 + i, 6 + i) += w;
         g_[6 + i] += w * (q.joint_angles_rad[i] - start_.joint_angles_rad[i]);
+        if (rest) {
+          jtj_(6 + i, 6 + i) += opt.rest_prior[i];
+          g_[6 + i] += opt.rest_prior[i] * q.joint_angles_rad[i];
+        }
       }
     }
     return c;
@@ -264,7 +271,7 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
         A_(j, j) = 1.0;
         rhs_[j] = 0;
       } else {
-        A_(j, j) += lambda * std::max(jtj_(j, j), 1e-6);
+        A_(j, j) += lambda * std::max(jtj_(j, j), opt.diagonal_floor);
         rhs_[j] = -g_[j];
       }
     }
@@ -276,7 +283,8 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
       continue;
     }
     dx_ = llt_.solve(rhs_);
-    const double biggest = dx_.cwiseAbs().maxCoeff();
+    int big_index = 0;
+    const double biggest = dx_.cwiseAbs().maxCoeff(&big_index);
     if (biggest > opt.max_step_rad) dx_ *= opt.max_step_rad / biggest;
     candidate_ = *pose;
     candidate_.Plus(dx_);
@@ -285,13 +293,13 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
     const double predicted = -(dx_.dot(g_) + 0.5 * dx_.dot(jtj_ * dx_));
     const double rho = predicted > 0 ? (cost - new_cost) / predicted : -1;
     if (std::getenv("CONETRACK_LM_TRACE"))
-      std::fprintf(stderr, "lm it %d cost %.3f new %.3f rho %.2f lambda %.1e |dx| %.4f\n", it, cost, new_cost, rho, lambda,
-                   dx_.norm());
+      std::fprintf(stderr, "lm it %d cost %.3f new %.3f rho %.2f lambda %.1e |dx| %.4f max %.4f (param %d)\n", it, cost,
+                   new_cost, rho, lambda, dx_.norm(), biggest, big_index);
     if (new_cost < cost && rho > 0) {
       const double rel = (cost - new_cost) / std::max(cost, 1e-12);
       *pose = candidate_;
       cost = new_cost;
-      lambda *= std::max(1.0 / 3.0, 1.0 - std::pow(2 * rho - 1, 3));
+      lambda = std::max(opt.min_lambda, lambda * std::max(1.0 / 3.0, 1.0 - std::pow(2 * rho - 1, 3)));
       nu = 2;
       const bool done = rel < opt.function_tolerance || dx_.norm() < opt.step_tolerance;
       if (done) {
@@ -303,7 +311,8 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
     } else {
       lambda *= nu;
       nu *= 2;
-      if (dx_.norm() < opt.step_tolerance) {
+      // Nothing left to gain: the model itself predicts a negligible decrease.
+      if (dx_.norm() < opt.step_tolerance || predicted < opt.function_tolerance * cost) {
         sum.converged = true;
         break;
       }

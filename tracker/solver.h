@@ -44,7 +44,7 @@ namespace conetrack::tracker {
 struct ContourFitOptions {
   bool use_sliding = true;
   bool visibility = true;
-  double visibility_margin_px = 1.0;
+  double visibility_margin_px = 2.0;  // hidden when inside or within this distance of another part's silhouette
   int samples_per_ruling = 8;
   RobustLoss robust_loss = RobustLoss::kHuber;
   double robust_cap_px = 8.0;
@@ -122,6 +122,12 @@ struct LmOptions {
   // others (a visible limb's J^T J diagonal is ~1e4-1e5 px^2 / rad^2).
   double prior_weight = 100.0;
   double max_step_rad = 0.25;  // the largest change of one parameter in one step (m for translations)
+  // Marquardt damping lambda * max(diag(J^T J)_j, diagonal_floor): the floor (px^2 / rad^2) keeps weakly observed
+  // DOFs (twists of round limbs) from taking huge Gauss-Newton steps along near-null directions.
+  double diagonal_floor = 1e-6;
+  double min_lambda = 0;  // lambda never drops below this
+  // Per joint DOF: weight (px^2 / rad^2) of a pull towards 0 (the model's zero pose); empty = none.
+  std::vector<double> rest_prior;
 };
 
 struct LmSummary {

@@ -23,6 +23,8 @@ bool TrackerOptions::IsValid(std::string* error) const {
   if (!(visibility_margin_px >= 0)) return fail("visibility_margin_px must be >= 0");
   if (!(function_tolerance > 0) || !(step_tolerance > 0)) return fail("function_tolerance and step_tolerance must be > 0");
   if (!(initial_lambda > 0)) return fail("initial_lambda must be > 0");
+  if (!(lm_diagonal_floor >= 0) || !(lm_min_lambda >= 0)) return fail("lm_diagonal_floor and lm_min_lambda must be >= 0");
+  if (!(prior_weight >= 0) || !(rest_prior_weight >= 0)) return fail("prior_weight and rest_prior_weight must be >= 0");
   if (!(lost_rms_px > 0) || !(lost_jump_factor > 1)) return fail("lost_rms_px must be > 0 and lost_jump_factor > 1");
   if (min_points < 0) return fail("min_points must be >= 0");
   if (init_heading_samples < 1 || init_starts_per_chain < 1)
@@ -58,6 +60,11 @@ class TrackerImpl {
     images.resize(rig.cameras.size());
     problem.SetDistanceImages(&images);
     pose = Pose::Zero(model);
+    rest_prior.assign(model.num_joint_dofs(), 0.0);
+    for (int d = 0; d < model.num_joint_dofs(); ++d) {
+      const double h = 0.5 * (model.dofs()[d].upper_rad - model.dofs()[d].lower_rad);
+      rest_prior[d] = options.rest_prior_weight / std::max(h * h, 1e-4);
+    }
   }
 
   FrameResult Track(const std::vector<cv::Mat>& masks);
@@ -75,6 +82,7 @@ class TrackerImpl {
   Pose pose, prev_pose, start;
   bool has_pose = false, has_prev = false;
   double running_rms = -1;
+  std::vector<double> rest_prior;  // per joint DOF (px^2/rad^2)
 };
 
 using Clock = std::chrono::steady_clock;
@@ -155,6 +163,9 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   lo.update_visibility_each_step = true;
   lo.prior_weight = options.prior_weight;
   lo.max_step_rad = options.max_step_rad;
+  lo.diagonal_floor = options.lm_diagonal_floor;
+  lo.min_lambda = options.lm_min_lambda;
+  lo.rest_prior = rest_prior;
   const LmSummary sum = lm.Solve(&problem, lo, {}, &fitted);
   problem.Evaluate(fitted, false, &st);
   const auto t2 = Clock::now();

@@ -41,7 +41,9 @@ enum class RobustLoss {
 struct TrackerOptions {
   bool use_sliding = true;           // the B term of eq. 31 (switchable for the ablation)
   bool visibility = true;            // drop predicted points inside other parts' predicted silhouettes
-  double visibility_margin_px = 1.0; // a point is hidden when inside another silhouette by more than this
+  // A point is hidden when inside, or within this distance (px) outside, another part's predicted silhouette:
+  // near a contact the observed outline of the union does not show the part's own edge.
+  double visibility_margin_px = 2.0;
   int max_iterations = 20;           // LM iterations per frame
   double robust_cap_px = 8.0;        // far-away points are capped (scale of robust_loss)
   RobustLoss robust_loss = RobustLoss::kHuber;
@@ -53,11 +55,19 @@ struct TrackerOptions {
   bool signed_distance = true;
   int roi_margin_px = 40;            // distance transform only in the predicted body's box + this margin
   // LM: stop when the relative cost decrease or the step norm (rad / m) is below these.
-  double function_tolerance = 1e-4;
+  double function_tolerance = 1e-3;
   double step_tolerance = 1e-4;
-  double initial_lambda = 1e-3;      // relative to the diagonal of J^T J (Marquardt)
+  double initial_lambda = 1e-2;      // relative to the diagonal of J^T J (Marquardt)
   double prior_weight = 100.0;       // px^2/rad^2 pull of each joint angle to the frame's start (unobserved DOFs)
   double max_step_rad = 0.25;        // largest change of one parameter per LM step (rad, m)
+  // LM damping lambda * max(diag(J^T J)_j, lm_diagonal_floor) (px^2/rad^2), lambda >= lm_min_lambda: a trust
+  // region for the weakly observed DOFs (twists of round limbs, neck/head) whose own diagonal is tiny.
+  double lm_diagonal_floor = 1e4;
+  double lm_min_lambda = 1e-2;
+  // Weak pull of every joint angle towards the model's zero pose, rest_prior_weight / h^2 (px^2/rad^2) with h the
+  // DOF's half range in rad: bounds the drift of DOFs the silhouettes cannot see (a twist of a round limb is
+  // invisible) that the frame-to-frame prior_weight alone lets random-walk. 0 disables it.
+  double rest_prior_weight = 0.0;
   // Lost-track detection (residual jump).
   double lost_rms_px = 4.0;
   double lost_jump_factor = 3.0;

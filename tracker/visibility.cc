@@ -123,14 +123,14 @@ void PredictedSilhouettes::Compute(const BodyModel& model, const KinematicsData&
 }
 
 bool PredictedSilhouettes::Hidden(int cam, int part, const Eigen::Vector2d& pixel, double margin,
-                                  const std::vector<bool>* occluders) const {
+                                  const std::vector<bool>* occluders, double cap_margin) const {
   const int base = cam * num_parts_;
   for (int q = 0; q < num_parts_; ++q) {
     if (q == part) continue;
     if (occluders && !(*occluders)[q]) continue;
     if (hull_[base + q].InsideBy(pixel, margin)) return true;
   }
-  return cap1_[base + part].InsideBy(pixel, margin) || cap2_[base + part].InsideBy(pixel, margin);
+  return cap1_[base + part].InsideBy(pixel, cap_margin) || cap2_[base + part].InsideBy(pixel, cap_margin);
 }
 
 cv::Rect PredictedSilhouettes::BoundingBox(int cam, const std::vector<bool>* use) const {

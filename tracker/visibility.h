@@ -44,10 +44,12 @@ class PredictedSilhouettes {
   void Compute(const BodyModel& model, const KinematicsData& fk, const calib::Rig& rig);
 
   // Whether a contour point of `part` at `pixel` in camera `cam` is hidden: inside an occluding
-  // part's polygon (occluders[q], or every other part when occluders is null) or inside one of
-  // the part's own end caps, by more than margin_px.
+  // part's polygon (occluders[q], or every other part when occluders is null) by more than margin_px
+  // (a negative margin hides points that are within -margin_px OUTSIDE it: near a contact the two
+  // outlines merge in the observed silhouette), or inside one of the part's own end caps by more
+  // than cap_margin_px.
   bool Hidden(int cam, int part, const Eigen::Vector2d& pixel, double margin_px,
-              const std::vector<bool>* occluders = nullptr) const;
+              const std::vector<bool>* occluders = nullptr, double cap_margin_px = 1.0) const;
   const ConvexPolygon& PartPolygon(int cam, int part) const { return hull_[Index(cam, part)]; }
   // Bounding box of the predicted body in a camera (integer pixels, may be empty), parts where use[part].
   cv::Rect BoundingBox(int cam, const std::vector<bool>* use = nullptr) const;
