@@ -47,12 +47,15 @@ target_sources(conetrack_tracker PRIVATE
   synthetic_scene.cc
   bvh.cc
   retarget.cc
+  plot.cc
+  evaluation.cc
 )
 conetrack_test(NAME tracker_render_test SOURCES render_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_motion_test SOURCES motion_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_synthetic_scene_test SOURCES synthetic_scene_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_bvh_test SOURCES bvh_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_retarget_test SOURCES retarget_test.cc LIBS conetrack_tracker)
+conetrack_test(NAME tracker_evaluation_test SOURCES evaluation_test.cc LIBS conetrack_tracker TIMEOUT 240)
 
 # Tracker core (owner: tracker-core): extremal contours, chamfer, visibility, LM solver, tracker, initialisation, drawing.
 target_sources(conetrack_tracker PRIVATE

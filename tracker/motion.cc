@@ -189,7 +189,7 @@ Motion ResampleMotion(const Motion& motion, double fps) {
   out.name = motion.name;
   out.fps = fps;
   if (motion.poses.empty()) return out;
-  const int n = static_cast<int>(std::floor(motion.duration_s() * fps + 1e-9)) + 1;
+  const int n = static_cast<int>(std::floor(motion.duration_s() * fps + 1e-6)) + 1;
   out.poses.reserve(n);
   for (int i = 0; i < n; ++i) out.poses.push_back(InterpolatePose(motion, i / fps));
   return out;

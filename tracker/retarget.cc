@@ -113,11 +113,11 @@ RetargetMapping CmuMapping() {
       {"l_clavicle", "LeftShoulder", "LeftArm", 0},
       {"l_upperarm", "LeftArm", "LeftForeArm", 0},
       {"l_forearm", "LeftForeArm", "LeftHand", 0},
-      {"l_hand", "LeftHand", "LeftHandIndex1|LeftFingerBase|LeftHandMiddle1|end", 0},
+      {"l_hand", "LeftFingerBase|LeftHand", "LeftHandIndex1|LeftHandMiddle1|end", 0},
       {"r_clavicle", "RightShoulder", "RightArm", 0},
       {"r_upperarm", "RightArm", "RightForeArm", 0},
       {"r_forearm", "RightForeArm", "RightHand", 0},
-      {"r_hand", "RightHand", "RightHandIndex1|RightFingerBase|RightHandMiddle1|end", 0},
+      {"r_hand", "RightFingerBase|RightHand", "RightHandIndex1|RightHandMiddle1|end", 0},
       {"l_thigh", "LeftUpLeg", "LeftLeg", 0},
       {"l_shin", "LeftLeg", "LeftFoot", 0},
       {"l_foot", "LeftFoot", "LeftToeBase|LeftToe|end", 0},
@@ -214,6 +214,13 @@ std::string RetargetReport::Summary() const {
     << max_joint_residual_mm << " mm (includes bone-length differences between model and subject); bone directions mean "
     << std::setprecision(2) << mean_bone_direction_error_deg << " deg, max " << max_bone_direction_error_deg
     << " deg; " << clamped_angles << " joint-angle values clamped into the limits\n";
+  if (!bone_direction_error_deg_per_part.empty()) {
+    auto worst = bone_direction_error_deg_per_part;
+    std::sort(worst.begin(), worst.end(), [](const auto& a, const auto& b) { return a.second > b.second; });
+    o << "retarget: largest bone-direction errors (mean deg):";
+    for (size_t k = 0; k < worst.size() && k < 5; ++k) o << " " << worst[k].first << " " << worst[k].second;
+    o << "\n";
+  }
   o << "retarget: re-centred by (" << recentre_offset_m.x() << ", " << recentre_offset_m.y()
     << ") m; horizontal range " << horizontal_range_m.x() << " x " << horizontal_range_m.y() << " m\n";
   for (const auto& w : warnings) o << "warning: " << w << "\n";
@@ -240,6 +247,27 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
   }
   rep.naming = mapping.source;
   const Eigen::Matrix3d W = AxesFromBvh(mapping.up_axis);
+
+  // Rest pose of the BVH.
+  std::vector<Eigen::Isometry3d> rest;
+  bvh.ForwardKinematics(-1, &rest);
+  // A bone end must lie away from its joint in the rest pose: skeletons such as
+  // the CMU conversion have zero-length links (Hips -> LowerBack, Spine1 -> Neck,
+  // LeftHand -> LeftFingerBase). A zero-length end is replaced by its first
+  // descendant that is not at the joint.
+  auto rest_distance = [&](int joint, int end) {
+    return (rest[end].translation() - rest[joint].translation()).norm();
+  };
+  double rest_extent = 0;
+  for (const auto& T : rest) rest_extent = std::max(rest_extent, T.translation().norm());
+  const double zero_length = 1e-6 * std::max(rest_extent, 1e-9);
+  auto away_from = [&](int joint, int end) {
+    while (end >= 0 && rest_distance(joint, end) <= zero_length) {
+      const auto& ch = bvh.joints[end].children;
+      end = ch.empty() ? -1 : ch[0];
+    }
+    return end;
+  };
 
   // Resolve the mapping.
   std::vector<ResolvedEntry> entries;
@@ -271,17 +299,26 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
         continue;
       }
       const int k = FindJoint(bvh, alt);
-      if (k >= 0 && IsDescendant(bvh, k, r.joint)) {
+      if (k >= 0 && IsDescendant(bvh, k, r.joint) && rest_distance(r.joint, k) > zero_length) {
         r.end_joint = k;
         resolved = true;
         break;
       }
     }
+    for (const auto& alt : SplitAlternatives(e.end_joint)) {  // only zero-length ends named: descend
+      const int k = alt == "end" ? -1 : FindJoint(bvh, alt);
+      if (resolved || k < 0 || !IsDescendant(bvh, k, r.joint)) continue;
+      const int d = away_from(r.joint, k);
+      if (d >= 0) {
+        r.end_joint = d;
+        resolved = true;
+      }
+    }
     if (!resolved && !e.end_joint.empty() && e.line > 0)
       throw BvhError(at + "no bone end '" + e.end_joint + "' below joint '" + j.name + "'");
     if (!resolved) {
-      if (!j.children.empty()) {
-        r.end_joint = j.children[0];
+      if (!j.children.empty() && away_from(r.joint, j.children[0]) >= 0) {
+        r.end_joint = away_from(r.joint, j.children[0]);
       } else if (j.has_end_site) {
         r.use_end_site = true;
       } else {
@@ -296,9 +333,6 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
   const int root_entry = entry_of_part[model_in.root()];
   if (root_entry < 0) throw BvhError(where + "the model's root part '" + model_in.parts()[0].name + "' is not mapped");
 
-  // Rest pose of the BVH.
-  std::vector<Eigen::Isometry3d> rest;
-  bvh.ForwardKinematics(-1, &rest);
   auto bone_end = [&](const ResolvedEntry& r, const std::vector<Eigen::Isometry3d>& T) {
     return r.use_end_site ? bvh.EndSiteInWorld(r.joint, T) : Eigen::Vector3d(T[r.end_joint].translation());
   };
@@ -387,47 +421,97 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
   if (skip >= bvh.num_frames()) throw BvhError(where + "skipping " + std::to_string(skip) + " frames leaves none");
   rep.skipped_frames = skip;
   rep.bvh_frames_used = bvh.num_frames() - skip;
+  // Frame times are printed with few digits (".0083333" for 120 fps): snap a
+  // rate within 0.01 % of an integer to it, so that durations come out exact.
   rep.bvh_fps = bvh.fps();
+  if (rep.bvh_fps > 0 && std::abs(rep.bvh_fps - std::round(rep.bvh_fps)) < 1e-4 * rep.bvh_fps)
+    rep.bvh_fps = std::round(rep.bvh_fps);
 
   // Per frame: world rotations, then joint angles with the achieved parents.
   Motion raw;
   raw.name = bvh.source;
-  raw.fps = bvh.fps();
+  raw.fps = rep.bvh_fps;
   std::vector<Eigen::Isometry3d> T;
   std::vector<Eigen::Matrix3d> achieved(model.num_parts());
   KinematicsData fk(model);
   double sum_res = 0, sum_dir = 0;
+  std::vector<double> part_dir_sum(entries.size(), 0.0);
   long n_res = 0, n_dir = 0;
-  // Hinges (elbows, knees: fewer than 3 DOFs): the parent's twist is chosen so
-  // that the child's bone lies in the hinge's plane (orientation transfer alone
-  // would leave the BVH's own, different, hinge axis), and the hinge angle is
-  // measured from the two bone directions.
+  // Hinges (elbows, knees: fewer than 3 DOFs). Orientation transfer alone
+  // would keep the BVH's own elbow/knee axis, which the model's hinge cannot
+  // follow, and swing the forearm/shin off its bone. So a part p whose main
+  // child c is a hinge is solved TOGETHER with c: the joint angles of both
+  // minimise (Gauss-Newton, numeric derivatives, 4-5 unknowns)
+  //   |R_p b_p - u|^2 + |R_c b_c - v|^2
+  //   + eps^2 (|log(D_p^T R_p)|^2 + |log(D_c^T R_c)|^2)
+  // with b the model bone directions, u, v the BVH bone directions and D the
+  // orientation-transfer rotations: the bones follow the capture and the
+  // orientations only settle what the bones leave free (the twist of a
+  // straight limb). An exactly representable motion (a model-exported BVH) is
+  // reproduced exactly: every term is zero at the truth.
   std::vector<int> hinge_child(model.num_parts(), -1);
   for (int c = 1; c < model.num_parts(); ++c) {
     const int p = model.parts()[c].parent;
     const auto& dofs = model.parts()[c].dofs;
-    if (dofs.empty() || dofs.size() >= 3 || entry_of_part[c] < 0 || entry_of_part[p] < 0) continue;
+    if (p <= 0 || dofs.empty() || dofs.size() >= 3 || entry_of_part[c] < 0 || entry_of_part[p] < 0) continue;
+    if (model.parts()[p].dofs.empty()) continue;
     // Only the main child (the one that gives the parent's bone direction).
     if ((ModelBoneDirection(model, p) - (model.parts()[c].joint_in_world_zero - model.parts()[p].joint_in_world_zero).normalized()).norm() < 1e-9)
       hinge_child[p] = c;
   }
+  std::vector<bool> solved_with_parent(model.num_parts(), false);
   auto bvh_dir = [&](int part, const std::vector<Eigen::Isometry3d>& TT) {
     const auto& r = entries[entry_of_part[part]];
     return Eigen::Vector3d((W * (bone_end(r, TT) - TT[r.joint].translation())).normalized());
   };
-  auto orthonormal_frame = [](const Eigen::Vector3d& d, const Eigen::Vector3d& a) {
-    const Eigen::Vector3d x = d.normalized();
-    const Eigen::Vector3d y = (a - a.dot(x) * x).normalized();
-    Eigen::Matrix3d B;
-    B.col(0) = x;
-    B.col(1) = y;
-    B.col(2) = x.cross(y);
-    return B;
+  // Joint solve of a hinge pair (p, c); writes both parts' angles (unclamped) into *q.
+  auto solve_hinge_pair = [&](int p, int c, const Eigen::Matrix3d& parent_world, const Eigen::Matrix3d& Dp,
+                              const Eigen::Matrix3d& Dc, const Eigen::Vector3d& u, const Eigen::Vector3d& v,
+                              Eigen::VectorXd* q) {
+    constexpr double kEps = 0.1;
+    std::vector<int> vars = model.parts()[p].dofs;
+    vars.insert(vars.end(), model.parts()[c].dofs.begin(), model.parts()[c].dofs.end());
+    const Eigen::Vector3d bp = ModelBoneDirection(model, p), bc = ModelBoneDirection(model, c);
+    auto residual = [&](const Eigen::VectorXd& qq) {
+      const Eigen::Matrix3d Rp = parent_world * JointRotation(model, p, qq);
+      const Eigen::Matrix3d Rc = Rp * JointRotation(model, c, qq);
+      Eigen::Matrix<double, 12, 1> r;
+      r << Rp * bp - u, Rc * bc - v, kEps * RotationVector(Dp.transpose() * Rp), kEps * RotationVector(Dc.transpose() * Rc);
+      return r;
+    };
+    const int n = static_cast<int>(vars.size());
+    Eigen::MatrixXd J(12, n);
+    double lambda = 1e-6;
+    Eigen::Matrix<double, 12, 1> r = residual(*q);
+    for (int it = 0; it < 50 && r.squaredNorm() > 1e-28; ++it) {
+      for (int k = 0; k < n; ++k) {
+        Eigen::VectorXd qp = *q, qm = *q;
+        qp[vars[k]] += 1e-6;
+        qm[vars[k]] -= 1e-6;
+        J.col(k) = (residual(qp) - residual(qm)) / 2e-6;
+      }
+      Eigen::MatrixXd A = J.transpose() * J;
+      A.diagonal().array() += lambda * (1.0 + A.diagonal().array());
+      const Eigen::VectorXd step = -A.ldlt().solve(J.transpose() * r);
+      Eigen::VectorXd trial = *q;
+      for (int k = 0; k < n; ++k) trial[vars[k]] += step[k];
+      const Eigen::Matrix<double, 12, 1> rt = residual(trial);
+      if (rt.squaredNorm() < r.squaredNorm()) {
+        *q = trial;
+        r = rt;
+        lambda = std::max(1e-9, lambda * 0.3);
+        if (step.norm() < 1e-13) break;
+      } else {
+        lambda *= 10;
+        if (lambda > 1e6) break;
+      }
+    }
   };
 
   for (int f = skip; f < bvh.num_frames(); ++f) {
     bvh.ForwardKinematics(f, &T);
     Pose pose = Pose::Zero(model);
+    std::fill(solved_with_parent.begin(), solved_with_parent.end(), false);
     for (int p = 0; p < model.num_parts(); ++p) {
       const int e = entry_of_part[p];
       const int parent = model.parts()[p].parent;
@@ -435,48 +519,36 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
         achieved[p] = parent < 0 ? Eigen::Matrix3d::Identity() : achieved[parent];
         continue;
       }
-      Eigen::Matrix3d desired = W * T[entries[e].joint].linear() * W.transpose() * entries[e].correction;
-      if (hinge_child[p] >= 0) {
-        const int c = hinge_child[p];
-        const Eigen::Vector3d u = bvh_dir(p, T), v = bvh_dir(c, T);
-        const double bend = std::acos(std::clamp(u.dot(v), -1.0, 1.0));
-        const double w = std::clamp((bend - 10 * kDeg) / (15 * kDeg), 0.0, 1.0);
-        if (w > 0) {
-          const Dof& flex = model.dofs()[model.parts()[c].dofs[0]];
-          const double sign = (flex.lower_rad + flex.upper_rad) >= 0 ? 1.0 : -1.0;
-          const Eigen::Vector3d n = sign * u.cross(v).normalized();
-          const Eigen::Matrix3d Rh = orthonormal_frame(u, n) *
-                                     orthonormal_frame(ModelBoneDirection(model, p), flex.axis_in_part).transpose();
-          desired = Eigen::Quaterniond(desired).slerp(w, Eigen::Quaterniond(Rh)).toRotationMatrix();
-        }
-      }
+      const Eigen::Matrix3d desired = W * T[entries[e].joint].linear() * W.transpose() * entries[e].correction;
       if (parent < 0) {
         pose.root_rotation = desired;
         achieved[p] = desired;
         pose.root_translation_m = scale * (W * T[entries[e].joint].translation());
-      } else {
-        Eigen::VectorXd q = pose.joint_angles_rad;
-        Eigen::VectorXd unclamped = pose.joint_angles_rad;
-        FitJointAngles(model, p, achieved[parent].transpose() * desired, false, &unclamped);
-        if (hinge_child[parent] == p) {
-          // Hinge angle from the bone directions, in the parent's achieved frame.
-          const int d0 = model.parts()[p].dofs[0];
-          const Eigen::Vector3d a = model.dofs()[d0].axis_in_part;
-          Eigen::Vector3d b0 = ModelBoneDirection(model, p), b1 = achieved[parent].transpose() * bvh_dir(p, T);
-          b0 -= b0.dot(a) * a;
-          b1 -= b1.dot(a) * a;
-          if (b0.norm() > 1e-6 && b1.norm() > 1e-6) unclamped[d0] = std::atan2(a.dot(b0.cross(b1)), b0.dot(b1));
-        }
-        for (int d : model.parts()[p].dofs) {
-          q[d] = unclamped[d];
-          if (options.clamp_to_limits) {
-            q[d] = std::clamp(unclamped[d], model.dofs()[d].lower_rad, model.dofs()[d].upper_rad);
-            if (q[d] != unclamped[d]) ++rep.clamped_angles;
-          }
-          pose.joint_angles_rad[d] = q[d];
-        }
-        achieved[p] = achieved[parent] * JointRotation(model, p, pose.joint_angles_rad);
+        continue;
       }
+      Eigen::VectorXd unclamped = pose.joint_angles_rad;
+      if (!solved_with_parent[p]) {
+        FitJointAngles(model, p, achieved[parent].transpose() * desired, false, &unclamped);
+        if (hinge_child[p] >= 0) {
+          const int c = hinge_child[p];
+          const int ec = entry_of_part[c];
+          const Eigen::Matrix3d desired_c = W * T[entries[ec].joint].linear() * W.transpose() * entries[ec].correction;
+          FitJointAngles(model, c, (achieved[parent] * JointRotation(model, p, unclamped)).transpose() * desired_c, false,
+                         &unclamped);
+          solve_hinge_pair(p, c, achieved[parent], desired, desired_c, bvh_dir(p, T), bvh_dir(c, T), &unclamped);
+          for (int d : model.parts()[c].dofs) pose.joint_angles_rad[d] = unclamped[d];  // clamped when c is reached
+          solved_with_parent[c] = true;
+        }
+      }
+      for (int d : model.parts()[p].dofs) {
+        double value = unclamped[d];
+        if (options.clamp_to_limits) {
+          value = std::clamp(unclamped[d], model.dofs()[d].lower_rad, model.dofs()[d].upper_rad);
+          if (value != unclamped[d]) ++rep.clamped_angles;
+        }
+        pose.joint_angles_rad[d] = value;
+      }
+      achieved[p] = achieved[parent] * JointRotation(model, p, pose.joint_angles_rad);
     }
     // Residuals: joint centres and bone directions against the BVH.
     ForwardKinematics(model, pose, &fk);
@@ -493,12 +565,16 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
       const double ang = std::acos(std::clamp(d_bvh.dot(d_model), -1.0, 1.0)) / kDeg;
       sum_dir += ang;
       ++n_dir;
+      part_dir_sum[k] += ang;
       rep.max_bone_direction_error_deg = std::max(rep.max_bone_direction_error_deg, ang);
     }
     raw.poses.push_back(pose);
   }
   rep.mean_joint_residual_mm = 1000 * sum_res / std::max<long>(1, n_res);
   rep.mean_bone_direction_error_deg = sum_dir / std::max<long>(1, n_dir);
+  for (size_t k = 0; k < entries.size(); ++k)
+    rep.bone_direction_error_deg_per_part.emplace_back(model.parts()[entries[k].part].name,
+                                                       part_dir_sum[k] / std::max(1, rep.bvh_frames_used));
 
   // Re-centre horizontally on the middle of the root's range.
   Eigen::Vector2d lo(1e300, 1e300), hi(-1e300, -1e300);

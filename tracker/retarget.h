@@ -29,6 +29,11 @@
 // Residuals are reported: model joint centres against the BVH joint
 // positions (mm) and model bone directions against the BVH bones (degrees).
 //
+// Zero-length links (the CMU conversion's Hips -> LowerBack, Spine1 -> Neck,
+// LeftHand -> LeftFingerBase) are never used as bone ends: the first
+// descendant away from the joint is. The CMU hands follow LeftFingerBase (at
+// the wrist, its rotation includes LeftHand's and orients the hand bone).
+//
 // Naming: the CMU conversion (Hips, LHipJoint, LeftUpLeg, LeftLeg, LeftFoot,
 // LowerBack, Spine, Spine1, Neck, Neck1, Head, LeftShoulder, LeftArm,
 // LeftForeArm, LeftHand, ...; also Mixamo-like Spine/Spine1/Spine2), the
@@ -103,6 +108,8 @@ struct RetargetReport {
   // Residuals over the BVH frames used (before resampling).
   double mean_joint_residual_mm = 0, max_joint_residual_mm = 0;
   double mean_bone_direction_error_deg = 0, max_bone_direction_error_deg = 0;
+  // Mean bone-direction error per mapped part (degrees), in mapping order.
+  std::vector<std::pair<std::string, double>> bone_direction_error_deg_per_part;
   int clamped_angles = 0;          // joint-angle values moved into the limits
   std::vector<std::string> warnings;
   std::string Summary() const;     // a few human-readable lines

@@ -24,7 +24,12 @@ cv::Mat SmoothNoise(int rows, int cols, double wavelength_px, std::mt19937_64* r
   cv::Mat big;
   cv::resize(grid, big, cv::Size(static_cast<int>(gc * wavelength_px), static_cast<int>(gr * wavelength_px)), 0, 0,
              cv::INTER_CUBIC);
-  return big(cv::Rect(0, 0, cols, rows)).clone();
+  // Cubic interpolation overshoots the grid's range a little: clamp, so that
+  // the amplitude of every knob is a true bound.
+  cv::Mat out = big(cv::Rect(0, 0, cols, rows)).clone();
+  cv::min(out, 1.0, out);
+  cv::max(out, -1.0, out);
+  return out;
 }
 
 }  // namespace

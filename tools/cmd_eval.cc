@@ -1,0 +1,247 @@
+// conetrack eval: synthesise a motion on the synthetic rig, track it from
+// automatic initialisation, compare with the ground truth, write a report.
+//
+//   conetrack eval [--motion FILE.bvh|builtin] [--frames N] [--fps 30] [--cameras 6]
+//                  [--no-sliding] [--shape-mismatch 0.1] [--noise SPEC] [--report DIR] ...
+//
+// The library code path is tracker::RunEvaluation (tracker/evaluation.h); this
+// file parses and checks the arguments and prints the summary.
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <sstream>
+#include <string>
+#include <unistd.h>
+#include <vector>
+
+#include "command.h"
+#include "tracker/evaluation.h"
+
+namespace {
+
+using namespace conetrack;
+
+const char* kUsage =
+    "usage: conetrack eval [--motion FILE.bvh|builtin] [--frames N] [--fps 30] [--cameras 6]\n"
+    "                      [--no-sliding] [--compare-sliding] [--shape-mismatch M] [--noise SPEC]\n"
+    "                      [--calib-error SPEC] [--report DIR] [options]\n"
+    "\n"
+    "Renders the motion with the synthetic ring rig (800x600 cameras, 5 m radius), tracks it with\n"
+    "tracker::Tracker from automatic initialisation, compares every frame with the ground truth and\n"
+    "writes DIR/summary.json, DIR/per_frame.csv, fig5_errors.png, fig6_elbows.png, fig7_shoulders.png,\n"
+    "fig13_sliding.png and overlay_NNNN.png.\n"
+    "\n"
+    "  --motion M           a BVH file (CMU or Hips/Chest/LeftShoulder/... naming, or --map) or 'builtin'\n"
+    "                       (default: builtin, the demo motion; needs nothing outside the repository)\n"
+    "  --map FILE           BVH joint mapping file (conetrack-bvh-map 1; see tracker/retarget.h)\n"
+    "  --bvh-scale S        metres per BVH unit (default: detected from the subject's leg length)\n"
+    "  --frames N           frames to track (default: builtin: one 21 s cycle; BVH: the whole clip)\n"
+    "  --start N            skip the first N frames of the (resampled) motion (default 0)\n"
+    "  --fps F              rig frame rate; BVH clips are resampled to it (default 30)\n"
+    "  --cameras N          cameras in the ring (default 6)\n"
+    "  --no-sliding         leave out the sliding term B of the Jacobian (ablation)\n"
+    "  --compare-sliding    track twice, with and without B, and report both (Fig. 13)\n"
+    "  --shape-mismatch M   render a body whose part lengths and radii differ from the tracking model's\n"
+    "                       by factors in [1-M, 1+M] (e.g. 0.1; default 0)\n"
+    "  --noise SPEC         silhouette noise: 'none', 'default' (= jitter=1,holes=3,blobs=2) or a list\n"
+    "                       jitter=PX,wavelength=PX,holes=N,hole-radius=PX,blobs=N,blob-radius=PX\n"
+    "  --calib-error SPEC   calibration error of the tracker's rig: 'none', 'default' (= rot=0.1,trans=3,\n"
+    "                       focal=0.2) or a list rot=DEG,trans=MM,focal=PERCENT (standard deviations)\n"
+    "  --seed N             seed of the shape mismatch, noise and calibration error (default 1)\n"
+    "  --max-iterations N   LM iterations per frame (default: the tracker's)\n"
+    "  --overlay-frames L   comma-separated frames that get overlay images (default: 4 evenly spaced)\n"
+    "  --report DIR         output folder (default: eval_report)\n"
+    "  --quiet              no progress line\n";
+
+int Fail(const std::string& msg) {
+  std::fprintf(stderr, "conetrack eval: %s\n(run `conetrack eval --help` for the usage)\n", msg.c_str());
+  return 2;
+}
+
+bool ParseDouble(const std::string& s, double* out) {
+  if (s.empty()) return false;
+  char* end = nullptr;
+  errno = 0;
+  const double v = std::strtod(s.c_str(), &end);
+  if (*end || errno || !std::isfinite(v)) return false;
+  *out = v;
+  return true;
+}
+
+bool ParseInt(const std::string& s, long* out) {
+  if (s.empty()) return false;
+  char* end = nullptr;
+  errno = 0;
+  const long v = std::strtol(s.c_str(), &end, 10);
+  if (*end || errno) return false;
+  *out = v;
+  return true;
+}
+
+std::vector<std::string> Split(const std::string& s, char sep) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  for (std::string t; std::getline(ss, t, sep);) out.push_back(t);
+  return out;
+}
+
+// "k=v,k=v" with known keys; returns an error message or "".
+std::string ParseNoise(const std::string& spec, tracker::SilhouetteNoiseOptions* n) {
+  if (spec == "none") {
+    *n = {};
+    return "";
+  }
+  if (spec == "default") {
+    *n = {};
+    n->boundary_jitter_px = 1.0;
+    n->holes_per_view = 3;
+    n->blobs_per_view = 2;
+    return "";
+  }
+  for (const auto& kv : Split(spec, ',')) {
+    const size_t eq = kv.find('=');
+    double v = 0;
+    if (eq == std::string::npos || !ParseDouble(kv.substr(eq + 1), &v))
+      return "--noise: expected key=value, got '" + kv + "' (keys: jitter, wavelength, holes, hole-radius, blobs, blob-radius)";
+    const std::string k = kv.substr(0, eq);
+    if (k == "jitter") n->boundary_jitter_px = v;
+    else if (k == "wavelength") n->jitter_wavelength_px = v;
+    else if (k == "holes") n->holes_per_view = static_cast<int>(v);
+    else if (k == "hole-radius") n->hole_radius_px = v;
+    else if (k == "blobs") n->blobs_per_view = static_cast<int>(v);
+    else if (k == "blob-radius") n->blob_radius_px = v;
+    else return "--noise: unknown key '" + k + "' (keys: jitter, wavelength, holes, hole-radius, blobs, blob-radius)";
+    if ((k == "holes" || k == "blobs") && v != std::floor(v)) return "--noise: " + k + " must be an integer";
+  }
+  return "";
+}
+
+std::string ParseCalibError(const std::string& spec, tracker::CalibrationErrorOptions* c) {
+  if (spec == "none") {
+    *c = {};
+    return "";
+  }
+  if (spec == "default") {
+    c->rotation_deg = 0.1;
+    c->translation_mm = 3;
+    c->focal_percent = 0.2;
+    return "";
+  }
+  for (const auto& kv : Split(spec, ',')) {
+    const size_t eq = kv.find('=');
+    double v = 0;
+    if (eq == std::string::npos || !ParseDouble(kv.substr(eq + 1), &v))
+      return "--calib-error: expected key=value, got '" + kv + "' (keys: rot, trans, focal)";
+    const std::string k = kv.substr(0, eq);
+    if (k == "rot") c->rotation_deg = v;
+    else if (k == "trans") c->translation_mm = v;
+    else if (k == "focal") c->focal_percent = v;
+    else return "--calib-error: unknown key '" + k + "' (keys: rot, trans, focal)";
+  }
+  return "";
+}
+
+int RunEval(int argc, char** argv) {
+  tracker::EvalOptions o;
+  o.report_dir = "eval_report";
+  bool quiet = false;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&](std::string* out) {
+      if (i + 1 >= argc) return false;
+      *out = argv[++i];
+      return true;
+    };
+    std::string v;
+    long n = 0;
+    double d = 0;
+    if (a == "--help" || a == "-h") {
+      std::fputs(kUsage, stdout);
+      return 0;
+    } else if (a == "--no-sliding") {
+      o.tracker.use_sliding = false;
+    } else if (a == "--compare-sliding") {
+      o.compare_sliding = true;
+    } else if (a == "--quiet") {
+      quiet = true;
+    } else if (a.rfind("--", 0) != 0) {
+      return Fail("unexpected argument '" + a + "'");
+    } else if (!value(&v)) {
+      return Fail(a + " needs a value (or is unknown)");
+    } else if (a == "--motion") {
+      o.motion = v;
+    } else if (a == "--map") {
+      o.mapping_file = v;
+    } else if (a == "--report") {
+      o.report_dir = v;
+    } else if (a == "--bvh-scale") {
+      if (!ParseDouble(v, &d) || !(d > 0)) return Fail("--bvh-scale expects metres per unit > 0, got '" + v + "'");
+      o.bvh_scale_m_per_unit = d;
+    } else if (a == "--frames" || a == "--start" || a == "--cameras" || a == "--seed" || a == "--max-iterations") {
+      if (!ParseInt(v, &n) || n < 0 || n > 100000000) return Fail(a + " expects a non-negative integer, got '" + v + "'");
+      if (a == "--frames") o.frames = static_cast<int>(n);
+      if (a == "--start") o.start_frame = static_cast<int>(n);
+      if (a == "--cameras") o.cameras = static_cast<int>(n);
+      if (a == "--seed") o.scene.seed = static_cast<std::uint64_t>(n);
+      if (a == "--max-iterations") o.tracker.max_iterations = static_cast<int>(n);
+    } else if (a == "--fps") {
+      if (!ParseDouble(v, &d)) return Fail("--fps expects a number, got '" + v + "'");
+      o.fps = d;
+    } else if (a == "--shape-mismatch") {
+      if (!ParseDouble(v, &d)) return Fail("--shape-mismatch expects a fraction such as 0.1, got '" + v + "'");
+      o.scene.shape_mismatch = d;
+    } else if (a == "--noise") {
+      const std::string e = ParseNoise(v, &o.scene.noise);
+      if (!e.empty()) return Fail(e);
+    } else if (a == "--calib-error") {
+      const std::string e = ParseCalibError(v, &o.scene.calibration_error);
+      if (!e.empty()) return Fail(e);
+    } else if (a == "--overlay-frames") {
+      for (const auto& t : Split(v, ',')) {
+        if (!ParseInt(t, &n) || n < 0) return Fail("--overlay-frames expects frame numbers like 0,50,100, got '" + v + "'");
+        o.overlay_frames.push_back(static_cast<int>(n));
+      }
+    } else {
+      return Fail("unknown option '" + a + "'");
+    }
+  }
+  std::string error;
+  if (!o.IsValid(&error)) return Fail(error);
+  const bool tty = isatty(fileno(stderr));
+  if (!quiet)
+    o.progress = [tty](const std::string& line, bool final) {
+      if (tty) std::fprintf(stderr, "\r%-110s%s", line.c_str(), final ? "\n" : "");
+      else std::fprintf(stderr, "%s\n", line.c_str());
+      std::fflush(stderr);
+    };
+
+  tracker::EvalResult r;
+  try {
+    r = tracker::RunEvaluation(o);
+  } catch (const std::invalid_argument& e) {
+    return Fail(e.what());
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "\nconetrack eval: %s\n", e.what());
+    return 1;
+  }
+  for (const auto& line : r.notes) std::fprintf(stderr, "%s\n", line.c_str());
+  for (const auto& w : r.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
+  auto print = [&](const char* what, const tracker::EvalRun& run) {
+    const auto& s = run.summary;
+    std::printf("%s: frames %d  mean angle error %.2f deg  MPJPE %.1f mm  RMS %.2f px  iterations median %.0f mean %.2f  "
+                "lost %d (tracker flagged %d, initialisations %d)  %.2f ms/frame (DT %.2f, fit %.2f; init %.0f ms)\n",
+                what, s.frames, s.mean_angle_error_deg, s.mpjpe_mm, s.rms_px, s.median_iterations, s.mean_iterations,
+                s.lost_frames, s.tracker_lost_frames, s.initialisations, s.tracker_ms_per_frame, s.ms_distance_transform,
+                s.ms_fit, s.init_ms);
+  };
+  print(r.run.tracker.use_sliding ? "with sliding" : "without sliding", r.run);
+  if (r.ablation) print(r.ablation->tracker.use_sliding ? "with sliding" : "without sliding", *r.ablation);
+  std::printf("report written to %s (%zu files)\n", o.report_dir.c_str(), r.files.size());
+  return 0;
+}
+
+}  // namespace
+
+CONETRACK_COMMAND("eval", "synthesise a motion on the synthetic rig, track it, report accuracy", RunEval);

@@ -1,0 +1,260 @@
+#include "tracker/evaluation.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+
+#include "tracker/plot.h"
+
+namespace conetrack::tracker {
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+
+TEST(EvaluationTest, KnownJointAnglePerturbationGivesItsMeanAbsoluteError) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  const Pose truth = Pose::Zero(m);
+  PoseError e = ComparePoses(m, truth, m, truth);
+  EXPECT_EQ(e.mean_angle_error_deg, 0);
+  EXPECT_EQ(e.mpjpe_mm, 0);
+  ASSERT_EQ(m.num_joint_dofs(), 48);
+  // +-3 degrees on every joint DOF: a mean absolute error of exactly 3.
+  Pose est = truth;
+  for (int d = 0; d < 48; ++d) est.joint_angles_rad[d] = (d % 2 ? 3 : -3) * kDeg;
+  e = ComparePoses(m, est, m, truth);
+  EXPECT_NEAR(e.mean_angle_error_deg, 3.0, 1e-12);
+  EXPECT_NEAR(e.max_angle_error_deg, 3.0, 1e-12);
+  EXPECT_EQ(e.root_position_error_mm, 0);
+  EXPECT_GT(e.mpjpe_mm, 0);
+  // One DOF off by 12 degrees: 12 / 48 = 0.25 degrees on average.
+  est = truth;
+  est.joint_angles_rad[m.DofIndex("l_forearm.flex")] = 12 * kDeg;
+  e = ComparePoses(m, est, m, truth);
+  EXPECT_NEAR(e.mean_angle_error_deg, 0.25, 1e-12);
+  // Angles are compared modulo 360 degrees: +179 against -179 is 2 degrees off.
+  Pose a = truth, b = truth;
+  a.joint_angles_rad[0] = 179 * kDeg;
+  b.joint_angles_rad[0] = -179 * kDeg;
+  EXPECT_NEAR(ComparePoses(m, a, m, b).mean_angle_error_deg, 2.0 / 48, 1e-9);
+  EXPECT_NEAR(WrapAngle(3 * M_PI), M_PI, 1e-12);
+  EXPECT_NEAR(WrapAngle(-M_PI), M_PI, 1e-12);
+  EXPECT_NEAR(WrapAngle(-0.5), -0.5, 1e-15);
+}
+
+TEST(EvaluationTest, KnownRootMotionGivesTheExpectedJointCentreError) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  const Pose truth = Pose::Zero(m);
+  // A translation of (30, -40, 0) mm moves every joint centre by 50 mm.
+  Pose est = truth;
+  est.root_translation_m += Eigen::Vector3d(0.030, -0.040, 0);
+  PoseError e = ComparePoses(m, est, m, truth);
+  EXPECT_NEAR(e.mpjpe_mm, 50.0, 1e-9);
+  EXPECT_NEAR(e.max_joint_error_mm, 50.0, 1e-9);
+  EXPECT_NEAR(e.root_position_error_mm, 50.0, 1e-9);
+  EXPECT_EQ(e.mean_angle_error_deg, 0);
+  // A 10-degree turn about the vertical through the root joint moves joint p by
+  // 2 sin(5 deg) times its horizontal distance from the root (zero-pose positions
+  // from the model file, independent of the forward kinematics).
+  est = truth;
+  est.root_rotation = Eigen::AngleAxisd(10 * kDeg, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  double expected = 0, expected_max = 0;
+  const Eigen::Vector3d root = m.parts()[0].joint_in_world_zero;
+  for (const auto& p : m.parts()) {
+    const double d = 1000 * 2 * std::sin(5 * kDeg) * (p.joint_in_world_zero - root).head<2>().norm();
+    expected += d / m.num_parts();
+    expected_max = std::max(expected_max, d);
+  }
+  e = ComparePoses(m, est, m, truth);
+  EXPECT_NEAR(e.mpjpe_mm, expected, 1e-9);
+  EXPECT_NEAR(e.max_joint_error_mm, expected_max, 1e-9);
+  EXPECT_NEAR(e.root_rotation_error_deg, 10.0, 1e-9);
+  EXPECT_EQ(e.root_position_error_mm, 0);
+  // Different models (shape mismatch) are fine; different DOF counts are not.
+  const BodyModel scaled = m.Scaled(1.9);
+  EXPECT_GT(ComparePoses(scaled, Pose::Zero(scaled), m, truth).mpjpe_mm, 10.0);
+  Pose bad = truth;
+  bad.joint_angles_rad.resize(10);
+  EXPECT_THROW(ComparePoses(m, bad, m, truth), std::invalid_argument);
+}
+
+TEST(EvaluationTest, SummaryStatistics) {
+  std::vector<EvalFrame> fr(5);
+  const double mpjpe[] = {40, 10, 20, 150, 30};
+  const double angle[] = {4, 1, 2, 9, 3};
+  const int iters[] = {50, 3, 5, 4, 9};
+  const double ms[] = {500, 8, 10, 12, 30};
+  for (int i = 0; i < 5; ++i) {
+    fr[i].frame = i;
+    fr[i].after.mpjpe_mm = mpjpe[i];
+    fr[i].after.max_joint_error_mm = mpjpe[i] + 60;
+    fr[i].after.mean_angle_error_deg = angle[i];
+    fr[i].after.max_angle_error_deg = 2 * angle[i];
+    fr[i].before.mean_angle_error_deg = angle[i] + 1;
+    fr[i].before.mpjpe_mm = mpjpe[i] + 5;
+    fr[i].iterations = iters[i];
+    fr[i].ms_track = ms[i];
+    fr[i].rms_px = 0.5 * i;
+    fr[i].status = TrackStatus::kTracking;
+  }
+  fr[0].initialised = true;  // the initialisation frame: its iterations and time are reported apart
+  fr[3].status = TrackStatus::kLost;
+  const EvalSummary s = SummariseEval(fr, 100);
+  EXPECT_EQ(s.frames, 5);
+  EXPECT_EQ(s.tracked_frames, 4);
+  EXPECT_EQ(s.initialisations, 1);
+  EXPECT_DOUBLE_EQ(s.mean_angle_error_deg, 19.0 / 5);
+  EXPECT_DOUBLE_EQ(s.median_angle_error_deg, 3);
+  EXPECT_DOUBLE_EQ(s.max_angle_error_deg, 18);
+  EXPECT_DOUBLE_EQ(s.mpjpe_mm, 250.0 / 5);
+  EXPECT_DOUBLE_EQ(s.median_mpjpe_mm, 30);
+  EXPECT_DOUBLE_EQ(s.rms_px, 1.0);
+  EXPECT_DOUBLE_EQ(s.median_iterations, 4.5);  // of 3, 5, 4, 9
+  EXPECT_DOUBLE_EQ(s.mean_iterations, 21.0 / 4);
+  EXPECT_EQ(s.lost_frames, 1);                        // 150 mm > 100 mm
+  EXPECT_EQ(s.frames_any_joint_over_threshold, 1);    // max joints 100 (not over), 70, 80, 210, 90
+  EXPECT_EQ(s.tracker_lost_frames, 1);
+  EXPECT_DOUBLE_EQ(s.tracker_ms_per_frame, 60.0 / 4);
+  EXPECT_DOUBLE_EQ(s.init_ms, 500);
+  EXPECT_DOUBLE_EQ(s.mean_angle_error_before_deg, (2 + 3 + 10 + 4) / 4.0);
+}
+
+TEST(EvaluationTest, OptionsAreCheckedWithClearMessages) {
+  EvalOptions o;
+  std::string err;
+  EXPECT_TRUE(o.IsValid(&err)) << err;
+  o.frames = -3;
+  EXPECT_FALSE(o.IsValid(&err));
+  EXPECT_NE(err.find("--frames"), std::string::npos) << err;
+  o = EvalOptions();
+  o.fps = 0;
+  EXPECT_FALSE(o.IsValid(&err));
+  EXPECT_NE(err.find("--fps"), std::string::npos) << err;
+  o = EvalOptions();
+  o.cameras = 0;
+  EXPECT_FALSE(o.IsValid(&err));
+  EXPECT_NE(err.find("--cameras"), std::string::npos) << err;
+  o = EvalOptions();
+  o.scene.shape_mismatch = 0.7;
+  EXPECT_FALSE(o.IsValid(&err));
+  EXPECT_NE(err.find("shape_mismatch"), std::string::npos) << err;
+  o = EvalOptions();
+  o.motion = "/nonexistent/clip.bvh";
+  try {
+    RunEvaluation(o);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/clip.bvh"), std::string::npos) << e.what();
+  }
+}
+
+TEST(EvaluationTest, NiceTicks) {
+  EXPECT_EQ(NiceTicks(0, 10, 5), (std::vector<double>{0, 2, 4, 6, 8, 10}));
+  const auto t = NiceTicks(-0.3, 0.72, 10);  // step 0.2
+  ASSERT_FALSE(t.empty());
+  EXPECT_NEAR(t.front(), -0.2, 1e-12);
+  EXPECT_NEAR(t.back(), 0.6, 1e-12);
+}
+
+std::vector<std::vector<std::string>> ReadCsv(const std::string& path) {
+  std::ifstream in(path);
+  std::vector<std::vector<std::string>> rows;
+  for (std::string line; std::getline(in, line);) {
+    std::vector<std::string> cells;
+    std::stringstream ss(line);
+    for (std::string c; std::getline(ss, c, ',');) cells.push_back(c);
+    rows.push_back(cells);
+  }
+  return rows;
+}
+
+// The end-to-end path of `conetrack eval` on a short built-in clip: the files,
+// the keys, and that the summary is the arithmetic of the per-frame rows.
+TEST(EvaluationTest, ShortBuiltinClipWritesAConsistentReport) {
+  const std::string dir = (std::filesystem::temp_directory_path() / "conetrack_eval_test").string();
+  std::filesystem::remove_all(dir);
+  EvalOptions o;
+  o.frames = 20;
+  o.report_dir = dir;
+  int progress_lines = 0;
+  bool final_seen = false;
+  o.progress = [&](const std::string& line, bool final) {
+    ++progress_lines;
+    final_seen |= final;
+    EXPECT_NE(line.find("frame"), std::string::npos);
+  };
+  const EvalResult r = RunEvaluation(o);
+  EXPECT_TRUE(final_seen);
+  EXPECT_GE(progress_lines, 1);
+  ASSERT_EQ(r.run.frames.size(), 20u);
+  EXPECT_TRUE(r.run.frames[0].initialised);  // automatic initialisation, no pose given
+
+  std::ifstream js(dir + "/summary.json");
+  ASSERT_TRUE(js) << "no summary.json";
+  const nlohmann::json j = nlohmann::json::parse(js);
+  for (const char* key : {"frames", "mean_angle_error_deg", "mpjpe_mm", "rms_px", "median_iterations",
+                          "mean_iterations", "lost_frames", "tracker_ms_per_frame"})
+    EXPECT_TRUE(j.contains(key)) << key;
+  EXPECT_EQ(j["frames"].get<int>(), 20);
+  EXPECT_EQ(j["joint_dofs"].get<int>(), 48);
+  EXPECT_EQ(j["cameras"].get<int>(), 6);
+  EXPECT_EQ(j["image_width"].get<int>(), 800);
+  const double angle = j["mean_angle_error_deg"], mpjpe = j["mpjpe_mm"], rms = j["rms_px"];
+  const double med_it = j["median_iterations"], ms = j["tracker_ms_per_frame"];
+  const int lost = j["lost_frames"];
+  EXPECT_TRUE(std::isfinite(angle) && angle >= 0 && angle < 180) << angle;
+  EXPECT_TRUE(std::isfinite(mpjpe) && mpjpe >= 0) << mpjpe;
+  EXPECT_TRUE(std::isfinite(rms) && rms >= 0) << rms;
+  EXPECT_GE(med_it, 0);
+  EXPECT_LE(med_it, o.tracker.max_iterations);
+  EXPECT_GT(ms, 0);
+  EXPECT_GE(lost, 0);
+  EXPECT_LE(lost, 20);
+
+  // per_frame.csv: a header and 20 rows, and the summary is their mean.
+  const auto rows = ReadCsv(dir + "/per_frame.csv");
+  ASSERT_EQ(rows.size(), 21u);
+  const auto& h = rows[0];
+  const auto col = [&](const std::string& name) {
+    const auto it = std::find(h.begin(), h.end(), name);
+    EXPECT_NE(it, h.end()) << name;
+    return static_cast<size_t>(it - h.begin());
+  };
+  const size_t ca = col("angle_err_deg"), cm = col("mpjpe_mm"), cr = col("rms_px");
+  col("l_forearm.flex_true_deg");
+  col("r_upperarm.abd_est_deg");
+  double sa = 0, sm = 0, sr = 0;
+  int over = 0;
+  for (size_t i = 1; i < rows.size(); ++i) {
+    ASSERT_EQ(rows[i].size(), h.size());
+    sa += std::stod(rows[i][ca]);
+    sm += std::stod(rows[i][cm]);
+    sr += std::stod(rows[i][cr]);
+    over += std::stod(rows[i][cm]) > 100;
+  }
+  EXPECT_NEAR(sa / 20, angle, 1e-3);
+  EXPECT_NEAR(sm / 20, mpjpe, 1e-2);
+  EXPECT_NEAR(sr / 20, rms, 1e-3);
+  EXPECT_EQ(over, lost);
+
+  // The per-frame errors are those of ComparePoses on the recorded poses.
+  for (const auto& f : r.run.frames) {
+    const PoseError e = ComparePoses(r.tracking_model, f.estimate, r.render_model, f.truth);
+    EXPECT_DOUBLE_EQ(e.mean_angle_error_deg, f.after.mean_angle_error_deg);
+  }
+
+  for (const char* png : {"fig5_errors.png", "fig6_elbows.png", "fig7_shoulders.png", "fig13_sliding.png",
+                          "overlay_0000.png", "overlay_0019.png"}) {
+    const cv::Mat img = cv::imread(dir + "/" + png);
+    EXPECT_FALSE(img.empty()) << png;
+  }
+  EXPECT_EQ(cv::imread(dir + "/overlay_0019.png").cols, 3 * 800);
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace conetrack::tracker
