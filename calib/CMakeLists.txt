@@ -6,6 +6,7 @@ add_library(conetrack_calib
   toml_lite.cc
   board.cc
   intrinsic_calibration.cc
+  calib_report.cc
 )
 target_include_directories(conetrack_calib PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(conetrack_calib PUBLIC Eigen3::Eigen ${OpenCV_LIBS} PRIVATE nlohmann_json::nlohmann_json)
@@ -30,4 +31,14 @@ conetrack_test(NAME calib_rig_io_test SOURCES rig_io_test.cc LIBS conetrack_cali
 conetrack_test(NAME calib_intrinsic_calibration_test SOURCES intrinsic_calibration_test.cc LIBS conetrack_calib)
 if(TARGET Ceres::ceres)
   conetrack_test(NAME calib_extrinsic_calibration_test SOURCES extrinsic_calibration_test.cc LIBS conetrack_calib)
+endif()
+
+# End-to-end test of `conetrack calib` (tools/cmd_calib.cc): runs the binary
+# on synthetic images written to a temporary folder. The only calib target
+# that needs something outside calib/ (the conetrack program).
+if(TARGET Ceres::ceres)
+  conetrack_test(NAME calib_cli_test SOURCES calib_cli_test.cc
+                 LIBS conetrack_calib nlohmann_json::nlohmann_json TIMEOUT 180)
+  target_compile_definitions(calib_cli_test PRIVATE CONETRACK_PATH="$<TARGET_FILE:conetrack>")
+  add_dependencies(calib_cli_test conetrack)
 endif()

@@ -195,19 +195,26 @@ std::optional<BoardDetection> DetectBoard(const cv::Mat& image, const BoardSpec&
     std::vector<cv::Point2f> corners;
     int flags = cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE;
     if (options.fast_check) flags |= cv::CALIB_CB_FAST_CHECK;
-    bool found = cv::findChessboardCorners(work, pattern, corners, flags);
-    if (found) {
-      const double spacing = MedianCornerSpacing(corners, board.cols);
-      const int win = std::clamp(static_cast<int>(std::lround(spacing * 0.4)), 2, 11);
-      cv::cornerSubPix(work, corners, cv::Size(win, win), cv::Size(-1, -1),
-                       cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 0.001));
-    } else if (options.try_sector_detector) {
+    bool found = false;
+    if (options.sector_only) {
       found = cv::findChessboardCornersSB(work, pattern, corners, cv::CALIB_CB_EXHAUSTIVE | cv::CALIB_CB_ACCURACY);
+    } else {
+      found = cv::findChessboardCorners(work, pattern, corners, flags);
+      if (found) {
+        const double spacing = MedianCornerSpacing(corners, board.cols);
+        const int win = std::clamp(static_cast<int>(std::lround(spacing * 0.4)), 2, 11);
+        cv::cornerSubPix(work, corners, cv::Size(win, win), cv::Size(-1, -1),
+                         cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 0.001));
+      } else if (options.try_sector_detector) {
+        found = cv::findChessboardCornersSB(work, pattern, corners, cv::CALIB_CB_EXHAUSTIVE | cv::CALIB_CB_ACCURACY);
+      }
     }
     if (!found || static_cast<int>(corners.size()) != board.NumCorners()) return std::nullopt;
     CanonicalizeCheckerboardOrder(work, board, &corners);
     try {
-      det.edge_width_px = cv::estimateChessboardSharpness(work, pattern, corners)[0] / s;
+      // OpenCV returns 9999 when the board is too small to measure: unknown, not blurred.
+      const double w = cv::estimateChessboardSharpness(work, pattern, corners)[0];
+      det.edge_width_px = w >= 9999 ? -1 : w / s;
     } catch (const cv::Exception&) {
       det.edge_width_px = -1;
     }

@@ -74,6 +74,12 @@ struct DetectOptions {
   // Try OpenCV's sector-based detector (findChessboardCornersSB) when the
   // classic one fails; slower, more robust to blur and perspective.
   bool try_sector_detector = true;
+  // Use only the sector-based detector (findChessboardCornersSB, with
+  // CALIB_CB_ACCURACY: already sub-pixel). On images where the classic
+  // detector fails (small or oblique boards), the classic one can take tens
+  // of seconds per image before giving up, while the sector detector takes
+  // about a second on 800x600 (measured on renders of calib tests, 2 cores).
+  bool sector_only = false;
   // ChArUco: minimum fraction of corners for a view to count (partial views).
   double min_charuco_fraction = 0.5;
 };

@@ -14,7 +14,8 @@
 //            "cam_from_world": {"rotation": [[r00,r01,r02],[..],[..]],  // row-major 3x3
 //                               "translation_m": [tx,ty,tz]},
 //            "center_in_world_m": [..] } ] }                          // optional, checked
-//    "units" may be "metres" (default) or "millimetres" (translations only).
+//    "units" must be "metres" (also "meters", "m"); other units are refused
+//    with an error naming the field.
 //  * OpenCV FileStorage (.xml, .yml, .yaml), one camera per file as in the
 //    Utrecht data: CameraMatrix (3x3), DistortionCoeffs (4, 5, 8 values),
 //    Rotation (Rodrigues 3x1 or a 3x3 matrix, world to camera), Translation
