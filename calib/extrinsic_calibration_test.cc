@@ -218,6 +218,54 @@ TEST(ExtrinsicCalibration, CameraNeverSeenWithOthersIsReported) {
   EXPECT_LT(r.rms_px, 0.3);
 }
 
+TEST(ExtrinsicCalibration, RefinesRoughIntrinsics) {
+  // Projected corners (noise 0.1 px) of many placements; intrinsics start 1 %
+  // off in focal length and 4 px off in the principal point.
+  const Rig truth = MakeRingRig(6, 5.0, 2.5, 800, 600, 70.0, kDistortion);
+  BoardSpec board;
+  std::string error;
+  ASSERT_TRUE(ParseBoardSpec("checkerboard:9x6:150", &board, &error));
+  std::mt19937 rng(5);
+  std::vector<std::vector<BoardDetection>> dets(6);
+  Eigen::Isometry3d floor_board = Eigen::Isometry3d::Identity();
+  floor_board.linear() = Eigen::Vector3d(1, -1, -1).asDiagonal();
+  std::vector<Eigen::Isometry3d> placements = {floor_board};
+  for (const auto& T : PairPlacements(board, 6, 4, 9)) placements.push_back(T);
+  for (const auto& T : BoardPlacements(board, 40, 13)) placements.push_back(T);
+  for (size_t f = 0; f < placements.size(); ++f)
+    for (int c = 0; c < 6; ++c) {
+      const Camera& cam = truth.cameras[c];
+      if (f == 0 ? !testing::BoardFullyVisible(cam, board, cam.cam_from_world() * placements[f], 10.0)
+                 : !Sees(cam, board, placements[f]))
+        continue;
+      dets[c].push_back(ProjectedDetection(cam, board, placements[f], static_cast<int>(f), &rng));
+    }
+  std::vector<Camera> rough;
+  for (const Camera& cam : truth.cameras) {
+    Intrinsics in = cam.intrinsics();
+    in.fx *= 1.01, in.fy *= 1.01, in.cx += 4, in.cy -= 4;
+    rough.emplace_back(cam.name(), cam.width(), cam.height(), in, Eigen::Isometry3d::Identity());
+  }
+  ExtrinsicOptions opt;
+  opt.world_frame_index = 0;
+  opt.refine_intrinsics = true;
+  ExtrinsicResult r = CalibrateExtrinsics(rough, board, dets, opt);
+  ASSERT_TRUE(r.ok) << r.error;
+  ASSERT_EQ(r.rig.cameras.size(), 6u);
+  std::printf("refined: rms %.3f px (initial %.3f), centre error %.2f mm\n", r.rms_px, r.initial_rms_px,
+              1000 * CenterError(r.rig, truth));
+  EXPECT_LT(r.rms_px, 0.3);
+  EXPECT_LT(CenterError(r.rig, truth), 0.005);
+  for (int c = 0; c < 6; ++c) {
+    const Intrinsics& a = r.rig.cameras[c].intrinsics();
+    const Intrinsics& t = truth.cameras[c].intrinsics();
+    EXPECT_NEAR(a.fx / t.fx, 1.0, 0.005) << c;
+    EXPECT_NEAR(a.fy / t.fy, 1.0, 0.005) << c;
+    EXPECT_NEAR(a.cx, t.cx, 2.0) << c;
+    EXPECT_NEAR(a.cy, t.cy, 2.0) << c;
+  }
+}
+
 TEST(ExtrinsicCalibration, NoCommonViewIsAClearError) {
   const Rig truth = MakeRingRig(2, 5.0, 2.5, 800, 600, 70.0, kDistortion);
   BoardSpec board;
