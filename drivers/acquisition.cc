@@ -64,8 +64,16 @@ bool Acquisition::Open(std::string* error) {
         break;
     }
   }
-  for (auto& s : sources_)
+  for (auto& s : sources_) {
     if (s->config().trigger_mode != TriggerMode::kFreeRun) s->SetTriggerLog(trigger_->log(), trigger_->period_ns());
+    s->ring().SetPushNotifier([this] {
+      {
+        std::lock_guard<std::mutex> lock(wake_mutex_);
+        wake_pending_ = true;
+      }
+      wake_cv_.notify_one();
+    });
+  }
   return true;
 }
 
@@ -122,6 +130,11 @@ void Acquisition::PrimeSoftwareTriggered() {
 void Acquisition::Stop() {
   if (trigger_) trigger_->Stop();
   stop_ = true;
+  {
+    std::lock_guard<std::mutex> lock(wake_mutex_);
+    wake_pending_ = true;
+  }
+  wake_cv_.notify_all();
   for (auto& s : sources_) s->ring().Close();
   if (collector_.joinable()) collector_.join();
   for (auto& s : sources_) s->Stop();
@@ -155,11 +168,11 @@ void Acquisition::CollectorLoop() {
       out_cv_.notify_one();
     }
     if (!any) {
-      // Wait briefly on the first ring rather than spinning.
-      if (!sources_.empty() && sources_[0]->ring().Pop(&frame, 2'000'000)) {
-        sources_[0]->NotePopped(frame);
-        synchronizer_->AddFrame(std::move(frame));
-      }
+      // Sleep until any ring gets a frame (push notifier), or 2 ms for the
+      // synchroniser's timeouts.
+      std::unique_lock<std::mutex> lock(wake_mutex_);
+      wake_cv_.wait_for(lock, std::chrono::milliseconds(2), [this] { return wake_pending_ || stop_.load(); });
+      wake_pending_ = false;
     }
   }
 }

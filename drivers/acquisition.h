@@ -96,6 +96,10 @@ class Acquisition {
   std::atomic<bool> stop_{false};
   mutable std::mutex out_mutex_;
   std::condition_variable out_cv_;
+  // Collector wake-up: every ring's push notifier sets pending_ and notifies.
+  std::mutex wake_mutex_;
+  std::condition_variable wake_cv_;
+  bool wake_pending_ = false;
   std::deque<FrameSet> out_;
   uint64_t sets_output_ = 0;
   uint64_t sets_dropped_output_ = 0;

@@ -575,7 +575,7 @@ class AravisSource : public CameraSource {
                              ? gap_.Add(info->camera_frame_id)
                              : 0;
     counters_.missing += gap;
-    info->trigger_sequence = TriggerSequenceFor(now, gap);
+    info->trigger_sequence = TriggerSequenceFor(now, gap, info->camera_timestamp_ns);
     PublishFrame(std::move(frame), ring_.get(), &counters_);
   }
 

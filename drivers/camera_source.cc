@@ -1,7 +1,9 @@
 #include "drivers/camera_source.h"
 
 #include <algorithm>
+#include <climits>
 #include <cmath>
+#include <cstdlib>
 #include <set>
 
 #include <nlohmann/json.hpp>
@@ -91,7 +93,7 @@ bool CameraConfig::IsValid(std::string* error) const {
 
 double CameraConfig::effective_stall_timeout_ms() const {
   if (stall_timeout_ms > 0) return stall_timeout_ms;
-  return std::max(250.0, 6.0 * 1000.0 / frame_rate_hz);
+  return std::max(500.0, 6.0 * 1000.0 / frame_rate_hz);
 }
 
 bool ParseCameraConfig(const nlohmann::json& j, const std::string& where, CameraConfig* config,
@@ -175,9 +177,10 @@ void CameraSource::ResetTriggerAssociation() {
   std::lock_guard<std::mutex> lock(fired_mutex_);
   fired_head_ = fired_count_ = 0;
   last_sequence_ = -1;
+  last_camera_ns_ = last_fire_host_ns_ = 0;
 }
 
-int64_t CameraSource::TriggerSequenceFor(int64_t host_ns, uint64_t skipped) {
+int64_t CameraSource::TriggerSequenceFor(int64_t host_ns, uint64_t skipped, int64_t camera_ns) {
   if (config_.trigger_mode == TriggerMode::kFreeRun) return -1;
   if (config_.trigger_mode == TriggerMode::kSoftware) {
     std::lock_guard<std::mutex> lock(fired_mutex_);
@@ -186,13 +189,37 @@ int64_t CameraSource::TriggerSequenceFor(int64_t host_ns, uint64_t skipped) {
     fired_head_ = (fired_head_ + skip) % cap;
     fired_count_ -= skip;
     const int64_t period = trigger_period_ns_.load();
-    while (fired_count_ > 1 && period > 0 && host_ns - fired_[fired_head_].host_ns > period &&
-           fired_[(fired_head_ + 1) % cap].host_ns <= host_ns) {
-      fired_head_ = (fired_head_ + 1) % cap;  // that trigger made no frame
-      --fired_count_;
+    if (camera_ns != 0 && last_camera_ns_ != 0 && fired_count_ > 1) {
+      // Camera-clock match (independent of the transport latency).
+      const int64_t dt = camera_ns - last_camera_ns_;
+      int best = 0;
+      int64_t best_err = INT64_MAX;
+      for (int i = 0; i < fired_count_; ++i) {
+        const int64_t since = fired_[(fired_head_ + i) % cap].host_ns - last_fire_host_ns_;
+        const int64_t err = std::llabs(since - dt);
+        if (err < best_err) {
+          best_err = err;
+          best = i;
+        } else if (since > dt) {
+          break;  // fire times increase: past the best match
+        }
+      }
+      fired_head_ = (fired_head_ + best) % cap;  // the fires before it made no frame
+      fired_count_ -= best;
+    } else if (camera_ns == 0) {
+      // No camera clock: by arrival time (a frame must arrive within one
+      // period of its fire). With a camera clock, the first frame after a
+      // reset takes the oldest fire and becomes the reference.
+      while (fired_count_ > 1 && period > 0 && host_ns - fired_[fired_head_].host_ns > period &&
+             fired_[(fired_head_ + 1) % cap].host_ns <= host_ns) {
+        fired_head_ = (fired_head_ + 1) % cap;  // that trigger made no frame
+        --fired_count_;
+      }
     }
     if (fired_count_ > 0) {
       const int64_t s = fired_[fired_head_].sequence;
+      last_fire_host_ns_ = fired_[fired_head_].host_ns;
+      last_camera_ns_ = camera_ns;
       fired_head_ = (fired_head_ + 1) % cap;
       --fired_count_;
       last_sequence_ = s;
@@ -264,9 +291,15 @@ uint64_t FrameIdGapCounter::Add(uint64_t id) {
   if (have_last_) {
     if (id > last_) {
       gap = id - last_ - 1;
-    } else if (id < last_ && last_ <= 0xffff) {
+    } else if (id < last_ && last_ <= 0xffff && last_ - id > 0x8000) {
       // 16-bit GVSP block ids run 1..65535 and skip 0 when they wrap.
       gap = (0xffff - last_) + (id >= 1 ? id - 1 : 0);
+    } else if (id < last_ && last_ - id <= 0x8000) {
+      // Out of order (Aravis delivers a frame that waited for missing
+      // packets after a newer one) or repeated: not a gap, and the newest id
+      // stays the reference. The earlier frame was counted missing when the
+      // newer one arrived (documented over-count of one).
+      return 0;
     }
   }
   if (gap > 100000) gap = 0;  // the camera's counter was reset, not a loss

@@ -80,7 +80,8 @@ struct CameraConfig {
   int downstream_buffers = 24;
   int pool_size() const { return stream_buffers + ring_capacity + downstream_buffers; }
   // A camera is declared lost after this long without a frame while frames are
-  // expected; 0 = automatic: max(250 ms, 6 frame periods).
+  // expected; 0 = automatic: max(500 ms, 6 frame periods) (250 ms gave false
+  // alarms on a loaded 2-core host).
   double stall_timeout_ms = 0;
   bool auto_reconnect = true;
   double reconnect_interval_ms = 250;
@@ -185,7 +186,14 @@ class CameraSource {
   // first frame is matched by time to the trigger log, the following ones by
   // continuity of the camera's frame counter (checked against the log).
   // Free run: -1. Called from the receive thread only.
-  int64_t TriggerSequenceFor(int64_t host_ns, uint64_t skipped);
+  //
+  // With the frame's camera timestamp (camera_ns != 0), the software-trigger
+  // match does not depend on the transport latency: the fire chosen is the
+  // queued one whose time since the previously matched fire best equals the
+  // camera-clock time since the previous frame, so a fire the camera merged or
+  // ignored is skipped even when frames arrive more than a period late.
+  int64_t TriggerSequenceFor(int64_t host_ns, uint64_t skipped) { return TriggerSequenceFor(host_ns, skipped, 0); }
+  int64_t TriggerSequenceFor(int64_t host_ns, uint64_t skipped, int64_t camera_ns);
   // Records a software trigger about to be sent (from the trigger thread,
   // before sending: the frame may arrive before the command returns), and
   // withdraws it when the command failed and the record is still unused.
@@ -208,6 +216,8 @@ class CameraSource {
   std::vector<Fired> fired_ = std::vector<Fired>(256);  // circular FIFO of fired triggers
   int fired_head_ = 0, fired_count_ = 0;
   int64_t last_sequence_ = -1;
+  int64_t last_camera_ns_ = 0;     // camera timestamp of the last software-triggered frame
+  int64_t last_fire_host_ns_ = 0;  // host time of the fire it was matched to
 };
 
 // Synthetic source: renders frame `frame_index` of camera `camera` into

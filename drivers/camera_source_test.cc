@@ -75,7 +75,7 @@ TEST(CameraConfig, StallTimeoutDefaultsToSixPeriods) {
   c.frame_rate_hz = 10;
   EXPECT_DOUBLE_EQ(c.effective_stall_timeout_ms(), 600);
   c.frame_rate_hz = 100;
-  EXPECT_DOUBLE_EQ(c.effective_stall_timeout_ms(), 250);
+  EXPECT_DOUBLE_EQ(c.effective_stall_timeout_ms(), 500);
 }
 
 TEST(CameraConfig, NamesRoundTrip) {
@@ -157,6 +157,13 @@ TEST(FrameIdGapCounter, CountsGapsAndHandlesSixteenBitWrap) {
   g.Reset();
   EXPECT_EQ(g.Add(1'000'000), 0u);
   EXPECT_EQ(g.Add(5), 0u);
+  // Out of order (a frame that waited for resends comes after a newer one):
+  // not a wrap of 65534 frames.
+  g.Reset();
+  EXPECT_EQ(g.Add(100), 0u);
+  EXPECT_EQ(g.Add(102), 1u);
+  EXPECT_EQ(g.Add(101), 0u);
+  EXPECT_EQ(g.Add(103), 0u);
 }
 
 TEST(FpsMeter, MeasuresRateOverTheLastSecond) {

@@ -148,6 +148,7 @@ bool FrameRing::Push(FrameRef frame) {
     ++pushed_;
   }
   not_empty_.notify_one();
+  if (notifier_) notifier_();
   return ok;
 }
 

@@ -28,6 +28,7 @@
 #include <condition_variable>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <vector>
@@ -126,6 +127,10 @@ class FrameRing {
   // Wakes every waiting Pop() (they return false) until Reopen().
   void Close();
   void Reopen();
+  // Called after every Push(), outside the ring's lock, from the producer's
+  // thread (set before the producer starts; e.g. to wake a consumer that
+  // waits on several rings). Must be cheap and must not block.
+  void SetPushNotifier(std::function<void()> notifier) { notifier_ = std::move(notifier); }
 
   int size() const;
   int capacity() const { return capacity_; }
@@ -144,6 +149,7 @@ class FrameRing {
   uint64_t pushed_ = 0;
   uint64_t popped_ = 0;
   uint64_t dropped_oldest_ = 0;
+  std::function<void()> notifier_;
 };
 
 }  // namespace conetrack::drivers

@@ -43,6 +43,9 @@ class TestSource : public CameraSource {
     return true;
   }
   int64_t FrameArrived(int64_t host_ns, uint64_t skipped = 0) { return TriggerSequenceFor(host_ns, skipped); }
+  int64_t FrameArrivedWithStamp(int64_t host_ns, int64_t camera_ns) { return TriggerSequenceFor(host_ns, 0, camera_ns); }
+  // A fire recorded at an explicit host time (tests of the camera-clock match).
+  void FireAt(int64_t sequence) { NoteTriggerFired(sequence); }
   void Withdraw(int64_t sequence) { WithdrawTriggerFired(sequence); }
 };
 
@@ -296,6 +299,28 @@ TEST(SoftwareTrigger, FrameGetsTheSequenceOfItsFire) {
   camera.ResetTriggerAssociation();
   camera.FireSoftwareTrigger(6);
   EXPECT_EQ(camera.FrameArrived(HostNowNs()), 6);
+}
+
+TEST(SoftwareTrigger, CameraClockMatchSkipsMergedFiresDespiteLateArrival) {
+  // Fires every 10 ms; the camera made frames for fires 0, 1, 3 and 4 (it
+  // merged fire 2), and the frames arrive 35 ms (3.5 periods) late, so
+  // arrival time alone cannot tell which fire made which frame.
+  TestSource camera(TriggerMode::kSoftware);
+  camera.SetTriggerLog(std::make_shared<TriggerLog>(), 10'000'000);
+  std::vector<int64_t> fire_ns;
+  for (int k = 0; k < 5; ++k) {
+    fire_ns.push_back(HostNowNs());
+    camera.FireAt(k);
+    while (HostNowNs() < fire_ns.back() + 10'000'000) std::this_thread::sleep_for(std::chrono::microseconds(200));
+  }
+  // Camera clock: another origin, exposure 0.3 ms after each fire it acted on.
+  const int64_t cam0 = 777'000'000'000;
+  auto stamp = [&](int k) { return cam0 + (fire_ns[k] - fire_ns[0]) + 300'000; };
+  const int64_t late = HostNowNs() + 35'000'000;
+  EXPECT_EQ(camera.FrameArrivedWithStamp(late, stamp(0)), 0);
+  EXPECT_EQ(camera.FrameArrivedWithStamp(late + 1, stamp(1)), 1);
+  EXPECT_EQ(camera.FrameArrivedWithStamp(late + 2, stamp(3)), 3);  // fire 2 made no frame
+  EXPECT_EQ(camera.FrameArrivedWithStamp(late + 3, stamp(4)), 4);
 }
 
 TEST(FreeRunTrigger, NumbersNothing) {
