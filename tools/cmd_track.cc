@@ -44,7 +44,15 @@ const char* kUsage =
     "  --world-up AXIS      the calibration's up axis: auto (default), +z, -z, +y, -y, +x, -x; the rig is\n"
     "                       rotated so that up is +z (the body model is z-up)\n"
     "  --model FILE         body model file (default: the built-in adult)\n"
+    "  --height M           standing height of the subject (m): scales the model before anything else\n"
+    "  --scale-range A B    overall scale searched by the subject fit (default 0.8 1.2)\n"
+    "  --bootstrap-frames N frames used for initialisation, static objects and subject fit (default 8)\n"
     "  --no-subject-fit     do not estimate the subject's scale from the first frames\n"
+    "  --no-part-fit        estimate the overall scale only (no per-part lengths / radii)\n"
+    "  --no-posture-init    use the tracker's initializer only (no posture templates)\n"
+    "  --robust LOSS        robust loss of the chamfer residuals: huber (default), cauchy, truncated, none\n"
+    "  --lost-rms PX        a frame whose RMS after fitting exceeds this is lost (default 6; the tracker's\n"
+    "                       synthetic default of 4 px is below what a cone model reaches on 644x486 footage)\n"
     "  --no-static-model    do not model static foreground objects (e.g. a chair)\n"
     "  --background-frames N  use at most N background frames (default: all)\n"
     "  --contact-every N    contact sheet: every Nth frame (default 25)\n"
@@ -62,7 +70,21 @@ int RunTrack(int argc, char** argv) {
   std::vector<std::string> videos, calibs, backgrounds, masks;
   std::string report, world_up = "auto", model_file;
   int frames = 0, bg_frames = 0, contact_every = 25, video_frames = -1;
-  bool subject_fit = true, static_model = true, quiet = false;
+  bool subject_fit = true, static_model = true, quiet = false, part_fit = true, posture_init = true;
+  double height = 0, scale_min = 0.8, scale_max = 1.2, lost_rms = 6.0;
+  int bootstrap = 8;
+  tracker::RobustLoss robust = tracker::TrackerOptions{}.robust_loss;
+  auto real = [&](int& i, const char* name, double* out) -> bool {
+    if (i + 1 >= argc) return false;
+    char* end = nullptr;
+    const double v = std::strtod(argv[++i], &end);
+    if (*end || !(v > 0)) {
+      std::fprintf(stderr, "conetrack track: %s expects a positive number, got '%s'\n", name, argv[i]);
+      return false;
+    }
+    *out = v;
+    return true;
+  };
   auto list = [&](int& i, std::vector<std::string>* out) {
     while (i + 1 < argc && !IsOption(argv[i + 1])) out->push_back(argv[++i]);
   };
@@ -94,6 +116,23 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--contact-every") { if (!integer(i, "--contact-every", &contact_every)) return 2; }
     else if (a == "--video-frames") { if (!integer(i, "--video-frames", &video_frames)) return 2; }
     else if (a == "--no-subject-fit") subject_fit = false;
+    else if (a == "--no-part-fit") part_fit = false;
+    else if (a == "--no-posture-init") posture_init = false;
+    else if (a == "--height") { if (!real(i, "--height", &height)) return 2; }
+    else if (a == "--lost-rms") { if (!real(i, "--lost-rms", &lost_rms)) return 2; }
+    else if (a == "--robust" && i + 1 < argc) {
+      const std::string l = argv[++i];
+      if (l == "huber") robust = tracker::RobustLoss::kHuber;
+      else if (l == "cauchy") robust = tracker::RobustLoss::kCauchy;
+      else if (l == "truncated") robust = tracker::RobustLoss::kTruncated;
+      else if (l == "none") robust = tracker::RobustLoss::kNone;
+      else return Fail("--robust: expected huber, cauchy, truncated or none, got '" + l + "'");
+    }
+    else if (a == "--scale-range") {
+      if (!real(i, "--scale-range", &scale_min) || !real(i, "--scale-range", &scale_max)) return 2;
+      if (scale_max < scale_min) return Fail("--scale-range A B needs A <= B");
+    }
+    else if (a == "--bootstrap-frames") { if (!integer(i, "--bootstrap-frames", &bootstrap)) return 2; }
     else if (a == "--no-static-model") static_model = false;
     else if (a == "--quiet") quiet = true;
     else return Fail("unknown or incomplete argument '" + a + "'");
@@ -120,6 +159,7 @@ int RunTrack(int argc, char** argv) {
                              world_up == "auto" ? " (detected from the camera positions; --world-up to force)" : "");
     o.rig = tracker::RigInZUpWorld(rig, tracker::ZUpFromWorld(up));
     if (!model_file.empty()) o.model = tracker::BodyModel::Load(model_file);
+    if (height > 0) o.model = o.model.Scaled(height);
   } catch (const std::exception& e) {
     return Fail(e.what());
   }
@@ -132,6 +172,13 @@ int RunTrack(int argc, char** argv) {
   o.write_video = video_frames != 0;
   o.video_max_frames = video_frames < 0 ? 0 : video_frames;
   o.estimate_subject = subject_fit;
+  o.estimate_parts = part_fit;
+  o.tracker.lost_rms_px = lost_rms;
+  o.tracker.robust_loss = robust;
+  o.posture_init = posture_init;
+  o.bootstrap_frames = std::max(1, bootstrap);
+  o.subject_fit.min_scale = scale_min;
+  o.subject_fit.max_scale = scale_max;
   o.static_object_model = static_model;
   o.report_dir = report;
   if (!quiet)

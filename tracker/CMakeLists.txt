@@ -22,23 +22,18 @@ conetrack_test(NAME tracker_kinematics_test SOURCES kinematics_test.cc LIBS cone
 # Silhouette extraction, subject fitting and the track report (silhouette/utrecht engineer).
 target_sources(conetrack_tracker PRIVATE
   silhouette.cc
+  subject_fit.cc
+  posture_init.cc
   track_report.cc
 )
-# track_report.cc drives tracker::Tracker once tracker.cc is part of the library
-# (checked at the end of this directory, whatever the order of the blocks).
-function(conetrack_sil_check_tracker)
-  get_target_property(_srcs conetrack_tracker SOURCES)
-  if("tracker.cc" IN_LIST _srcs)
-    set_property(SOURCE track_report.cc APPEND PROPERTY COMPILE_DEFINITIONS CONETRACK_HAVE_TRACKER=1)
-  endif()
-endfunction()
-cmake_language(DEFER CALL conetrack_sil_check_tracker)
 # MOG2 (cv::BackgroundSubtractorMOG2), the reference the silhouette stage is compared with.
 if(TARGET opencv_video)
   target_link_libraries(conetrack_tracker PUBLIC opencv_video)
 endif()
 target_link_libraries(conetrack_tracker PRIVATE nlohmann_json::nlohmann_json)
 conetrack_test(NAME tracker_silhouette_test SOURCES silhouette_test.cc LIBS conetrack_tracker TIMEOUT 120)
+conetrack_test(NAME tracker_track_report_test SOURCES track_report_test.cc
+               LIBS conetrack_tracker nlohmann_json::nlohmann_json TIMEOUT 300)
 
 # Synthetic rig, motions, BVH import, evaluation (synth/eval engineer).
 target_sources(conetrack_tracker PRIVATE

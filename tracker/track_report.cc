@@ -19,6 +19,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "calib/synthetic_rig.h"
+#include "tracker/posture_init.h"
 #include "tracker/render.h"
 
 namespace conetrack::tracker {
@@ -92,15 +93,26 @@ Eigen::Matrix3d ZUpFromWorld(const std::string& up) {
 }
 
 std::string DetectWorldUp(const calib::Rig& rig) {
+  const char* names = "xyz";
+  auto axis_name = [&](const Eigen::Vector3d& v) {
+    int axis = 2;
+    for (int a = 0; a < 2; ++a)
+      if (std::abs(v[a]) > 1.5 * std::abs(v[axis])) axis = a;
+    return std::string(v[axis] < 0 ? "-" : "+") + names[axis];
+  };
+  // Studio cameras are mounted upright (little roll): each image's "up"
+  // direction (-y of the camera frame) seen in the world points roughly to
+  // world up. Their mean decides when they agree.
+  Eigen::Vector3d up = Eigen::Vector3d::Zero();
+  for (const calib::Camera& c : rig.cameras) up += c.world_from_cam().linear() * Eigen::Vector3d(0, -1, 0);
+  if (!rig.cameras.empty()) up /= rig.cameras.size();
+  if (up.norm() > 0.5) return axis_name(up);
+  // Fallback: cameras hang above a floor-plane origin, so "up" is the axis of
+  // the largest mean offset of the camera centres (ties prefer z).
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
   for (const calib::Camera& c : rig.cameras) mean += c.center_in_world();
   if (!rig.cameras.empty()) mean /= rig.cameras.size();
-  // Floor-plane origin: up is the axis of the largest mean offset; ties prefer z.
-  int axis = 2;
-  for (int a = 0; a < 2; ++a)
-    if (std::abs(mean[a]) > 1.5 * std::abs(mean[axis])) axis = a;
-  const char* names = "xyz";
-  return std::string(mean[axis] < 0 ? "-" : "+") + names[axis];
+  return axis_name(mean);
 }
 
 calib::Rig RigInZUpWorld(const calib::Rig& rig, const Eigen::Matrix3d& zup_from_world) {
@@ -263,7 +275,7 @@ cv::Mat BodyViews(const BodyModel& model, const Pose& pose, const std::string& l
 TrackSummary Summarise(const std::vector<FrameRecord>& frames, int num_cameras) {
   TrackSummary s;
   s.frames = static_cast<int>(frames.size());
-  std::vector<double> rms, steps, ms, ms_sil, ms_trk, iou_all;
+  std::vector<double> rms, steps, ms, ms_sil, ms_trk, iou_all, raw_iou_all;
   std::vector<std::vector<double>> iou(num_cameras);
   bool first = true;
   for (const FrameRecord& f : frames) {
@@ -271,8 +283,10 @@ TrackSummary Summarise(const std::vector<FrameRecord>& frames, int num_cameras) 
     ms_sil.push_back(f.ms_silhouette);
     ms_trk.push_back(f.ms_track);
     if (!f.tracked) continue;
+    // A frame counts as lost when it did not end tracking (failed initialisation, loss,
+    // re-initialisation) or when it re-initialised after the first frame.
+    if (f.status != TrackStatus::kTracking || (!first && f.initialised)) ++s.lost_frames;
     if (!first) {
-      if (f.status == TrackStatus::kLost || f.status == TrackStatus::kReinitialising) ++s.lost_frames;
       if (f.initialised) ++s.reinitialisations;
       steps.push_back(f.joint_step_mm);
     }
@@ -282,11 +296,13 @@ TrackSummary Summarise(const std::vector<FrameRecord>& frames, int num_cameras) 
       iou[c].push_back(f.iou_per_camera[c]);
       iou_all.push_back(f.iou_per_camera[c]);
     }
+    for (double v : f.raw_iou_per_camera) raw_iou_all.push_back(v);
   }
   s.median_rms_px = Median(rms);
   s.max_rms_px = rms.empty() ? 0 : *std::max_element(rms.begin(), rms.end());
   for (int c = 0; c < num_cameras; ++c) s.median_iou_per_camera.push_back(Median(iou[c]));
   s.median_iou = Median(iou_all);
+  s.median_raw_iou = Median(raw_iou_all);
   s.p99_joint_step_mm = Percentile(steps, 99);
   s.max_joint_step_mm = steps.empty() ? 0 : *std::max_element(steps.begin(), steps.end());
   s.ms_per_frame = Median(ms);
@@ -313,7 +329,11 @@ std::string SummaryJson(const TrackSessionResult& r) {
   j["ms_per_frame"] = s.ms_per_frame;
   j["ms_per_frame_stages"] = {{"silhouettes", s.ms_silhouette}, {"tracker", s.ms_track}};
   j["cameras"] = r.camera_names;
+  j["median_iou_raw_masks"] = s.median_raw_iou;
   j["subject_scale"] = s.subject_scale;
+  j["subject_fit_log"] = s.subject_log;
+  j["init_method"] = s.init_method;
+  j["static_object_area_px"] = s.static_object_area_px;
   j["model_height_m"] = r.model.height_m();
   j["fps"] = r.fps;
   j["tracked"] = !r.frames.empty() && r.frames.front().tracked;
@@ -349,6 +369,143 @@ void CheckSizes(const std::vector<cv::Mat>& frames, const calib::Rig& rig, const
       throw std::runtime_error(e.str());
     }
   }
+}
+
+using ProgressFn = std::function<void(const std::string&, bool)>;
+
+// Renders the model at each pose into predicted[f][c].
+void RenderAll(const BodyModel& model, const calib::Rig& rig, const std::vector<Pose>& poses,
+               std::vector<std::vector<cv::Mat>>* predicted) {
+  KinematicsData fk(model);
+  predicted->assign(poses.size(), std::vector<cv::Mat>(rig.cameras.size()));
+  for (size_t f = 0; f < poses.size(); ++f) {
+    ForwardKinematics(model, poses[f], &fk);
+    for (size_t c = 0; c < rig.cameras.size(); ++c) RenderSilhouette(model, fk, rig.cameras[c], &(*predicted)[f][c]);
+  }
+}
+
+// Tracks the bootstrap frames from `start` (no re-initialisation); returns the poses.
+std::vector<Pose> TrackFrames(const BodyModel& model, const calib::Rig& rig, const TrackerOptions& options,
+                              const Pose& start, const std::vector<std::vector<cv::Mat>>& masks) {
+  TrackerOptions to = options;
+  to.auto_reinitialise = false;
+  Tracker t(model, rig, to);
+  t.SetPose(start);
+  std::vector<Pose> poses;
+  for (const auto& m : masks) {
+    const FrameResult r = t.Track(m);
+    if (r.status != TrackStatus::kTracking) t.SetPose(poses.empty() ? start : poses.back());
+    poses.push_back(r.status == TrackStatus::kTracking ? r.pose : t.pose());
+  }
+  return poses;
+}
+
+// Bootstrap on the first frames: initialisation (tracker initializer vs posture templates),
+// static-object mask, subject fit. Sets result->model, *start (pose of frame 0) and *statics.
+void Bootstrap(const TrackSessionOptions& o, const Segmenter& seg, TrackSessionResult* result,
+               StaticObjectMask* statics, Pose* start, const ProgressFn& progress) {
+  const calib::Rig& rig = o.rig;
+  std::vector<std::vector<cv::Mat>> observed;
+  {
+    FrameSources src(o.masks.empty() ? o.videos : o.masks);
+    std::vector<cv::Mat> inputs;
+    while (static_cast<int>(observed.size()) < std::max(1, o.bootstrap_frames) &&
+           (o.max_frames <= 0 || static_cast<int>(observed.size()) < o.max_frames) && src.Read(&inputs)) {
+      if (observed.empty()) CheckSizes(inputs, rig, o.masks.empty() ? o.videos : o.masks);
+      observed.emplace_back();
+      seg.Run(inputs, &observed.back());
+    }
+  }
+  if (observed.empty()) throw std::runtime_error(o.videos[0] + ": no frame could be read");
+  BodyModel model = result->model;
+  std::ostringstream log;
+  log.precision(3);
+  auto score_of = [&](const BodyModel& m, const Pose& p, const std::vector<cv::Mat>& masks, double* iou_out) {
+    // The same score as posture_init / subject_fit: (1 - IoU) + w * RMS at a refined pose.
+    double iou = 0, rms = 0;
+    const double sc = ScoreSubjectModel(m, rig, o.tracker, p, {masks}, o.subject_fit.rms_weight, &iou, &rms);
+    if (iou_out) *iou_out = iou;
+    return sc;
+  };
+
+  // 1. Initialisation on frame 0: the tracker's initializer, and the posture templates.
+  Pose pose;
+  double best = 1e30, init_scale = 1;
+  {
+    Tracker t(model, rig, o.tracker);
+    const FrameResult r = t.Track(observed[0]);
+    double iou = 0;
+    const double sc = score_of(model, r.pose, observed[0], &iou);
+    log << "initializer: status " << StatusName(r.status) << ", rms " << r.rms_px << " px, score " << sc
+        << " (IoU " << iou << "); ";
+    best = sc;
+    pose = r.pose;
+    result->summary.init_method = "initializer";
+  }
+  if (o.posture_init) {
+    const PostureInitResult pr = InitialiseFromPostures(model, rig, o.tracker, observed[0]);
+    if (pr.ok) {
+      double iou = 0;
+      const BodyModel scaled = model.Scaled(model.height_m() * pr.scale);
+      const double sc = score_of(scaled, pr.pose, observed[0], &iou);
+      log << "posture templates: best '" << pr.posture << "' heading " << pr.heading_deg << " deg, scale "
+          << pr.scale << ", score " << sc << " (IoU " << iou << ", " << pr.candidates << " candidates); ";
+      if (sc < best) {
+        best = sc;
+        pose = pr.pose;
+        model = scaled;
+        init_scale = pr.scale;
+        result->summary.init_method = "posture templates (" + pr.posture + ")";
+      }
+    } else {
+      log << "posture templates failed: " << pr.message << "; ";
+    }
+  }
+  progress("initialised: " + result->summary.init_method, true);
+
+  // 2. Static objects (the chair), then the subject, then the static objects again with the fitted model.
+  std::vector<std::vector<cv::Mat>> person = observed, predicted;
+  auto update_statics = [&](const BodyModel& m, const Pose& p0) {
+    const std::vector<Pose> poses = TrackFrames(m, rig, o.tracker, p0, person);
+    RenderAll(m, rig, poses, &predicted);
+    statics->Clear();
+    for (size_t f = 0; f < observed.size(); ++f) statics->Accumulate(observed[f], predicted[f]);
+    statics->Finish();
+    for (size_t f = 0; f < observed.size(); ++f) statics->RemoveFrom(observed[f], &person[f]);
+    return poses;
+  };
+  if (o.static_object_model) {
+    for (int it = 0; it < 2; ++it) {
+      update_statics(model, pose);
+      pose = TrackFrames(model, rig, o.tracker, pose, {person[0]}).front();
+    }
+  }
+  if (o.estimate_subject) {
+    SubjectFitOptions so = o.subject_fit;
+    so.fit_parts = so.fit_parts && o.estimate_parts;
+    const SubjectFitResult fr = FitSubject(model, rig, o.tracker, pose, person, so);
+    model = fr.model;
+    pose = fr.pose;
+    result->summary.subject_scale = init_scale * fr.scale;
+    result->summary.subject_log = fr.log;
+    log << "subject: scale " << fr.scale << ", score " << fr.score_base << " -> " << fr.score_final << " ("
+        << fr.evaluations << " models); ";
+    progress("subject fitted: scale " + std::to_string(fr.scale) + ", score " + std::to_string(fr.score_base) +
+                 " -> " + std::to_string(fr.score_final),
+             true);
+    if (o.static_object_model) {
+      update_statics(model, pose);
+      pose = TrackFrames(model, rig, o.tracker, pose, {person[0]}).front();
+    }
+  }
+  if (!o.estimate_subject) result->summary.subject_scale = init_scale;
+  if (o.static_object_model) {
+    result->summary.static_object_area_px.clear();
+    for (int c = 0; c < statics->num_cameras(); ++c) result->summary.static_object_area_px.push_back(statics->area_px(c));
+  }
+  result->model = model;
+  *start = pose;
+  result->summary.notes += log.str();
 }
 
 }  // namespace
@@ -409,6 +566,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
   std::ofstream frames_csv, poses_csv;
   cv::VideoWriter video;
   std::vector<cv::Mat> sheet_rows, body_views;
+  std::vector<cv::Rect> crops;  // contact sheet crop per camera
   const bool report = !o.report_dir.empty();
   const auto param_names = o.model.ParamNames();
   if (report) {
@@ -416,16 +574,28 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
     frames_csv << "frame,status,initialised,iterations,rms_px";
     for (const auto& c : result.camera_names) frames_csv << ",rms_px_" << c;
     for (const auto& c : result.camera_names) frames_csv << ",iou_" << c;
+    for (const auto& c : result.camera_names) frames_csv << ",raw_iou_" << c;
     for (const auto& c : result.camera_names) frames_csv << ",mask_area_px_" << c;
     frames_csv << ",joint_step_mm,ms_silhouette,ms_track\n";
   }
 
-  std::unique_ptr<Tracker> tracker;
-#ifdef CONETRACK_HAVE_TRACKER
-  tracker = std::make_unique<Tracker>(result.model, o.rig, o.tracker);
-#else
-  result.summary.notes += "tracker not available in this build: silhouettes only. ";
-#endif
+  // Bootstrap: initialisation, static objects, subject fit on the first frames.
+  StaticObjectMask statics(static_cast<int>(n), o.static_objects);
+  Pose start_pose;
+  {
+    const double tb = NowMs();
+    Bootstrap(o, seg, &result, &statics, &start_pose, progress);
+    result.summary.notes += "bootstrap " + std::to_string(static_cast<int>(NowMs() - tb)) + " ms. ";
+  }
+  // Losses are handled here: the tracker's own re-initialisation is replaced by the posture
+  // templates at the fitted scale (the incremental initializer fails on the seated, chair-merged
+  // silhouettes), so that the re-initialised pose is one of the fitted model.
+  TrackerOptions track_options = o.tracker;
+  track_options.auto_reinitialise = false;
+  auto tracker = std::make_unique<Tracker>(result.model, o.rig, track_options);
+  tracker->SetPose(start_pose);
+  PostureInitOptions reinit;
+  reinit.scales = {1.0};
   if (report && tracker) {
     poses_csv.open(o.report_dir + "/poses.csv");
     poses_csv << "frame";
@@ -437,7 +607,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
   }
 
   KinematicsData fk(result.model);
-  std::vector<cv::Mat> inputs, frames_img, masks, predicted(n);
+  std::vector<cv::Mat> inputs, frames_img, masks, predicted(n), track_masks, person_masks;
   std::vector<Eigen::Vector3d> prev_joints;
   const double t_start = NowMs();
   for (int f = 0; total <= 0 || f < total; ++f) {
@@ -456,11 +626,31 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
     rec.ms_silhouette = t1 - t0;
     for (const cv::Mat& m : masks) rec.mask_area_px.push_back(cv::countNonZero(m));
     if (tracker) {
-      const FrameResult fr = tracker->Track(masks);
+      // Static objects: inside them the observation is replaced by the prediction at the start pose.
+      if (statics.ready()) {
+        ForwardKinematics(result.model, tracker->pose(), &fk);
+        for (size_t c = 0; c < n; ++c) RenderSilhouette(result.model, fk, o.rig.cameras[c], &predicted[c]);
+        statics.Apply(masks, predicted, &track_masks);
+        statics.RemoveFrom(masks, &person_masks);
+      } else {
+        track_masks = masks;
+        person_masks = masks;
+      }
+      FrameResult fr = tracker->Track(track_masks);
+      if (fr.status != TrackStatus::kTracking && o.tracker.auto_reinitialise) {
+        const PostureInitResult pr = InitialiseFromPostures(result.model, o.rig, track_options, track_masks, reinit);
+        if (pr.ok) {
+          tracker->SetPose(pr.pose);
+          fr.pose = pr.pose;
+          fr.rms_px = pr.rms_px;
+          fr.initialised = true;
+          fr.status = TrackStatus::kReinitialising;
+        }
+      }
       rec.ms_track = NowMs() - t1;
       rec.tracked = true;
       rec.status = fr.status;
-      rec.initialised = fr.initialised;
+      rec.initialised = fr.initialised || f == 0;  // frame 0: initialised by the bootstrap
       rec.rms_px = fr.rms_px;
       rec.rms_px_per_camera = fr.rms_px_per_camera;
       rec.iterations = fr.iterations;
@@ -469,7 +659,8 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
       rec.joints_in_world = JointCentres(fk);
       for (size_t c = 0; c < n; ++c) {
         RenderSilhouette(result.model, fk, o.rig.cameras[c], &predicted[c]);
-        rec.iou_per_camera.push_back(MaskIoU(predicted[c], masks[c]));
+        rec.iou_per_camera.push_back(MaskIoU(predicted[c], person_masks[c]));
+        rec.raw_iou_per_camera.push_back(MaskIoU(predicted[c], masks[c]));
       }
       if (!prev_joints.empty())
         for (size_t j = 0; j < rec.joints_in_world.size(); ++j)
@@ -483,6 +674,8 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
       for (size_t c = 0; c < n; ++c)
         frames_csv << "," << (c < rec.rms_px_per_camera.size() ? rec.rms_px_per_camera[c] : 0.0);
       for (size_t c = 0; c < n; ++c) frames_csv << "," << (c < rec.iou_per_camera.size() ? rec.iou_per_camera[c] : 0.0);
+      for (size_t c = 0; c < n; ++c)
+        frames_csv << "," << (c < rec.raw_iou_per_camera.size() ? rec.raw_iou_per_camera[c] : 0.0);
       for (size_t c = 0; c < n; ++c) frames_csv << "," << rec.mask_area_px[c];
       frames_csv << "," << rec.joint_step_mm << "," << rec.ms_silhouette << "," << rec.ms_track << "\n";
       if (rec.tracked) {
@@ -503,7 +696,33 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
         if (rec.tracked)
           label << "  " << StatusName(rec.status) << "  rms " << std::fixed << std::setprecision(2)
                 << rec.rms_px << " px";
-        if (sheet) sheet_rows.push_back(Row(views, 0.5, label.str()));
+        if (sheet) {
+          // Crops around the person (box of the first frame's masks, fixed), at a common height.
+          if (crops.empty())
+            for (size_t c = 0; c < n; ++c) {
+              cv::Rect box = cv::boundingRect(masks[c]);
+              if (box.area() == 0) box = cv::Rect(0, 0, masks[c].cols, masks[c].rows);
+              const int m = std::max(20, box.height / 5);
+              box = cv::Rect(box.x - m, box.y - m, box.width + 2 * m, box.height + 2 * m) &
+                    cv::Rect(0, 0, masks[c].cols, masks[c].rows);
+              crops.push_back(box);
+            }
+          std::vector<cv::Mat> cropped;
+          for (size_t c = 0; c < n; ++c) {
+            cv::Mat v = views[c](crops[c]).clone();
+            if (statics.ready()) {
+              std::vector<std::vector<cv::Point>> cs;
+              cv::findContours(statics.mask(static_cast<int>(c))(crops[c]).clone(), cs, cv::RETR_LIST,
+                               cv::CHAIN_APPROX_NONE);
+              cv::drawContours(v, cs, -1, cv::Scalar(255, 160, 0), 1, cv::LINE_8);
+            }
+            const double k = 300.0 / v.rows;
+            cv::resize(v, v, cv::Size(std::max(1, static_cast<int>(std::lround(v.cols * k))), 300), 0, 0,
+                       k > 1 ? cv::INTER_NEAREST : cv::INTER_AREA);
+            cropped.push_back(v);
+          }
+          sheet_rows.push_back(Row(cropped, 1.0, label.str()));
+        }
         if (vid) {
           cv::Mat tile = Tile(views, n == 4 ? 0.5 : 1.0, label.str());
           if (!video.isOpened()) {
@@ -534,6 +753,9 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
     TrackSummary s = Summarise(result.frames, static_cast<int>(n));
     s.notes = result.summary.notes;
     s.subject_scale = result.summary.subject_scale;
+    s.subject_log = result.summary.subject_log;
+    s.init_method = result.summary.init_method;
+    s.static_object_area_px = result.summary.static_object_area_px;
     return s;
   }();
   progress("tracked " + std::to_string(result.frames.size()) + " frames in " +

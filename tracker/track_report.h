@@ -37,6 +37,7 @@
 #include "tracker/body_model.h"
 #include "tracker/kinematics.h"
 #include "tracker/silhouette.h"
+#include "tracker/subject_fit.h"
 #include "tracker/tracker.h"
 
 namespace conetrack::tracker {
@@ -46,9 +47,11 @@ namespace conetrack::tracker {
 // "+y", "-y", "+z", "-z") onto +z (a proper rotation; 180 deg about x for "-z").
 // Throws std::invalid_argument for anything else.
 Eigen::Matrix3d ZUpFromWorld(const std::string& world_up);
-// Guesses the world up axis of a rig: studio cameras hang above the floor,
-// so "up" is the signed coordinate axis along which the camera centres lie
-// furthest from the origin plane on average (ties prefer z). Returns e.g. "-z".
+// Guesses the world up axis of a rig: studio cameras are mounted upright, so
+// the mean of the cameras' image-up directions (-y of each camera frame, in
+// the world) gives the signed coordinate axis "up"; when they disagree (mean
+// shorter than 0.5), the axis along which the camera centres lie furthest
+// from the origin plane on average. Ties prefer z. Returns e.g. "-z".
 std::string DetectWorldUp(const calib::Rig& rig);
 // The same rig with world coordinates rotated: point_in_zup = zup_from_world * point_in_world.
 calib::Rig RigInZUpWorld(const calib::Rig& rig, const Eigen::Matrix3d& zup_from_world);
@@ -83,8 +86,16 @@ struct TrackSessionOptions {
   int max_background_frames = 0;         // 0: all frames of the background inputs
   SilhouetteOptions silhouette;
   TrackerOptions tracker;
-  bool estimate_subject = true;          // overall scale (and part scales) from the first frames
+  // Bootstrap on the first bootstrap_frames frame sets (subject_fit.h, posture_init.h):
+  //  initialisation (the tracker's own initializer and the posture templates, best IoU/RMS score wins),
+  //  static-object mask (the chair), subject scale / part groups; then tracking starts at frame 0.
+  int bootstrap_frames = 8;
+  bool posture_init = true;              // also try the whole-body posture templates (seated, standing)
+  bool estimate_subject = true;          // overall scale from the first frames
+  bool estimate_parts = true;            // and lengths / radii per part group
   bool static_object_model = true;       // chair: foreground that stays and the model does not explain
+  StaticObjectOptions static_objects;
+  SubjectFitOptions subject_fit;
   std::string report_dir;                // empty: no report files
   int contact_sheet_every = 25;
   bool write_video = true;
@@ -100,7 +111,8 @@ struct FrameRecord {
   bool initialised = false;           // automatic (re-)initialisation ran on this frame
   double rms_px = 0;
   std::vector<double> rms_px_per_camera;
-  std::vector<double> iou_per_camera;  // rendered prediction vs observed mask
+  std::vector<double> iou_per_camera;  // rendered prediction vs the observed person (mask minus static objects)
+  std::vector<double> raw_iou_per_camera;  // rendered prediction vs the raw observed mask (chair included)
   std::vector<double> mask_area_px;    // observed mask area per camera
   int iterations = 0;
   double ms_silhouette = 0, ms_track = 0;
@@ -111,7 +123,7 @@ struct FrameRecord {
 
 struct TrackSummary {
   int frames = 0;
-  int lost_frames = 0;                // frames whose status is kLost or kReinitialising after the first
+  int lost_frames = 0;                // frames not ending in kTracking, plus re-initialised frames after the first
   int reinitialisations = 0;          // automatic initialisations after the first frame
   double median_rms_px = 0, max_rms_px = 0;
   std::vector<double> median_iou_per_camera;
@@ -120,6 +132,10 @@ struct TrackSummary {
   double ms_per_frame = 0;            // silhouettes + tracking, per frame set (median)
   double ms_silhouette = 0, ms_track = 0;  // medians
   double subject_scale = 1;           // overall scale applied to the default model
+  double median_raw_iou = 0;          // IoU against the raw masks (static objects included)
+  std::string init_method;            // which initialisation won, with its score
+  std::vector<int> static_object_area_px;  // per camera
+  std::string subject_log;
   std::string notes;
 };
 

@@ -1,0 +1,67 @@
+// Multi-start initialisation from whole-body posture templates (standing,
+// seated, ...), complementing the incremental initializer (initializer.h).
+//
+// Purpose: the incremental initializer places the torso first from the
+// standing model's centroid and then the limbs chain by chain; on a seated
+// person whose silhouettes merge with the chair (Utrecht) the torso stage can
+// settle on a wrong heading or height, and no limb start recovers it. Here
+// every whole-body template posture is tried at every heading:
+//   1. the silhouettes' 3-D centroid c: the least-squares intersection of the
+//      viewing rays through the mask centroids (as in initializer.cc);
+//   2. for template T and heading psi (about the world up axis z), the root
+//      is placed so that the template's cone-volume centroid lands on c;
+//   3. the candidate is refined by the tracker's own LM (Tracker::SetPose +
+//      Track on the same masks, `refine_passes` times);
+//   4. candidates are scored by (1 - mean IoU of the rendered model against
+//      the masks) + rms_weight * RMS_px; the best wins.
+// The result is an ordinary pose for Tracker::SetPose(). The templates are
+// not T-poses: standing with arms down, seated with hands on the thighs,
+// seated with the arms hanging.
+//
+// Units: metres, radians, pixels. Frames: the tracker's z-up world.
+// Thread-safety: pure function (creates its own Tracker).
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "calib/camera.h"
+#include "tracker/body_model.h"
+#include "tracker/kinematics.h"
+#include "tracker/tracker.h"
+
+namespace conetrack::tracker {
+
+struct PostureInitOptions {
+  int headings = 12;         // headings tried per template
+  int refine_passes = 3;     // Tracker::Track calls on the same masks per candidate
+  int keep_best = 3;         // best candidates refined further (refine_passes more)
+  double rms_weight = 0.05;  // score = (1 - IoU) + rms_weight * RMS_px
+  bool standing = true, seated = true;  // templates to try
+  // Overall model scales tried (BodyModel::Scaled relative to the given model): a calibration whose metric
+  // scale is off, or a subject much taller or shorter than the model, is otherwise not initialisable.
+  std::vector<double> scales = {1.0, 1.25, 1.5, 1.75};
+};
+
+struct PostureInitResult {
+  bool ok = false;
+  std::string message;
+  Pose pose;
+  double scale = 1;          // the winner's scale (the pose is a pose of model.Scaled(height * scale))
+  std::string posture;       // template name of the winner
+  double heading_deg = 0;
+  double score = 0, iou = 0, rms_px = 0;
+  int candidates = 0;
+};
+
+// The named template postures of a default-topology model (joint angles only; root at zero).
+std::vector<std::pair<std::string, Pose>> PostureTemplates(const BodyModel& model, const PostureInitOptions& options);
+
+// Mean IoU of the rendered model against the masks (all cameras).
+double MeanIoU(const BodyModel& model, const Pose& pose, const calib::Rig& rig, const std::vector<cv::Mat>& masks);
+
+PostureInitResult InitialiseFromPostures(const BodyModel& model, const calib::Rig& rig, const TrackerOptions& options,
+                                         const std::vector<cv::Mat>& masks, const PostureInitOptions& init = {});
+
+}  // namespace conetrack::tracker

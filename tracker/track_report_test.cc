@@ -1,0 +1,166 @@
+// Tests of the track report: summary arithmetic (medians, p99 joint step, lost
+// frames), IoU, the static-object mask, and (with the shared data) a short
+// `track` session on the Utrecht sequence that writes every report file.
+#include "tracker/track_report.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "calib/rig_io.h"
+#include "tracker/silhouette.h"
+#include "tracker/subject_fit.h"
+
+namespace conetrack::tracker {
+namespace {
+
+namespace fs = std::filesystem;
+
+FrameRecord Rec(int f, double rms, std::vector<double> iou, double step, TrackStatus st = TrackStatus::kTracking) {
+  FrameRecord r;
+  r.frame = f;
+  r.tracked = true;
+  r.status = st;
+  r.rms_px = rms;
+  r.iou_per_camera = iou;
+  r.joint_step_mm = step;
+  r.ms_silhouette = 10;
+  r.ms_track = 20 + f;
+  return r;
+}
+
+TEST(TrackReport, SummaryArithmetic) {
+  std::vector<FrameRecord> frames;
+  // 101 frames: rms = f / 10, IoU cam0 = 0.5 + f / 1000, cam1 = 0.9; joint step = f mm (frame 0's step is ignored).
+  for (int f = 0; f <= 100; ++f) frames.push_back(Rec(f, f / 10.0, {0.5 + f / 1000.0, 0.9}, f));
+  frames[0].initialised = true;
+  frames[40].status = TrackStatus::kLost;
+  frames[41].initialised = true;  // re-initialised after the first frame: lost too
+  const TrackSummary s = Summarise(frames, 2);
+  EXPECT_EQ(s.frames, 101);
+  EXPECT_EQ(s.lost_frames, 2);
+  EXPECT_EQ(s.reinitialisations, 1);
+  EXPECT_NEAR(s.median_rms_px, 5.0, 1e-12);
+  EXPECT_NEAR(s.max_rms_px, 10.0, 1e-12);
+  ASSERT_EQ(s.median_iou_per_camera.size(), 2u);
+  EXPECT_NEAR(s.median_iou_per_camera[0], 0.55, 1e-12);
+  EXPECT_NEAR(s.median_iou_per_camera[1], 0.9, 1e-12);
+  // Steps 1..100 (frame 0 excluded): p99 by linear interpolation at position 0.99 * 99 = 98.01 -> 99.01.
+  EXPECT_NEAR(s.p99_joint_step_mm, 99.01, 1e-9);
+  EXPECT_NEAR(s.max_joint_step_mm, 100, 1e-12);
+  EXPECT_NEAR(s.ms_per_frame, 10 + 20 + 50, 1e-12);  // median of 30 + f
+}
+
+TEST(TrackReport, MaskIoU) {
+  cv::Mat a = cv::Mat::zeros(20, 20, CV_8UC1), b = a.clone();
+  a(cv::Rect(0, 0, 10, 10)).setTo(255);  // 100 px
+  b(cv::Rect(5, 0, 10, 10)).setTo(255);  // 100 px, overlap 50
+  EXPECT_NEAR(MaskIoU(a, b), 50.0 / 150.0, 1e-12);
+  EXPECT_NEAR(MaskIoU(a, a), 1.0, 1e-12);
+}
+
+TEST(TrackReport, StaticObjectMaskSeparatesTheChair) {
+  // Observed: body (explained by the prediction) + a chair leg (never explained) + a flicker (once).
+  StaticObjectOptions so;
+  so.explain_margin_px = 1;
+  so.min_area_px = 4;
+  StaticObjectMask statics(1, so);
+  cv::Mat body = cv::Mat::zeros(40, 40, CV_8UC1);
+  body(cv::Rect(5, 5, 10, 20)).setTo(255);
+  for (int f = 0; f < 10; ++f) {
+    cv::Mat obs = body.clone();
+    obs(cv::Rect(25, 10, 3, 20)).setTo(255);     // chair leg
+    if (f == 3) obs(cv::Rect(30, 35, 4, 4)).setTo(255);  // flicker
+    statics.Accumulate({obs}, {body});
+  }
+  statics.Finish();
+  ASSERT_TRUE(statics.ready());
+  EXPECT_EQ(statics.area_px(0), 60);
+  EXPECT_EQ(statics.mask(0).at<uint8_t>(15, 26), 255);
+  EXPECT_EQ(statics.mask(0).at<uint8_t>(10, 10), 0);
+  // Apply: inside the chair the observation is replaced by the prediction.
+  cv::Mat obs = body.clone();
+  obs(cv::Rect(25, 10, 3, 20)).setTo(255);
+  cv::Mat pred = cv::Mat::zeros(40, 40, CV_8UC1);
+  pred(cv::Rect(24, 12, 4, 2)).setTo(255);  // a limb predicted in front of the chair
+  std::vector<cv::Mat> out;
+  statics.Apply({obs}, {pred}, &out);
+  EXPECT_EQ(out[0].at<uint8_t>(20, 26), 0);     // chair removed
+  EXPECT_EQ(out[0].at<uint8_t>(12, 26), 255);   // predicted limb kept inside the chair
+  EXPECT_EQ(out[0].at<uint8_t>(10, 10), 255);   // body untouched
+  statics.RemoveFrom({obs}, &out);
+  EXPECT_EQ(cv::countNonZero(out[0]), cv::countNonZero(body));
+}
+
+TEST(TrackReport, SubjectPartGroupsPairSides) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  const auto groups = SubjectPartGroups(m);
+  int total = 0;
+  for (const auto& g : groups) {
+    total += static_cast<int>(g.parts.size());
+    if (g.name == "thigh") EXPECT_EQ(g.parts.size(), 2u);
+    if (g.name == "torso") EXPECT_EQ(g.parts.size(), 3u);
+  }
+  EXPECT_EQ(total, m.num_parts());
+}
+
+TEST(TrackReport, DetectsUtrechtUpAxis) {
+  const char* data = std::getenv("CONETRACK_DATA");
+  const std::string dir = data ? std::string(data) + "/utrecht" : "";
+  if (dir.empty() || !fs::exists(dir + "/cam1/config.xml")) GTEST_SKIP() << "no Utrecht data at " << dir;
+  std::vector<std::string> calibs;
+  for (int c = 1; c <= 4; ++c) calibs.push_back(dir + "/cam" + std::to_string(c) + "/config.xml");
+  EXPECT_EQ(DetectWorldUp(calib::LoadRig(calibs)), "-z");  // README: world "up" is -Z
+}
+
+// The `track` code path on the first 10 frames of the Utrecht sequence: the report files and keys exist.
+TEST(TrackReport, UtrechtShortSession) {
+  const char* data = std::getenv("CONETRACK_DATA");
+  const std::string dir = data ? std::string(data) + "/utrecht" : "";
+  if (dir.empty() || !fs::exists(dir + "/cam1/video.avi"))
+    GTEST_SKIP() << "no Utrecht data at '" << dir << "' (CONETRACK_DATA): skipping the real-footage session";
+  TrackSessionOptions o;
+  std::vector<std::string> calibs;
+  for (int c = 1; c <= 4; ++c) {
+    const std::string cam = dir + "/cam" + std::to_string(c);
+    o.videos.push_back(cam + "/video.avi");
+    o.backgrounds.push_back(cam + "/background.avi");
+    calibs.push_back(cam + "/config.xml");
+  }
+  const calib::Rig rig = calib::LoadRig(calibs);
+  o.rig = RigInZUpWorld(rig, ZUpFromWorld(DetectWorldUp(rig)));
+  o.max_frames = 10;
+  o.max_background_frames = 40;
+  o.bootstrap_frames = 3;
+  o.estimate_parts = false;  // keep the test short: overall scale only
+  o.subject_fit.scale_steps = 5;
+  o.report_dir = (fs::temp_directory_path() / "conetrack_utrecht_test").string();
+  fs::remove_all(o.report_dir);
+  o.contact_sheet_every = 5;
+  const TrackSessionResult r = RunTrackSession(o);
+  ASSERT_EQ(r.frames.size(), 10u);
+  for (const char* f : {"summary.json", "frames.csv", "poses.csv", "contact_sheet.png", "overlays.avi",
+                        "body_views.png"})
+    EXPECT_TRUE(fs::exists(o.report_dir + "/" + f)) << f;
+  std::ifstream in(o.report_dir + "/summary.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  for (const char* k : {"frames", "lost_frames", "median_rms_px", "max_rms_px", "median_iou", "p99_joint_step_mm",
+                        "ms_per_frame", "subject_scale", "init_method"})
+    EXPECT_TRUE(j.contains(k)) << k;
+  EXPECT_EQ(j["frames"], 10);
+  for (const char* cam : {"cam1", "cam2", "cam3", "cam4", "overall"}) EXPECT_TRUE(j["median_iou"].contains(cam)) << cam;
+  // Loose sanity bounds (the acceptance figures are measured by the full run, see tracker/README.md).
+  EXPECT_GT(r.summary.median_iou, 0.3);
+  EXPECT_LT(r.summary.median_rms_px, 8.0);
+  std::ifstream csv(o.report_dir + "/frames.csv");
+  int lines = 0;
+  for (std::string line; std::getline(csv, line);) ++lines;
+  EXPECT_EQ(lines, 11);
+}
+
+}  // namespace
+}  // namespace conetrack::tracker
