@@ -96,6 +96,36 @@ TEST(CalibCli, IntrinsicsFromImages) {
   if (!HasFailure()) fs::remove_all(dir);  // kept for inspection on failure
 }
 
+TEST(CalibCli, IntrinsicsFromCharucoImagesToToml) {
+  if (!HaveCharuco()) GTEST_SKIP() << "built without OpenCV's aruco module";
+  const fs::path dir = TempDir("charuco");
+  const Rig rig = MakeRingRig(6, 5.0, 2.5, 800, 600, 70.0, kDistortion);
+  const Camera& truth = rig.cameras[2];
+  BoardSpec board;
+  std::string error;
+  ASSERT_TRUE(ParseBoardSpec("charuco:7x5:50:37", &board, &error)) << error;
+  const auto poses = testing::SpreadBoardPoses(truth, board, 20, 0.9, 1.5, 0.6, 3);
+  std::string images;
+  for (size_t i = 0; i < poses.size(); ++i) {
+    const fs::path p = dir / ("charuco" + std::to_string(i) + ".png");
+    cv::imwrite(p.string(), RenderBoard(truth, board, poses[i], 3));
+    images += " " + p.string();
+  }
+  const CliRun r = Conetrack("calib intrinsics --board charuco:7x5:50:37" + images + " --name cam2 --out " +
+                                 (dir / "Calib.toml").string() + " --report " + (dir / "report").string(),
+                             dir);
+  ASSERT_EQ(r.code, 0) << r.output;
+  const Rig out = LoadRig((dir / "Calib.toml").string());
+  ASSERT_EQ(out.cameras.size(), 1u);
+  EXPECT_EQ(out.cameras[0].name(), "cam2");
+  // Bounds of the library's ChArUco test (noisier saddle points than checkerboard corners).
+  EXPECT_NEAR(out.cameras[0].intrinsics().fx / truth.intrinsics().fx, 1.0, 0.01);
+  const auto j = ReadJson(dir / "report" / "summary.json");
+  EXPECT_LT(j["rms_px"].get<double>(), 0.5);
+  EXPECT_GE(j["views_used"].get<int>(), 12);
+  if (!HasFailure()) fs::remove_all(dir);  // kept for inspection on failure
+}
+
 TEST(CalibCli, ExtrinsicsFromImageSequencesThenConvertAndCheck) {
   const fs::path dir = TempDir("extrinsics");
   const Rig truth = MakeRingRig(6, 5.0, 2.5, 800, 600, 70.0, kDistortion);

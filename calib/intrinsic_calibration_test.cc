@@ -93,8 +93,9 @@ TEST(IntrinsicCalibration, SyntheticCheckerboard) {
   EXPECT_TRUE(r.views[17].rejected_reason.find("blurred") != std::string::npos ||
               r.views[17].rejected_reason == "no board")
       << r.views[17].rejected_reason;
-  for (const auto& v : r.views)
+  for (const auto& v : r.views) {
     if (v.used) EXPECT_GT(v.rms_px, 0.0);
+  }
   EXPECT_GT(r.coverage_fraction, 0.5);
   // Reprojection through the calibrated model agrees with the truth over the image.
   for (double u : {50.0, 400.0, 750.0})
