@@ -23,16 +23,21 @@ class BoundedQueue {
   explicit BoundedQueue(int capacity) : capacity_(capacity < 1 ? 1 : capacity) {}
 
   // Returns false when an element had to be dropped to make room.
-  bool Push(T value) {
+  bool Push(T value, bool keep = false) {
     bool dropped = false;
     {
       std::lock_guard<std::mutex> lock(mutex_);
       if (static_cast<int>(items_.size()) >= capacity_) {
-        items_.pop_front();
-        ++dropped_;
-        dropped = true;
+        for (auto it = items_.begin(); it != items_.end(); ++it) {
+          if (!it->keep) {
+            items_.erase(it);
+            ++dropped_;
+            dropped = true;
+            break;
+          }
+        }
       }
-      items_.push_back(std::move(value));
+      items_.push_back(Entry{std::move(value), keep});
       ++pushed_;
     }
     not_empty_.notify_one();
@@ -44,7 +49,7 @@ class BoundedQueue {
       std::unique_lock<std::mutex> lock(mutex_);
       not_full_.wait(lock, [&] { return closed_ || static_cast<int>(items_.size()) < capacity_; });
       if (closed_) return false;
-      items_.push_back(std::move(value));
+      items_.push_back(Entry{std::move(value), false});
       ++pushed_;
     }
     not_empty_.notify_one();
@@ -56,7 +61,7 @@ class BoundedQueue {
       std::unique_lock<std::mutex> lock(mutex_);
       if (!not_empty_.wait_for(lock, timeout, [&] { return closed_ || !items_.empty(); })) return false;
       if (items_.empty()) return false;
-      *out = std::move(items_.front());
+      *out = std::move(items_.front().value);
       items_.pop_front();
     }
     not_full_.notify_one();
@@ -92,7 +97,11 @@ class BoundedQueue {
   const int capacity_;
   mutable std::mutex mutex_;
   std::condition_variable not_empty_, not_full_;
-  std::deque<T> items_;
+  struct Entry {
+    T value;
+    bool keep;
+  };
+  std::deque<Entry> items_;
   bool closed_ = false;
   uint64_t dropped_ = 0, pushed_ = 0;
 };

@@ -54,9 +54,12 @@ tracker:
   max_iterations: 20      # Levenberg-Marquardt iterations per frame set
   sliding_term: true      # the sliding term of section 5 (switchable for measurements)
   lost_rms_px: 4.0        # a fit with a larger RMS has status "lost" (the tracker then re-initialises)
+  init: silhouettes       # how a track starts: silhouettes (automatic initialisation) |
+                          # ground_truth (simulated rig only: from the true pose; tests, benchmarks)
 
 pipeline:
-  queue_depth: 3          # frame sets held between two stages; when full the oldest is dropped
+  queue_depth: 1          # frame sets held between two stages; when full the oldest is dropped
+                          # (1: each stage takes the newest set, so latency stays bounded)
   silhouette_threads: 2   # threads of the silhouette stage (cameras in parallel)
 
 outputs:

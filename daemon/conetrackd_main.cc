@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <mutex>
 #include <string>
 
 #include "daemon/console.h"
@@ -109,27 +110,49 @@ int main(int argc, char** argv) {
     pipeline.Stop("start-up failure");
     return 1;
   }
-  std::printf("conetrackd: %s\n", pipeline.Status()["source"].get<std::string>().c_str());
-  std::printf("conetrackd: configuration %s; pose stream on %s:%d; control socket %s\n", config.source.c_str(),
-              config.outputs.tcp_bind.c_str(), pipeline.stream_port(), control.path().c_str());
-  std::fflush(stdout);
-  notifier.Ready("learning the background");
   const bool scripted = frames > 0 || duration > 0;
-  const long background_frames = config.silhouette.background_frames;
   if (record_name.empty() && !config.recording.auto_start.empty()) record_name = config.recording.auto_start;
   bool raw = true;
   if (record_name.empty() && scripted && !no_record) { record_name = "run-" + UtcStamp(); raw = false; }
+  std::printf("conetrackd: conetrack markerless motion capture service\n");
+  std::printf("  source:        %s\n", pipeline.Status()["source"].get<std::string>().c_str());
+  std::printf("  configuration: %s%s\n", config.source.c_str(),
+              config_path.empty() ? " (conetrackd --print-config shows it; --config FILE to change it)" : "");
+  if (pipeline.stream_port() > 0)
+    std::printf("  pose stream:   tcp %s:%d, newline-delimited JSON (try: conetrack ctl stream --port %d)\n",
+                config.outputs.tcp_bind.c_str(), pipeline.stream_port(), pipeline.stream_port());
+  else
+    std::printf("  pose stream:   off (outputs.tcp.enabled)\n");
+  std::printf("  control:       %s (try: conetrack ctl --socket %s status)\n", control.path().c_str(),
+              control.path().c_str());
+  std::printf("  recordings:    %s%s\n", pipeline.recording_directory().c_str(),
+              record_name.empty() ? " (nothing recorded: conetrack ctl record-start NAME)"
+              : raw ? (" (session '" + record_name + "': raw frames + poses)").c_str()
+                    : (" (session '" + record_name + "': poses.tsv + poses.bvh; --record NAME keeps raw frames)").c_str());
+  std::printf("  stop:          %s\n", frames > 0 ? ("after " + std::to_string(frames) + " frame sets").c_str()
+                                       : duration > 0 ? ("after " + std::to_string(duration) + " s").c_str()
+                                                      : "Ctrl-C or SIGTERM");
+  std::printf("conetrackd: learning the background from the first %d frame sets (the scene must be empty)\n",
+              config.silhouette.background_frames);
+  std::fflush(stdout);
+  notifier.Ready("learning the background");
+  const long background_frames = config.silhouette.background_frames;
   const uint64_t watchdog_us = Notifier::WatchdogIntervalUs();
   const auto t0 = std::chrono::steady_clock::now();
   auto last_line = t0, last_ping = t0;
   bool sample_shown = false, recording_started = record_name.empty();
   std::string stop_reason = "finished";
+  // One message of the pose stream, shown once: the first tracked pose (or
+  // the 60th pose when nothing tracks). Printed by the main thread.
+  std::mutex sample_mutex;
+  std::string sample;
+  uint64_t sample_count = 0;
   pipeline.SetPoseCallback([&](const PoseSample& s) {
-    if (!sample_shown && s.status == TrackStatus::kTracking && !quiet) {
-      sample_shown = true;
-      std::printf("pose stream sample: %s\n", FormatPoseSample(EncodePose(s)).c_str());
-    }
+    std::lock_guard<std::mutex> lock(sample_mutex);
+    if (sample_shown || !sample.empty()) return;
+    if (s.status == TrackStatus::kTracking || ++sample_count >= 60) sample = EncodePose(s);
   });
+  std::string last_state = pipeline.state();
   for (;;) {
     timespec wait{0, 100 * 1000 * 1000};
     const int sig = sigtimedwait(&signals, nullptr, &wait);
@@ -150,6 +173,17 @@ int main(int argc, char** argv) {
     if (watchdog_us > 0 && now - last_ping >= std::chrono::microseconds(watchdog_us)) {
       notifier.Watchdog();
       last_ping = now;
+    }
+    const std::string state = pipeline.state();
+    if (state != last_state && state == "running" && !quiet)
+      std::printf("conetrackd: background learnt; tracking (status line every second)\n");
+    last_state = state;
+    {
+      std::lock_guard<std::mutex> lock(sample_mutex);
+      if (!sample_shown && !sample.empty()) {
+        sample_shown = true;
+        if (!quiet) std::printf("pose stream sample (one line of JSON per frame set):\n  %s\n", FormatPoseSample(sample).c_str());
+      }
     }
     if (now - last_line >= std::chrono::seconds(1)) {
       last_line = now;

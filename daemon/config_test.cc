@@ -113,5 +113,22 @@ TEST(Config, ControlModeIsOctal) {
   EXPECT_NE(ErrorOf("outputs:\n  control:\n    mode: \"rw\"\n").find("octal"), std::string::npos);
 }
 
+TEST(Config, TrackerInitChoicesAndGroundTruthOnlyInSimulation) {
+  EXPECT_EQ(LoadDefaultConfig().tracker.init, "silhouettes");
+  EXPECT_EQ(ParseConfig("tracker:\n  init: ground_truth\n", "t.yaml").tracker.init, "ground_truth");
+  const std::string bad = ErrorOf("tracker:\n  init: psychic\n");
+  EXPECT_NE(bad.find("test.yaml:2"), std::string::npos) << bad;
+  EXPECT_NE(bad.find("tracker.init"), std::string::npos) << bad;
+  EXPECT_NE(bad.find("ground_truth"), std::string::npos) << "the error lists the choices: " << bad;
+  const std::string real = ErrorOf(
+      "rig:\n  calibration: rig.json\n  cameras:\n    - {name: c0, driver: aravis, id: x}\n"
+      "tracker:\n  init: ground_truth\n");
+  EXPECT_NE(real.find("tracker.init"), std::string::npos) << real;
+  // Round trip through ConfigToYaml (sessions store the configuration this way).
+  DaemonConfig c = ParseConfig("tracker:\n  init: ground_truth\n", "t.yaml");
+  EXPECT_EQ(ParseConfig(ConfigToYaml(c), "again").tracker.init, "ground_truth");
+  EXPECT_EQ(LoadDefaultConfig().pipeline.queue_depth, 1);
+}
+
 }  // namespace
 }  // namespace conetrack::daemon

@@ -38,8 +38,9 @@ std::string FormatStatusLine(const nlohmann::json& s) {
   if (s.contains("accuracy") && s["accuracy"].contains("mean"))
     l += " | vs truth " + F("%.1f", D(s, "accuracy", "mean")) + " mm";
   if (s.contains("recording") && s["recording"].value("state", "") == "recording")
-    l += " | REC " + s["recording"].value("name", "") + " " + F("%.0f", D(s, "recording", "frame_sets_written")) +
-         " sets";
+    l += " | REC " + s["recording"].value("name", "") + " " +
+         (D(s, "recording", "frame_sets_written") > 0 ? F("%.0f", D(s, "recording", "frame_sets_written")) + " sets"
+                                                      : F("%.0f", D(s, "recording", "poses_written")) + " poses");
   else if (s.contains("recording") && s["recording"].value("state", "").rfind("stopped_", 0) == 0)
     l += " | " + s["recording"].value("message", "");
   l += " | clients " + std::to_string(s.contains("stream") ? s["stream"]["clients"].size() : 0);

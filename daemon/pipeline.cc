@@ -89,8 +89,7 @@ bool Pipeline::Start(std::string* error) {
     state_ = "running";
   } else {
     silhouettes_.BeginLearning();
-    learning_ = true;
-    learning_count_ = 0;
+    learn_remaining_ = config_.silhouette.background_frames;
     state_ = "learning_background";
   }
   if (!source_->Start(error)) {
@@ -125,9 +124,9 @@ void Pipeline::Stop(const std::string& reason) {
   state_ = "finished";
 }
 
-bool Pipeline::PushQueue(BoundedQueue<std::shared_ptr<Work>>* q, std::shared_ptr<Work> w) {
+bool Pipeline::PushQueue(BoundedQueue<std::shared_ptr<Work>>* q, std::shared_ptr<Work> w, bool keep) {
   if (options_.deterministic) return q->PushWait(std::move(w));
-  q->Push(std::move(w));  // drops the oldest when full (counted by the queue)
+  q->Push(std::move(w), keep);  // drops the oldest (not kept) when full (counted by the queue)
   return true;
 }
 
@@ -155,8 +154,26 @@ void Pipeline::AcquisitionLoop() {
     }
     auto w = std::make_shared<Work>();
     w->set = frozen;
+    // Background learning: the first background_frames sets after start-up
+    // or a relearn request, marked here so that none of them is dropped (the
+    // empty scene is only there at the start).
+    if (!options_.replay) {
+      const int n = config_.silhouette.background_frames;
+      if (relearn_requested_.exchange(false)) {
+        learn_remaining_ = n;
+        std::lock_guard<std::mutex> lock(stats_mutex_);
+        state_ = "learning_background";
+      }
+      if (learn_remaining_ > 0) {
+        w->learn = true;
+        w->learn_first = learn_remaining_ == n;
+        w->learn_last = learn_remaining_ == 1;
+        --learn_remaining_;
+      }
+    }
     cost_copy_.Add(Ms(NowNs() - t1));
-    if (!PushQueue(&q_silhouette_, std::move(w))) break;
+    const bool keep = w->learn;
+    if (!PushQueue(&q_silhouette_, std::move(w), keep)) break;
   }
   source_ended_ = true;
   q_silhouette_.Close();
@@ -179,17 +196,9 @@ void Pipeline::SilhouetteLoop() {
       last = s.learn_last.count(set.number) > 0;
       if (!learn && !s.tracked.count(set.number)) continue;  // dropped live: skipped here too
     } else {
-      if (relearn_requested_.exchange(false)) {
-        learning_ = true;
-        learning_count_ = 0;
-        std::lock_guard<std::mutex> lock(stats_mutex_);
-        state_ = "learning_background";
-      }
-      if (learning_) {
-        learn = true;
-        first = learning_count_ == 0;
-        last = learning_count_ + 1 >= config_.silhouette.background_frames;
-      }
+      learn = w->learn;
+      first = w->learn_first;
+      last = w->learn_last;
     }
     if (learn) {
       if (first) silhouettes_.BeginLearning();
@@ -199,14 +208,11 @@ void Pipeline::SilhouetteLoop() {
         if (first) background_sets_.clear();
         background_sets_.push_back(w->set);
       }
-      ++learning_count_;
       learnt_.fetch_add(1);
       if (recorder_.recording())
         recorder_.AddEvent({{"event", "learn"}, {"frame", set.number}, {"first", first}, {"last", last}});
       if (last) {
         silhouettes_.FinishLearning();
-        learning_ = false;
-        learning_count_ = 0;
         std::lock_guard<std::mutex> lock(stats_mutex_);
         state_ = "running";
       }

@@ -138,12 +138,13 @@ class Pipeline {
     std::vector<cv::Mat> masks;
     TrackerStage::Output track;
     int64_t silhouette_done_ns = 0;
+    bool learn = false, learn_first = false, learn_last = false;  // background-learning set
   };
   void AcquisitionLoop();
   void SilhouetteLoop();
   void TrackerLoop();
   void OutputLoop();
-  bool PushQueue(BoundedQueue<std::shared_ptr<Work>>* q, std::shared_ptr<Work> w);
+  bool PushQueue(BoundedQueue<std::shared_ptr<Work>>* q, std::shared_ptr<Work> w, bool keep = false);
   RecorderOptions MakeRecorderOptions() const;
   nlohmann::json SessionInfo() const;
 
@@ -184,8 +185,7 @@ class Pipeline {
   LatencyStats latency_, gt_error_mm_, cost_copy_, cost_silhouette_, cost_tracker_, cost_output_, rms_px_;
   LatencyStats fps_window_;
   std::vector<FrameSetPtr> background_sets_;  // the sets the current background was learnt from
-  bool learning_ = false;
-  int learning_count_ = 0;
+  int learn_remaining_ = 0;  // acquisition thread: learning sets still to mark
 };
 
 }  // namespace conetrack::daemon

@@ -93,6 +93,12 @@ void PoseStreamServer::AcceptClients() {
     if (fd < 0) return;
     int one = 1;
     setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+    // Bound what the kernel buffers for one client (~20 messages; Linux
+    // doubles the value): beyond, messages wait in the client's own queue and
+    // are dropped and counted there, so a stalled client is noticed in
+    // seconds rather than after megabytes of autotuned socket buffer.
+    const int sndbuf = 32 * 1024;
+    setsockopt(fd, SOL_SOCKET, SO_SNDBUF, &sndbuf, sizeof sndbuf);
     auto c = std::make_unique<Client>();
     c->fd = fd;
     char ip[INET_ADDRSTRLEN] = "?";

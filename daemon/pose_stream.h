@@ -9,7 +9,9 @@
 // one server thread writes to non-blocking sockets under poll(). When a
 // client's queue is full, that client's messages are dropped and counted, and
 // once it drains the client receives a {"type":"dropped",...} notice. A client
-// that closes or errors is removed.
+// that closes or errors is removed. Each client socket's kernel send buffer is
+// limited to 32 KiB (SO_SNDBUF) so that a stalled client's drops start within
+// seconds.
 //
 // Bound to 127.0.0.1:7400 by default; port 0 picks an ephemeral port (port()).
 // Thread-safety: Publish(), SetHello(), GetStats() may be called from any

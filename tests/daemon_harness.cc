@@ -48,7 +48,7 @@ std::string TestRigYaml(const std::string& dir, const TestRig& r) {
   std::ostringstream y;
   y << "rig:\n  simulation:\n    width: " << r.width << "\n    height: " << r.height << "\n"
     << "trigger:\n  fps: " << r.fps << "\n  realtime: " << (r.realtime ? "true" : "false") << "\n"
-    << "tracker:\n  max_iterations: " << r.max_iterations << "\n"
+    << "tracker:\n  max_iterations: " << r.max_iterations << "\n  init: " << r.init << "\n"
     << "pipeline:\n  queue_depth: " << r.queue_depth << "\n"
     << "outputs:\n  tcp:\n    port: 0\n    client_queue: " << r.client_queue << "\n"
     << "  control:\n    socket: " << dir << "/control.sock\n"

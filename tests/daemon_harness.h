@@ -50,6 +50,9 @@ struct TestRig {
   double min_free_mb = 0;
   std::string recording_dir;  // empty: <dir>/sessions
   int max_iterations = 20;
+  // Tracks start from the simulation's true pose: these tests are about the
+  // daemon, not about the tracker's automatic initialisation.
+  std::string init = "ground_truth";
 };
 // The YAML of a test configuration whose sockets and recordings live in `dir`
 // (control socket <dir>/control.sock, TCP port 0 = ephemeral).

@@ -49,7 +49,7 @@ TEST(DaemonRecording, RecordTenSecondsThenReplayIsIdentical) {
   std::size_t poses = 0;
   const uint64_t sets = ReadSession(session, &reason, &poses);
   EXPECT_EQ(reason, "") << "a cleanly stopped session ends on a complete chunk";
-  EXPECT_GE(sets, 300u);
+  EXPECT_GE(sets, 280u) << "about 10 s at 30 fps (the recording starts once the background is learnt)";
   EXPECT_GE(poses, 250u) << "live poses recorded (some sets may be dropped on a loaded machine)";
 
   const double t0 = NowS();

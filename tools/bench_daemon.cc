@@ -3,19 +3,23 @@
 // included in the output stage, the send is not).
 //
 //   bench_daemon [--width W] [--height H] [--cameras N] [--fps F] [--seconds S]
-//                [--init ground_truth|silhouettes] [--mode paced|unpaced|both]
+//                [--max-fps F2] [--init ground_truth|silhouettes] [--mode paced|max|both]
 //
-// paced:   the rig triggers at F fps (default 30) for S seconds, live queues
-//          (drop-oldest): published poses/s, frame sets dropped, latency from
-//          the trigger to the pose leaving the output stage (median, p99), and
-//          each stage's cost in ms per frame set.
-// unpaced: the rig delivers as fast as the pipeline takes frames and the
-//          queues wait (nothing dropped): the pipeline's maximum throughput.
+// paced: the rig triggers at F fps (default 30) for S seconds, live queues
+//        (drop-oldest): published poses/s, frame sets dropped, latency from
+//        the trigger to the pose leaving the output stage (median, p99), and
+//        each stage's cost in ms per frame set.
+// max:   the same at F2 fps (default 200, far above what the pipeline takes):
+//        the published rate is the pipeline's maximum throughput ("as fast as
+//        possible"), with live dropping so the latency stays meaningful. (An
+//        unpaced synthetic rig is no use here: free-running cameras that each
+//        render as fast as they can are not synchronous.)
 // The tracker starts from the simulation's true pose (tracker.init
 // ground_truth) unless --init silhouettes: this measures frame-to-frame
 // tracking, not the automatic initialisation.
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -30,26 +34,31 @@ namespace {
 
 struct Args {
   int width = 800, height = 600, cameras = 6;
-  double fps = 30, seconds = 20;
+  double fps = 30, max_fps = 200, seconds = 20;
   std::string init = "ground_truth", mode = "both";
 };
 
 double J(const nlohmann::json& j, const char* a, const char* b) { return j[a][b].get<double>(); }
 
-void RunOnce(const Args& a, bool paced) {
+void RunOnce(const Args& a, double fps, const char* label) {
   DaemonConfig c = LoadDefaultConfig();
   c.rig.simulation.width = a.width;
   c.rig.simulation.height = a.height;
   c.rig.simulation.num_cameras = a.cameras;
-  c.trigger.fps = a.fps;
-  c.trigger.realtime = paced;
+  c.trigger.fps = fps;
+  c.trigger.realtime = true;
   c.tracker.init = a.init;
   c.outputs.tcp_enabled = false;
   c.outputs.control_socket = "/tmp/bench_daemon-" + std::to_string(getpid()) + ".sock";
   PipelineOptions o;
-  o.deterministic = !paced;
+  o.deterministic = false;
   o.publish_tcp = false;
   LivePipeline lp = BuildLivePipeline(c, o);
+  std::atomic<uint64_t> poses{0}, tracking{0};
+  lp.pipeline->SetPoseCallback([&](const PoseSample& s) {
+    ++poses;
+    if (s.status == TrackStatus::kTracking) ++tracking;
+  });
   std::string error;
   if (!lp.pipeline->Start(&error)) {
     std::fprintf(stderr, "bench_daemon: %s\n", error.c_str());
@@ -67,14 +76,14 @@ void RunOnce(const Args& a, bool paced) {
   const nlohmann::json st = lp.pipeline->Status();
   lp.pipeline->Stop("benchmark done");
   const nlohmann::json& sm = st["stage_ms"];
-  std::printf("%-8s %4dx%-4d %d cams  in %6.1f sets/s  out %6.1f poses/s  dropped %5.1f%%  latency med %7.1f p99 %7.1f ms"
+  std::printf("%-5s %4.0f fps %4dx%-4d %d cams  in %6.1f sets/s  out %6.1f poses/s  dropped %5.1f%%  latency med %7.1f p99 %7.1f ms"
               "  | ms/set med (p99): copy %.2f (%.2f) silhouette %.1f (%.1f) tracker %.1f (%.1f) output %.2f (%.2f)"
-              "  | tracker %s rms %.2f px, %.0f it, vs truth median %.0f mm\n",
-              paced ? "paced" : "unpaced", a.width, a.height, a.cameras, (a1 - a0) / secs, (p1 - p0) / secs,
+              "  | %.0f%% of poses tracking, rms median %.2f px, last %.0f it, vs truth median %.0f mm\n",
+              label, fps, a.width, a.height, a.cameras, (a1 - a0) / secs, (p1 - p0) / secs,
               a1 > a0 ? 100.0 * (d1 - d0) / (a1 - a0) : 0.0, J(st, "latency_ms", "median"), J(st, "latency_ms", "p99"),
               J(sm, "acquisition_tap", "median"), J(sm, "acquisition_tap", "p99"), J(sm, "silhouette", "median"),
               J(sm, "silhouette", "p99"), J(sm, "tracker", "median"), J(sm, "tracker", "p99"), J(sm, "output", "median"),
-              J(sm, "output", "p99"), st["tracker"]["status"].get<std::string>().c_str(),
+              J(sm, "output", "p99"), poses > 0 ? 100.0 * tracking / poses : 0.0,
               J(st["tracker"], "rms_px_recent", "median"), st["tracker"]["iterations"].get<double>(),
               st["accuracy"].contains("median") ? st["accuracy"]["median"].get<double>() : -1.0);
   std::fflush(stdout);
@@ -94,18 +103,19 @@ int main(int argc, char** argv) {
     else if (k == "--height") a.height = std::atoi(next().c_str());
     else if (k == "--cameras") a.cameras = std::atoi(next().c_str());
     else if (k == "--fps") a.fps = std::atof(next().c_str());
+    else if (k == "--max-fps") a.max_fps = std::atof(next().c_str());
     else if (k == "--seconds") a.seconds = std::atof(next().c_str());
     else if (k == "--init") a.init = next();
     else if (k == "--mode") a.mode = next();
     else { std::fprintf(stderr, "usage: bench_daemon [--width W] [--height H] [--cameras N] [--fps F] [--seconds S] "
-                                "[--init ground_truth|silhouettes] [--mode paced|unpaced|both]\n"); return 2; }
+                                "[--max-fps F2] [--init ground_truth|silhouettes] [--mode paced|max|both]\n"); return 2; }
   }
-  std::printf("bench_daemon: simulated rig, %d cameras %dx%d, %.0f fps trigger (paced), %.0f s per run, tracker.init %s, "
-              "%u hardware threads\n", a.cameras, a.width, a.height, a.fps, a.seconds, a.init.c_str(),
+  std::printf("bench_daemon: simulated rig, %d cameras %dx%d, triggers %.0f and %.0f fps, %.0f s per run, tracker.init %s, "
+              "%u hardware threads\n", a.cameras, a.width, a.height, a.fps, a.max_fps, a.seconds, a.init.c_str(),
               std::thread::hardware_concurrency());
   try {
-    if (a.mode == "paced" || a.mode == "both") RunOnce(a, true);
-    if (a.mode == "unpaced" || a.mode == "both") RunOnce(a, false);
+    if (a.mode == "paced" || a.mode == "both") RunOnce(a, a.fps, "paced");
+    if (a.mode == "max" || a.mode == "both") RunOnce(a, a.max_fps, "max");
   } catch (const ConfigError& e) {
     std::fprintf(stderr, "bench_daemon: %s\n", e.what());
     return 1;
