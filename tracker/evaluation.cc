@@ -75,8 +75,11 @@ PoseError ComparePoses(const BodyModel& est_model, const Pose& estimate, const B
     throw std::invalid_argument("ComparePoses: the estimate and the truth have different parts or DOFs");
   PoseError e;
   const int nd = est_model.num_joint_dofs();
+  e.angle_error_deg.resize(nd);
+  e.joint_error_mm.resize(est_model.num_parts());
   for (int d = 0; d < nd; ++d) {
     const double err = std::abs(WrapAngle(estimate.joint_angles_rad[d] - truth.joint_angles_rad[d])) * kRadToDeg;
+    e.angle_error_deg[d] = err;
     e.mean_angle_error_deg += err;
     e.max_angle_error_deg = std::max(e.max_angle_error_deg, err);
   }
@@ -87,6 +90,7 @@ PoseError ComparePoses(const BodyModel& est_model, const Pose& estimate, const B
   const int np = est_model.num_parts();
   for (int p = 0; p < np; ++p) {
     const double d = 1000.0 * (a.world_from_part[p].translation() - b.world_from_part[p].translation()).norm();
+    e.joint_error_mm[p] = d;
     e.mpjpe_mm += d;
     e.max_joint_error_mm = std::max(e.max_joint_error_mm, d);
   }
@@ -122,6 +126,12 @@ EvalSummary SummariseEval(const std::vector<EvalFrame>& frames, double lost_thre
   s.frames = static_cast<int>(frames.size());
   std::vector<double> angle, mpjpe, rms, iters, ms, ms_dt, ms_fit, init_ms, angle_b, mpjpe_b, rms0, points;
   for (const EvalFrame& f : frames) {
+    auto accumulate = [](const std::vector<double>& v, std::vector<double>* sum) {
+      if (sum->empty()) sum->assign(v.size(), 0.0);
+      for (size_t k = 0; k < v.size() && k < sum->size(); ++k) (*sum)[k] += v[k];
+    };
+    accumulate(f.after.angle_error_deg, &s.angle_error_deg_per_dof);
+    accumulate(f.after.joint_error_mm, &s.joint_error_mm_per_part);
     angle.push_back(f.after.mean_angle_error_deg);
     mpjpe.push_back(f.after.mpjpe_mm);
     rms.push_back(f.rms_px);
@@ -146,6 +156,8 @@ EvalSummary SummariseEval(const std::vector<EvalFrame>& frames, double lost_thre
       mpjpe_b.push_back(f.before.mpjpe_mm);
     }
   }
+  for (double& v : s.angle_error_deg_per_dof) v /= s.frames;
+  for (double& v : s.joint_error_mm_per_part) v /= s.frames;
   s.mean_angle_error_deg = Mean(angle);
   s.median_angle_error_deg = Median(angle);
   s.mpjpe_mm = Mean(mpjpe);
@@ -286,7 +298,13 @@ EvalRun TrackRun(const SyntheticScene& scene, const Motion& motion, const Tracke
     } else {
       have_pose = have_prev = false;
     }
-    if (want_images && overlays) overlays->push_back({f, frame.images, frame.masks});
+    if (want_images && overlays) {  // deep copies: the frame's buffers are reused by the next Render()
+      EvalResult::OverlaySource src;
+      src.frame = f;
+      for (const auto& m : frame.images) src.images.push_back(m.clone());
+      for (const auto& m : frame.masks) src.masks.push_back(m.clone());
+      overlays->push_back(std::move(src));
+    }
     angle_so_far.push_back(ef.after.mean_angle_error_deg);
     run.frames.push_back(std::move(ef));
 
@@ -341,9 +359,16 @@ EvalResult RunEvaluation(const EvalOptions& options) {
 
 namespace {
 
-nlohmann::json SummaryObject(const EvalRun& run) {
+nlohmann::json SummaryObject(const EvalRun& run, const BodyModel& model) {
   const EvalSummary& s = run.summary;
   nlohmann::json j;
+  nlohmann::json per_dof = nlohmann::json::object(), per_part = nlohmann::json::object();
+  for (size_t d = 0; d < s.angle_error_deg_per_dof.size() && d < model.dofs().size(); ++d)
+    per_dof[model.dofs()[d].name] = std::round(s.angle_error_deg_per_dof[d] * 1000) / 1000;
+  for (size_t p = 0; p < s.joint_error_mm_per_part.size() && p < model.parts().size(); ++p)
+    per_part[model.parts()[p].name] = std::round(s.joint_error_mm_per_part[p] * 10) / 10;
+  j["angle_error_deg_per_dof"] = per_dof;
+  j["joint_error_mm_per_part"] = per_part;
   j["use_sliding"] = run.tracker.use_sliding;
   j["frames"] = s.frames;
   j["mean_angle_error_deg"] = s.mean_angle_error_deg;
@@ -376,7 +401,7 @@ nlohmann::json SummaryObject(const EvalRun& run) {
 }  // namespace
 
 std::string EvalSummaryJson(const EvalResult& r) {
-  nlohmann::json j = SummaryObject(r.run);
+  nlohmann::json j = SummaryObject(r.run, r.tracking_model);
   j.erase("use_sliding");
   const EvalOptions& o = r.options;
   j["motion"] = r.motion_name;
@@ -400,7 +425,7 @@ std::string EvalSummaryJson(const EvalResult& r) {
   j["lost_threshold_mm"] = o.lost_threshold_mm;
   j["warnings"] = r.warnings;
   j["notes"] = r.notes;
-  if (r.ablation) j["ablation"] = SummaryObject(*r.ablation);
+  if (r.ablation) j["ablation"] = SummaryObject(*r.ablation, r.tracking_model);
   return j.dump(2) + "\n";
 }
 

@@ -60,6 +60,8 @@ struct PoseError {
   double max_joint_error_mm = 0;
   double root_position_error_mm = 0;
   double root_rotation_error_deg = 0;
+  std::vector<double> joint_error_mm;       // per part (its joint centre)
+  std::vector<double> angle_error_deg;      // per joint DOF, |wrap(est - true)|
 };
 
 // Compares an estimate (a pose of est_model) with the truth (a pose of
@@ -128,6 +130,8 @@ struct EvalSummary {
   double tracker_ms_per_frame = 0, median_tracker_ms = 0, ms_distance_transform = 0, ms_fit = 0;
   double init_ms = 0;               // mean wall time of the initialisation frames
   double mean_points = 0;
+  // Diagnostics: mean over frames per joint DOF and per part (empty without frames).
+  std::vector<double> angle_error_deg_per_dof, joint_error_mm_per_part;
 };
 
 // Summary statistics of a run (exposed for tests).

@@ -247,6 +247,19 @@ TEST(EvaluationTest, ShortBuiltinClipWritesAConsistentReport) {
     EXPECT_DOUBLE_EQ(e.mean_angle_error_deg, f.after.mean_angle_error_deg);
   }
 
+  // The overlay frames keep their own images and masks (not the buffers of a later frame).
+  ASSERT_EQ(r.overlay_sources.size(), 4u);
+  const SyntheticScene scene(r.tracking_model, r.rig, o.scene);
+  for (const auto& src : r.overlay_sources) {
+    SyntheticScene::Frame fresh;
+    scene.Render(r.run.frames[src.frame].truth, src.frame, &fresh, true);
+    ASSERT_EQ(src.masks.size(), 6u);
+    for (int c = 0; c < 6; ++c) {
+      EXPECT_EQ(cv::countNonZero(src.masks[c] != fresh.masks[c]), 0) << "frame " << src.frame << " camera " << c;
+      EXPECT_EQ(cv::countNonZero(src.images[c] != fresh.images[c]), 0) << "frame " << src.frame << " camera " << c;
+    }
+  }
+
   for (const char* png : {"fig5_errors.png", "fig6_elbows.png", "fig7_shoulders.png", "fig13_sliding.png",
                           "overlay_0000.png", "overlay_0019.png"}) {
     const cv::Mat img = cv::imread(dir + "/" + png);
