@@ -16,7 +16,8 @@
 //
 // Usage: bench_tracker [--frames N] [--bvh FILE] [--no-sliding] [--no-visibility]
 //                      [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W]
-//                      [--floor F] [--min-lambda L] [--ftol T] [--max-iterations N] [--csv FILE] [--verbose]
+//                      [--floor F] [--min-lambda L] [--ftol T] [--max-iterations N] [--margin PX]
+//                      [--visibility-updates N] [--no-jacobian-check] [--csv FILE] [--verbose]
 // Benchmarks print figures; nothing here is a timed test.
 #include <opencv2/core.hpp>
 
@@ -56,7 +57,8 @@ double Median(std::vector<double> v) {
   std::fprintf(stderr,
                "bench_tracker: %s\nusage: bench_tracker [--frames N] [--bvh FILE] [--no-sliding] [--no-visibility]\n"
                "                     [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W] [--floor F]\n"
-               "                     [--min-lambda L] [--ftol T] [--max-iterations N] [--csv FILE] [--verbose]\n",
+               "                     [--min-lambda L] [--ftol T] [--max-iterations N] [--margin PX]\n"
+               "                     [--visibility-updates N] [--no-jacobian-check] [--csv FILE] [--verbose]\n",
                why);
   std::exit(2);
 }
@@ -67,7 +69,7 @@ int main(int argc, char** argv) {
   int frames = 300;
   std::string bvh_path, csv_path;
   TrackerOptions options;
-  bool auto_init = false, verbose = false;
+  bool auto_init = false, verbose = false, jacobian_check = true;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&]() -> std::string {
@@ -88,6 +90,9 @@ int main(int argc, char** argv) {
     else if (a == "--min-lambda") options.lm_min_lambda = std::atof(value().c_str());
     else if (a == "--ftol") options.function_tolerance = std::atof(value().c_str());
     else if (a == "--max-iterations") options.max_iterations = std::atoi(value().c_str());
+    else if (a == "--visibility-updates") options.max_visibility_updates = std::atoi(value().c_str());
+    else if (a == "--margin") options.visibility_margin_px = std::atof(value().c_str());
+    else if (a == "--no-jacobian-check") jacobian_check = false;
     else if (a == "--verbose") verbose = true;
     else Usage(("unknown option " + a).c_str());
   }
@@ -188,7 +193,7 @@ int main(int argc, char** argv) {
   std::printf("\n");
 
   // Analytic against numeric Jacobian, same problem, same poses, same run.
-  {
+  if (jacobian_check) {
     ContourFitProblem problem(model, rig);
     problem.options.use_sliding = options.use_sliding;
     problem.options.visibility = options.visibility;
@@ -199,7 +204,8 @@ int main(int argc, char** argv) {
     Eigen::VectorXd r, rp, rm;
     Eigen::MatrixXd J, Jn(1, 1);
     std::vector<char> valid, vp;
-    double ms_analytic = 0, ms_numeric = 0, ms_jtj = 0, max_rel = 0;
+    double ms_analytic = 0, ms_numeric = 0, ms_jtj = 0;
+    std::vector<double> row_rel;
     int samples = 0;
     const int reps = 3;
     for (int f = 0; f < frames; f += std::max(1, frames / 10)) {
@@ -237,15 +243,19 @@ int main(int argc, char** argv) {
       ms_numeric += Ms(t2, t3) / reps;
       // Agreement on rows away from distance-image kinks (the bilinear surface is only piecewise smooth).
       for (int row = 0; row < r.size(); ++row)
-        if (valid[row] && J.row(row).norm() > 1e-3)
-          max_rel = std::max(max_rel, std::min(1.0, (J.row(row) - Jn.row(row)).norm() / J.row(row).norm()));
+        if (valid[row] && vp[row] && J.row(row).norm() > 1e-3)
+          row_rel.push_back((J.row(row) - Jn.row(row)).norm() / J.row(row).norm());
       ++samples;
     }
     std::printf("jacobian: analytic dD/dPhi %.3f ms, numeric central differences %.3f ms (ratio analytic/numeric %.4f), "
-                "solver's screw-space J^T J %.3f ms (ratio %.4f), over %d poses, %ld points; median-free max row "
-                "disagreement %.2e (includes rows across distance-image cell edges)\n",
+                "solver's screw-space J^T J %.3f ms (ratio %.4f), over %d poses, %ld points\n",
                 ms_analytic / samples, ms_numeric / samples, ms_analytic / ms_numeric, ms_jtj / samples,
-                ms_jtj / ms_numeric, samples, static_cast<long>(r.size()), max_rel);
+                ms_jtj / ms_numeric, samples, static_cast<long>(r.size()));
+    std::sort(row_rel.begin(), row_rel.end());
+    if (!row_rel.empty())
+      std::printf("jacobian rows, |analytic - numeric| / |analytic|: median %.1e, 99th percentile %.1e, max %.1e over %zu "
+                  "rows (the largest are rows whose point crosses a distance-image cell edge within the FD step)\n",
+                  row_rel[row_rel.size() / 2], row_rel[row_rel.size() * 99 / 100], row_rel.back(), row_rel.size());
   }
   return 0;
 }

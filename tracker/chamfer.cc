@@ -61,7 +61,7 @@ void DistanceImage::Compute(const cv::Mat& mask, cv::Rect roi, bool signed_dista
     distance_.setTo(static_cast<float>(outside_value));
     return;
   }
-  cv::distanceTransform(outline_inv_, distance_, cv::DIST_L2, cv::DIST_MASK_5, CV_32F);
+  cv::distanceTransform(outline_inv_, distance_, cv::DIST_L2, cv::DIST_MASK_PRECISE, CV_32F);  // exact, and faster than the 5x5 chamfer here
   if (signed_) {
     for (int y = 0; y < h; ++y) {
       const unsigned char* m = mask.ptr<unsigned char>(roi_.y + y) + roi_.x;

@@ -120,6 +120,8 @@ LmSummary Initializer::Fit(const std::vector<bool>& active, const std::vector<bo
   lo.initial_lambda = 1e-2;
   lo.prior_weight = 0.1 * options_.prior_weight;
   lo.max_step_rad = options_.max_step_rad;
+  lo.diagonal_floor = options_.lm_diagonal_floor;
+  lo.min_lambda = options_.lm_min_lambda;
   return lm_.Solve(&problem_, lo, free, pose);
 }
 
@@ -250,7 +252,7 @@ InitResult Initializer::Run(const std::vector<cv::Mat>& masks) {
     std::vector<bool> placed = torso_active;
     Pose q = cand.pose;
     for (const auto& chain : chains) FitChainFromStarts(chain, &placed, &q, &res.iterations);
-    res.iterations += Fit(all_active, all_free, 25, &q).iterations;
+    res.iterations += Fit(all_active, all_free, 40, &q).iterations;
     finals.push_back({Disagreement(q), q});
   }
   std::sort(finals.begin(), finals.end(), [](const auto& a, const auto& b) { return a.first < b.first; });

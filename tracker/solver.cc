@@ -222,7 +222,7 @@ void ContourFitProblem::Residuals(const Pose& pose, Eigen::VectorXd* r, Eigen::M
 LmSolver::LmSolver(int n) : n_(n), A_(n, n), jtj_(n, n), g_(n), dx_(n), rhs_(n), llt_(n) {}
 
 LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, const std::vector<bool>& free_params,
-                          Pose* pose) {
+                          Pose* pose, FitStats* final_stats) {
   LmSummary sum;
   const BodyModel& model = problem->model();
   assert(model.num_params() == n_);
@@ -231,8 +231,8 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
   const double w = opt.prior_weight;
   const int nj = static_cast<int>(pose->joint_angles_rad.size());
   // Cost with the prior; with_jacobian also loads jtj_ and g_ (prior included).
-  auto evaluate = [&](const Pose& q, bool with_jacobian) {
-    double c = problem->Evaluate(q, with_jacobian);
+  auto evaluate = [&](const Pose& q, bool with_jacobian, FitStats* st) {
+    double c = problem->Evaluate(q, with_jacobian, st);
     ++sum.evaluations;
     double prior = 0;
     for (int i = 0; i < nj; ++i) {
@@ -257,9 +257,11 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
     }
     return c;
   };
-  if (opt.update_visibility_each_step) problem->UpdateVisibility(*pose);
-  double cost = evaluate(*pose, true);
+  if (opt.update_visibility_at_start) problem->UpdateVisibility(*pose);
+  int visibility_updates = 0;
+  double cost = evaluate(*pose, true, &stats_);
   sum.initial_cost = cost;
+  sum.initial_rms_px = stats_.rms_px;
   double lambda = opt.initial_lambda, nu = 2.0;
   auto is_free = [&](int j) { return free_params.empty() || free_params[j]; };
   for (int it = 0; it < opt.max_iterations; ++it) {
@@ -289,7 +291,7 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
     candidate_ = *pose;
     candidate_.Plus(dx_);
     candidate_.ClampToLimits(model);
-    const double new_cost = evaluate(candidate_, false);
+    const double new_cost = evaluate(candidate_, false, &candidate_stats_);
     const double predicted = -(dx_.dot(g_) + 0.5 * dx_.dot(jtj_ * dx_));
     const double rho = predicted > 0 ? (cost - new_cost) / predicted : -1;
     if (std::getenv("CONETRACK_LM_TRACE"))
@@ -299,6 +301,7 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
       const double rel = (cost - new_cost) / std::max(cost, 1e-12);
       *pose = candidate_;
       cost = new_cost;
+      std::swap(stats_, candidate_stats_);
       lambda = std::max(opt.min_lambda, lambda * std::max(1.0 / 3.0, 1.0 - std::pow(2 * rho - 1, 3)));
       nu = 2;
       const bool done = rel < opt.function_tolerance || dx_.norm() < opt.step_tolerance;
@@ -306,8 +309,12 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
         sum.converged = true;
         break;
       }
-      if (opt.update_visibility_each_step) problem->UpdateVisibility(*pose);
-      cost = evaluate(*pose, true);
+      if (opt.update_visibility_each_step &&
+          (opt.max_visibility_updates < 0 || visibility_updates < opt.max_visibility_updates)) {
+        problem->UpdateVisibility(*pose);
+        ++visibility_updates;
+      }
+      cost = evaluate(*pose, true, &stats_);
     } else {
       lambda *= nu;
       nu *= 2;
@@ -319,6 +326,7 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
     }
   }
   sum.final_cost = cost;
+  if (final_stats) *final_stats = stats_;
   return sum;
 }
 

@@ -117,6 +117,8 @@ struct LmOptions {
   double step_tolerance = 1e-4;      // |dx| (rad, m)
   double initial_lambda = 1e-4;
   bool update_visibility_each_step = true;
+  int max_visibility_updates = -1;       // with the above: at most this many updates after accepted steps (-1: all)
+  bool update_visibility_at_start = true;  // false when the caller has just called UpdateVisibility(*pose)
   // Weak prior 1/2 w |lambda - lambda_start|^2 on the joint angles (px^2 / rad^2): holds the DOFs that the
   // silhouettes do not observe (e.g. the twist of a round limb) at their previous value; negligible for the
   // others (a visible limb's J^T J diagonal is ~1e4-1e5 px^2 / rad^2).
@@ -134,6 +136,7 @@ struct LmSummary {
   int iterations = 0;    // steps attempted (each one solve of the normal equations)
   int evaluations = 0;   // cost evaluations
   double initial_cost = 0, final_cost = 0;
+  double initial_rms_px = 0;  // FitStats::rms_px at the start pose
   bool converged = false;
 };
 
@@ -141,7 +144,9 @@ class LmSolver {
  public:
   explicit LmSolver(int num_params);
   // free_params: size num_params, or empty for all free.
-  LmSummary Solve(ContourFitProblem* problem, const LmOptions& options, const std::vector<bool>& free_params, Pose* pose);
+  // final_stats (optional): the fit statistics at the returned pose (no extra evaluation).
+  LmSummary Solve(ContourFitProblem* problem, const LmOptions& options, const std::vector<bool>& free_params, Pose* pose,
+                  FitStats* final_stats = nullptr);
 
  private:
   int n_;
@@ -149,6 +154,7 @@ class LmSolver {
   Eigen::VectorXd g_, dx_, rhs_;
   Eigen::LLT<Eigen::MatrixXd> llt_;
   Pose candidate_, start_;
+  FitStats stats_, candidate_stats_;
 };
 
 }  // namespace conetrack::tracker

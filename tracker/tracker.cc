@@ -60,6 +60,11 @@ class TrackerImpl {
     images.resize(rig.cameras.size());
     problem.SetDistanceImages(&images);
     pose = Pose::Zero(model);
+    torso_parts = TorsoParts(model);
+    torso_free.assign(model.num_params(), false);
+    for (int j = 0; j < BodyModel::kRootParams; ++j) torso_free[j] = true;
+    for (int p : torso_parts)
+      for (int d : model.parts()[p].dofs) torso_free[BodyModel::kRootParams + d] = true;
     rest_prior.assign(model.num_joint_dofs(), 0.0);
     for (int d = 0; d < model.num_joint_dofs(); ++d) {
       const double h = 0.5 * (model.dofs()[d].upper_rad - model.dofs()[d].lower_rad);
@@ -83,6 +88,8 @@ class TrackerImpl {
   bool has_pose = false, has_prev = false;
   double running_rms = -1;
   std::vector<double> rest_prior;  // per joint DOF (px^2/rad^2)
+  std::vector<int> torso_parts;    // coarse-to-fine fallback: parts and parameters of its first stage
+  std::vector<bool> torso_free;
 };
 
 using Clock = std::chrono::steady_clock;
@@ -150,10 +157,6 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   const auto t1 = Clock::now();
   res.ms_distance_transform = Ms(t0, t1);
 
-  problem.UpdateVisibility(start);
-  FitStats st;
-  problem.Evaluate(start, false, &st);
-  res.initial_rms_px = st.rms_px;
   Pose fitted = start;
   LmOptions lo;
   lo.max_iterations = options.max_iterations;
@@ -161,17 +164,37 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   lo.step_tolerance = options.step_tolerance;
   lo.initial_lambda = options.initial_lambda;
   lo.update_visibility_each_step = true;
+  lo.max_visibility_updates = options.max_visibility_updates;
   lo.prior_weight = options.prior_weight;
   lo.max_step_rad = options.max_step_rad;
   lo.diagonal_floor = options.lm_diagonal_floor;
   lo.min_lambda = options.lm_min_lambda;
   lo.rest_prior = rest_prior;
-  const LmSummary sum = lm.Solve(&problem, lo, {}, &fitted);
-  problem.Evaluate(fitted, false, &st);
+  FitStats st;
+  const LmSummary sum = lm.Solve(&problem, lo, {}, &fitted, &st);
+  res.initial_rms_px = sum.initial_rms_px;
+  int iterations = sum.iterations;
+  // Far from the solution (a large residual at the start that the fit did not remove): coarse to fine from the
+  // start pose, the root and torso first (limbs still drawn, as occluders), then everything; keep the better.
+  if (options.coarse_to_fine_rms_px > 0 && sum.initial_rms_px > options.coarse_to_fine_rms_px &&
+      st.rms_px > options.coarse_to_fine_accept_rms_px) {
+    Pose alt = start;
+    std::fill(problem.active_parts.begin(), problem.active_parts.end(), false);
+    for (int p : torso_parts) problem.active_parts[p] = true;
+    LmSummary s1 = lm.Solve(&problem, lo, torso_free, &alt);
+    std::fill(problem.active_parts.begin(), problem.active_parts.end(), true);
+    FitStats alt_st;
+    LmSummary s2 = lm.Solve(&problem, lo, {}, &alt, &alt_st);
+    iterations += s1.iterations + s2.iterations;
+    if (alt_st.rms_px < st.rms_px) {
+      fitted = alt;
+      st = alt_st;
+    }
+  }
   const auto t2 = Clock::now();
   res.ms_fit = Ms(t1, t2);
   res.ms_total = Ms(t0, t2);
-  res.iterations = sum.iterations;
+  res.iterations = iterations;
   res.rms_px = st.rms_px;
   res.rms_px_per_camera = st.rms_px_per_camera;
   res.num_points = st.num_points;

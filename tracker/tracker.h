@@ -53,9 +53,9 @@ struct TrackerOptions {
   // across the edge) when true; the paper's unsigned chamfer distance to the
   // outline pixels (eq. 59) when false.
   bool signed_distance = true;
-  int roi_margin_px = 40;            // distance transform only in the predicted body's box + this margin
+  int roi_margin_px = 20;            // distance transform only in the predicted body's box + this margin
   // LM: stop when the relative cost decrease or the step norm (rad / m) is below these.
-  double function_tolerance = 1e-3;
+  double function_tolerance = 3e-3;
   double step_tolerance = 1e-4;
   double initial_lambda = 1e-2;      // relative to the diagonal of J^T J (Marquardt)
   double prior_weight = 100.0;       // px^2/rad^2 pull of each joint angle to the frame's start (unobserved DOFs)
@@ -64,10 +64,17 @@ struct TrackerOptions {
   // region for the weakly observed DOFs (twists of round limbs, neck/head) whose own diagonal is tiny.
   double lm_diagonal_floor = 1e4;
   double lm_min_lambda = 1e-2;
+  // The visibility test is re-run after each accepted LM step, at most this many times per frame (-1: always).
+  int max_visibility_updates = 2;
   // Weak pull of every joint angle towards the model's zero pose, rest_prior_weight / h^2 (px^2/rad^2) with h the
   // DOF's half range in rad: bounds the drift of DOFs the silhouettes cannot see (a twist of a round limb is
   // invisible) that the frame-to-frame prior_weight alone lets random-walk. 0 disables it.
-  double rest_prior_weight = 0.0;
+  double rest_prior_weight = 30.0;
+  // Coarse-to-fine fallback: when the RMS at the start pose exceeds coarse_to_fine_rms_px and the fit ends above
+  // coarse_to_fine_accept_rms_px, refit from the start pose with the root and torso first; the better fit wins.
+  // 0 disables it.
+  double coarse_to_fine_rms_px = 2.0;
+  double coarse_to_fine_accept_rms_px = 0.5;
   // Lost-track detection (residual jump).
   double lost_rms_px = 4.0;
   double lost_jump_factor = 3.0;
