@@ -62,4 +62,4 @@ drivers_test(drivers_sources_test sources_test.cc TIMEOUT 60)
 # Integration tests against fake GigE Vision cameras on loopback (need root for
 # `ip addr add`; they skip with a message otherwise). RUN_SERIAL: they measure
 # frame delivery and share the loopback addresses.
-drivers_test(drivers_fake_rig_test fake_rig_test.cc PkgConfig::ARAVIS TIMEOUT 240 RUN_SERIAL LABELS network)
+drivers_test(drivers_fake_rig_test fake_rig_test.cc PkgConfig::ARAVIS TIMEOUT 150 RUN_SERIAL LABELS network)
