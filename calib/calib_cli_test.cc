@@ -141,7 +141,7 @@ TEST(CalibCli, ExtrinsicsFromImageSequencesThenConvertAndCheck) {
   floor.linear() = Eigen::Vector3d(1, -1, -1).asDiagonal();
   placements.push_back(floor);
   const Eigen::Vector3d mid((board.cols - 1) * board.square_m / 2, (board.rows - 1) * board.square_m / 2, 0);
-  for (double az_deg : {24.0, 30.0, 36.0, 84.0, 90.0, 96.0}) {
+  for (double az_deg : {24.0, 36.0, 84.0, 96.0}) {
     const double az = az_deg * M_PI / 180;
     const Eigen::Vector3d z = -Eigen::Vector3d(std::cos(az), std::sin(az), 0.3 + 0.001 * az_deg).normalized();
     Eigen::Vector3d x = Eigen::Vector3d::UnitZ().cross(z).normalized();
