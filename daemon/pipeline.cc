@@ -148,12 +148,13 @@ void Pipeline::AcquisitionLoop() {
       for (std::size_t i = 0; i < set->cameras.size(); ++i) last_present_[i] = set->cameras[i].present;
     }
     FrameSetPtr frozen = set;
+    auto w = std::make_shared<Work>();
+    w->set = frozen;
     if (recorder_.recording()) {
       if (recording_first_pending_.exchange(false)) reset_at_frame_.store(static_cast<int64_t>(frozen->number));
       recorder_.AddFrameSet(frozen);
+      w->recorded = true;
     }
-    auto w = std::make_shared<Work>();
-    w->set = frozen;
     // Background learning: the first background_frames sets after start-up
     // or a relearn request, marked here so that none of them is dropped (the
     // empty scene is only there at the start).
@@ -291,7 +292,9 @@ void Pipeline::OutputLoop() {
     }
     s.output_time_ns = NowNs();
     if (stream_.port() > 0) stream_.Publish(EncodePose(s));
-    recorder_.AddPose(s);
+    // Only poses of sets acquired during the recording: a set still in the
+    // pipeline when the recording started has no frames in it to replay.
+    if (w->recorded) recorder_.AddPose(s);
     published_.fetch_add(1);
     const int64_t done = NowNs();
     if (set.trigger_time_ns > 0 && !options_.replay) latency_.Add(Ms(done - set.trigger_time_ns));

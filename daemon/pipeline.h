@@ -139,6 +139,7 @@ class Pipeline {
     TrackerStage::Output track;
     int64_t silhouette_done_ns = 0;
     bool learn = false, learn_first = false, learn_last = false;  // background-learning set
+    bool recorded = false;  // the set went into the recording: its pose goes there too
   };
   void AcquisitionLoop();
   void SilhouetteLoop();

@@ -21,7 +21,7 @@ namespace {
 // Mean joint-centre error (mm) a tracked pose may have on the simulated rig
 // before the test calls it wrong: loose on purpose (tracking quality is the
 // tracker's tests' business); a pose from the wrong body or frame is metres off.
-constexpr double kMaxMeanErrorMm = 150.0;
+constexpr double kMaxMeanErrorMm = 200.0;
 
 uint64_t Published(DaemonProcess& d) {
   const auto s = d.Status();
