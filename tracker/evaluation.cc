@@ -84,6 +84,14 @@ PoseError ComparePoses(const BodyModel& est_model, const Pose& estimate, const B
     e.max_angle_error_deg = std::max(e.max_angle_error_deg, err);
   }
   if (nd > 0) e.mean_angle_error_deg /= nd;
+  int n_no_twist = 0;
+  for (int d = 0; d < nd; ++d) {
+    const std::string& name = est_model.dofs()[d].name;
+    if (name.size() >= 6 && name.compare(name.size() - 6, 6, ".twist") == 0) continue;
+    e.mean_angle_error_no_twist_deg += e.angle_error_deg[d];
+    ++n_no_twist;
+  }
+  if (n_no_twist > 0) e.mean_angle_error_no_twist_deg /= n_no_twist;
   KinematicsData a(est_model), b(truth_model);
   ForwardKinematics(est_model, estimate, &a);
   ForwardKinematics(truth_model, truth, &b);
@@ -95,6 +103,17 @@ PoseError ComparePoses(const BodyModel& est_model, const Pose& estimate, const B
     e.max_joint_error_mm = std::max(e.max_joint_error_mm, d);
   }
   if (np > 0) e.mpjpe_mm /= np;
+  for (int p = 0; p < np; ++p) {
+    auto axis = [](const BodyModel& m, const KinematicsData& k, int part) {
+      const Cone& c = m.parts()[part].cone;
+      const Eigen::Vector3d end = k.world_from_part[part] * (c.part_from_cone * Eigen::Vector3d(0, 0, c.z2));
+      return Eigen::Vector3d(end - k.world_from_part[part].translation());
+    };
+    const Eigen::Vector3d u = axis(est_model, a, p), v = axis(truth_model, b, p);
+    if (u.norm() > 1e-9 && v.norm() > 1e-9)
+      e.mean_bone_direction_error_deg +=
+          std::acos(std::clamp(u.normalized().dot(v.normalized()), -1.0, 1.0)) * kRadToDeg / np;
+  }
   e.root_position_error_mm = 1000.0 * (estimate.root_translation_m - truth.root_translation_m).norm();
   e.root_rotation_error_deg =
       RotationVector(estimate.root_rotation * truth.root_rotation.transpose()).norm() * kRadToDeg;
@@ -124,6 +143,7 @@ bool EvalOptions::IsValid(std::string* error) const {
 EvalSummary SummariseEval(const std::vector<EvalFrame>& frames, double lost_threshold_mm) {
   EvalSummary s;
   s.frames = static_cast<int>(frames.size());
+  std::vector<double> no_twist, bone_dir;
   std::vector<double> angle, mpjpe, rms, iters, ms, ms_dt, ms_fit, init_ms, angle_b, mpjpe_b, rms0, points;
   for (const EvalFrame& f : frames) {
     auto accumulate = [](const std::vector<double>& v, std::vector<double>* sum) {
@@ -133,6 +153,8 @@ EvalSummary SummariseEval(const std::vector<EvalFrame>& frames, double lost_thre
     accumulate(f.after.angle_error_deg, &s.angle_error_deg_per_dof);
     accumulate(f.after.joint_error_mm, &s.joint_error_mm_per_part);
     angle.push_back(f.after.mean_angle_error_deg);
+    no_twist.push_back(f.after.mean_angle_error_no_twist_deg);
+    bone_dir.push_back(f.after.mean_bone_direction_error_deg);
     mpjpe.push_back(f.after.mpjpe_mm);
     rms.push_back(f.rms_px);
     s.max_angle_error_deg = std::max(s.max_angle_error_deg, f.after.max_angle_error_deg);
@@ -159,6 +181,8 @@ EvalSummary SummariseEval(const std::vector<EvalFrame>& frames, double lost_thre
   for (double& v : s.angle_error_deg_per_dof) v /= s.frames;
   for (double& v : s.joint_error_mm_per_part) v /= s.frames;
   s.mean_angle_error_deg = Mean(angle);
+  s.mean_angle_error_no_twist_deg = Mean(no_twist);
+  s.mean_bone_direction_error_deg = Mean(bone_dir);
   s.median_angle_error_deg = Median(angle);
   s.mpjpe_mm = Mean(mpjpe);
   s.median_mpjpe_mm = Median(mpjpe);
@@ -373,6 +397,8 @@ nlohmann::json SummaryObject(const EvalRun& run, const BodyModel& model) {
   j["frames"] = s.frames;
   j["mean_angle_error_deg"] = s.mean_angle_error_deg;
   j["median_angle_error_deg"] = s.median_angle_error_deg;
+  j["mean_angle_error_no_twist_deg"] = s.mean_angle_error_no_twist_deg;
+  j["mean_bone_direction_error_deg"] = s.mean_bone_direction_error_deg;
   j["max_angle_error_deg"] = s.max_angle_error_deg;
   j["mpjpe_mm"] = s.mpjpe_mm;
   j["median_mpjpe_mm"] = s.median_mpjpe_mm;

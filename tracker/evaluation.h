@@ -60,6 +60,12 @@ struct PoseError {
   double max_joint_error_mm = 0;
   double root_position_error_mm = 0;
   double root_rotation_error_deg = 0;
+  // Diagnostics that do not depend on the joint parameterisation: the mean over
+  // the joint DOFs that are not twists (names ending ".twist": a twist of a
+  // nearly round limb is barely visible in silhouettes), and the mean angle
+  // between estimated and true bone axes (joint -> far end of the part's cone).
+  double mean_angle_error_no_twist_deg = 0;
+  double mean_bone_direction_error_deg = 0;
   std::vector<double> joint_error_mm;       // per part (its joint centre)
   std::vector<double> angle_error_deg;      // per joint DOF, |wrap(est - true)|
 };
@@ -122,6 +128,7 @@ struct EvalSummary {
   double mean_angle_error_deg = 0, median_angle_error_deg = 0, max_angle_error_deg = 0;
   double mpjpe_mm = 0, median_mpjpe_mm = 0, max_mpjpe_mm = 0;
   double mean_angle_error_before_deg = 0, mpjpe_before_mm = 0;
+  double mean_angle_error_no_twist_deg = 0, mean_bone_direction_error_deg = 0;
   double rms_px = 0, median_rms_px = 0, initial_rms_px = 0;
   double median_iterations = 0, mean_iterations = 0;
   int lost_frames = 0;              // MPJPE > lost_threshold_mm

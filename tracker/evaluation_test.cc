@@ -36,6 +36,24 @@ TEST(EvaluationTest, KnownJointAnglePerturbationGivesItsMeanAbsoluteError) {
   est.joint_angles_rad[m.DofIndex("l_forearm.flex")] = 12 * kDeg;
   e = ComparePoses(m, est, m, truth);
   EXPECT_NEAR(e.mean_angle_error_deg, 0.25, 1e-12);
+  int twists = 0;
+  for (const auto& d : m.dofs()) twists += d.name.find(".twist") != std::string::npos;
+  EXPECT_NEAR(e.mean_angle_error_no_twist_deg, 12.0 / (48 - twists), 1e-12);
+  // A bend of the elbow about x turns the axes of the forearm and the hand
+  // (zero pose: part frames = world axes) by the angle between v and Rx(12) v.
+  double expected_dir = 0;
+  const Eigen::Matrix3d Rx = Eigen::AngleAxisd(12 * kDeg, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  for (const char* part : {"l_forearm", "l_hand"}) {
+    const Cone& c = m.parts()[m.PartIndex(part)].cone;
+    const Eigen::Vector3d v = (c.part_from_cone * Eigen::Vector3d(0, 0, c.z2)).normalized();
+    expected_dir += std::acos(std::clamp(v.dot(Rx * v), -1.0, 1.0)) / kDeg / 19;
+  }
+  EXPECT_NEAR(e.mean_bone_direction_error_deg, expected_dir, 1e-5);  // acos near 1: ~1e-7 deg of rounding
+  EXPECT_GT(expected_dir, 2 * 11.0 / 19);
+  // A twist leaves the no-twist mean at zero.
+  est = truth;
+  est.joint_angles_rad[m.DofIndex("l_forearm.twist")] = 12 * kDeg;
+  EXPECT_EQ(ComparePoses(m, est, m, truth).mean_angle_error_no_twist_deg, 0);
   // Angles are compared modulo 360 degrees: +179 against -179 is 2 degrees off.
   Pose a = truth, b = truth;
   a.joint_angles_rad[0] = 179 * kDeg;
