@@ -50,7 +50,9 @@ const char* kUsage =
     "  --no-subject-fit     do not estimate the subject's scale from the first frames\n"
     "  --no-part-fit        estimate the overall scale only (no per-part lengths / radii)\n"
     "  --no-posture-init    use the tracker's initializer only (no posture templates)\n"
-    "  --no-constant-velocity  start each frame at the previous pose (no constant-velocity prediction)\n"
+    "  --constant-velocity  predict each frame's start pose by constant velocity (default: start at the\n"
+    "                       previous pose; on Utrecht 8 instead of 53 losses, see tracker/README.md)\n"
+    "  --no-constant-velocity  (the default) start each frame at the previous pose\n"
     "  --robust LOSS        robust loss of the chamfer residuals: huber (default), cauchy, truncated, none\n"
     "  --lost-rms PX        a frame whose RMS after fitting exceeds this is lost (default 6; the tracker's\n"
     "                       synthetic default of 4 px is below what a cone model reaches on 644x486 footage)\n"
@@ -74,7 +76,7 @@ int RunTrack(int argc, char** argv) {
   bool subject_fit = true, static_model = true, quiet = false, part_fit = true, posture_init = true;
   double height = 0, scale_min = 0.8, scale_max = 1.2, lost_rms = 6.0;
   int bootstrap = 8;
-  bool constant_velocity = true;
+  bool constant_velocity = false;
   tracker::RobustLoss robust = tracker::TrackerOptions{}.robust_loss;
   auto real = [&](int& i, const char* name, double* out) -> bool {
     if (i + 1 >= argc) return false;
@@ -121,6 +123,7 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--no-part-fit") part_fit = false;
     else if (a == "--no-posture-init") posture_init = false;
     else if (a == "--no-constant-velocity") constant_velocity = false;
+    else if (a == "--constant-velocity") constant_velocity = true;
     else if (a == "--height") { if (!real(i, "--height", &height)) return 2; }
     else if (a == "--lost-rms") { if (!real(i, "--lost-rms", &lost_rms)) return 2; }
     else if (a == "--robust" && i + 1 < argc) {
