@@ -20,6 +20,7 @@
 //                      [--visibility-updates N] [--no-jacobian-check] [--csv FILE] [--verbose]
 // Benchmarks print figures; nothing here is a timed test.
 #include <opencv2/core.hpp>
+#include <time.h>
 
 #include <algorithm>
 #include <chrono>
@@ -45,6 +46,13 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 double Ms(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); }
+
+// CPU time of the calling thread (ms): robust to other processes sharing the cores, unlike wall time.
+double ThreadCpuMs() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
 
 double Median(std::vector<double> v) {
   if (v.empty()) return 0;
@@ -127,7 +135,7 @@ int main(int argc, char** argv) {
   Tracker tracker(model, rig, options);
   KinematicsData fk_true(model), fk_est(model);
   std::vector<cv::Mat> masks(rig.cameras.size());
-  std::vector<double> iters, ms_total, ms_dt, ms_fit, angle_err, mpjpe, rms;
+  std::vector<double> iters, ms_total, ms_dt, ms_fit, angle_err, mpjpe, rms, cpu_ms;
   std::vector<double> worst_dof(model.num_joint_dofs(), 0.0), sum_dof(model.num_joint_dofs(), 0.0);
   int lost = 0, lost_status = 0, reinit = 0;
   FILE* csv = csv_path.empty() ? nullptr : std::fopen(csv_path.c_str(), "w");
@@ -137,7 +145,9 @@ int main(int argc, char** argv) {
     ForwardKinematics(model, truth, &fk_true, false);
     for (size_t c = 0; c < rig.cameras.size(); ++c) RenderSilhouette(model, fk_true, rig.cameras[c], &masks[c]);
     if (f == 0 && !auto_init) tracker.SetPose(truth);
+    const double cpu0 = ThreadCpuMs();
     const FrameResult r = tracker.Track(masks);
+    const double cpu = ThreadCpuMs() - cpu0;
     ForwardKinematics(model, r.pose, &fk_est, false);
     double e = 0;
     for (int d = 0; d < model.num_joint_dofs(); ++d) {
@@ -160,6 +170,7 @@ int main(int argc, char** argv) {
       ms_total.push_back(r.ms_total);
       ms_dt.push_back(r.ms_distance_transform);
       ms_fit.push_back(r.ms_fit);
+      cpu_ms.push_back(cpu);
     }
     angle_err.push_back(e);
     mpjpe.push_back(j);
@@ -183,6 +194,8 @@ int main(int argc, char** argv) {
               mean(angle_err), mean(mpjpe), mean(rms), Median(iters), mean(iters), lost, lost_status, reinit);
   std::printf("speed (tracking frames, one core): %.2f ms/frame (median %.2f) = distance transforms %.2f + fit %.2f\n",
               mean(ms_total), Median(ms_total), mean(ms_dt), mean(ms_fit));
+  std::printf("speed (thread CPU time of Track(), unaffected by other processes' load): %.2f ms/frame (median %.2f)\n",
+              mean(cpu_ms), Median(cpu_ms));
   std::printf("joint DOFs with the largest mean error (deg):");
   std::vector<int> order(model.num_joint_dofs());
   for (int d = 0; d < model.num_joint_dofs(); ++d) order[d] = d;

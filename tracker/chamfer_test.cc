@@ -3,7 +3,13 @@
 #include <gtest/gtest.h>
 
 #include <opencv2/imgproc.hpp>
+#include <algorithm>
 #include <random>
+
+#include "calib/synthetic_rig.h"
+#include "tracker/motion.h"
+#include "tracker/render.h"
+#include "tracker/solver.h"
 
 namespace conetrack::tracker {
 namespace {
@@ -111,6 +117,60 @@ TEST(Chamfer, EmptyMaskIsFarEverywhere) {
   Eigen::Vector2d g;
   di.Lookup(20, 20, &d, &g);
   EXPECT_GE(d, 100.0);
+}
+
+// The chamfer residual's full gradient dD_j/dPhi = dD/dx J_I (A + B) J_H (eq. 55, 61) against central
+// differences of D_j over the 54 parameters, at poses of the built-in motion seen by the 6-camera ring with lens
+// distortion. The distance image is only piecewise bilinear, so the rare rows whose point crosses a cell edge
+// within the step are excluded by looking at the 99th percentile of the relative row error.
+TEST(Chamfer, ResidualJacobianMatchesFiniteDifferences) {
+  const BodyModel model = BodyModel::DefaultAdult();
+  const calib::Rig rig = calib::MakeRingRig(6, 5.0, 2.5, 800, 600, 70.0, {-0.1, 0.03, 0.001, -0.0005, 0, 0, 0, 0});
+  const Motion motion = BuiltinMotion(model, 30, 400);
+  ContourFitProblem problem(model, rig);
+  std::vector<DistanceImage> images(rig.cameras.size());
+  problem.SetDistanceImages(&images);
+  KinematicsData fk(model);
+  std::vector<double> rel;
+  const int n = model.num_params();
+  for (int f : {60, 250, 380}) {
+    ForwardKinematics(model, motion.poses[f], &fk, false);
+    cv::Mat mask;
+    for (size_t c = 0; c < rig.cameras.size(); ++c) {
+      RenderSilhouette(model, fk, rig.cameras[c], &mask);
+      images[c].Compute(mask, cv::Rect(), true);
+    }
+    Pose pose = motion.poses[f];
+    pose.Plus(Eigen::VectorXd::Constant(n, 0.015));  // off the optimum
+    problem.UpdateVisibility(pose);
+    Eigen::VectorXd r, rp, rm;
+    Eigen::MatrixXd J, fd;
+    std::vector<char> valid, vp, vm;
+    problem.Residuals(pose, &r, &J, &valid);
+    fd.setZero(r.size(), n);
+    std::vector<char> ok(valid);
+    const double e = 1e-6;
+    for (int j = 0; j < n; ++j) {
+      Pose qp = pose, qm = pose;
+      Eigen::VectorXd d = Eigen::VectorXd::Zero(n);
+      d[j] = e;
+      qp.Plus(d);
+      qm.Plus(-d);
+      problem.Residuals(qp, &rp, nullptr, &vp);
+      problem.Residuals(qm, &rm, nullptr, &vm);
+      fd.col(j) = (rp - rm) / (2 * e);
+      for (size_t i = 0; i < ok.size(); ++i) ok[i] = ok[i] && vp[i] && vm[i];
+    }
+    for (int i = 0; i < r.size(); ++i)
+      if (ok[i] && J.row(i).norm() > 1e-2) rel.push_back((J.row(i) - fd.row(i)).norm() / J.row(i).norm());
+  }
+  ASSERT_GT(rel.size(), 2000u);
+  std::sort(rel.begin(), rel.end());
+  const double median = rel[rel.size() / 2], p99 = rel[rel.size() * 99 / 100];
+  std::printf("dD/dPhi vs central differences: median %.1e, 99th percentile %.1e over %zu rows\n", median, p99,
+              rel.size());
+  EXPECT_LT(median, 1e-6);
+  EXPECT_LT(p99, 1e-6);
 }
 
 }  // namespace
