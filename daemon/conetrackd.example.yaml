@@ -13,7 +13,7 @@ rig:
     num_cameras: 6        # cameras in the ring, 1..32
     width: 800            # image size, pixels
     height: 600
-    motion: builtin       # "builtin" (a walk) or a BVH file (CMU skeleton)
+    motion: builtin       # "builtin" (a walk) or a BVH file (CMU or common naming), retargeted onto body_model
     noise_sigma: 2.0      # grey-level Gaussian noise added to the images
     empty_frames: 10      # empty-scene frames shown before the subject enters
     seed: 1               # noise seed (identical runs for identical seeds)

@@ -1,13 +1,17 @@
 #include "daemon/sources.h"
 
 #include <chrono>
+#include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <thread>
 
 #include "calib/rig_io.h"
 #include "calib/synthetic_rig.h"
 #include "drivers/frame.h"
+#include "tracker/bvh.h"
 #include "tracker/motion.h"
+#include "tracker/retarget.h"
 
 namespace conetrack::daemon {
 
@@ -53,8 +57,24 @@ std::shared_ptr<SimulatedScene> MakeSimulatedScene(const DaemonConfig& config, c
     const int frames = static_cast<int>(tracker::BuiltinMotionCycleSeconds() * config.trigger.fps);
     motion = tracker::BuiltinMotion(model, config.trigger.fps, frames);
   } else {
-    throw ConfigError(config.source + ": key 'rig.simulation.motion': BVH motions need the tracker's BVH " +
-                      "retargeting (tracker/retarget.h), not available in this build; use \"builtin\"");
+    // A BVH clip retargeted onto the configured body model (not rescaled to the BVH's subject), so that the
+    // simulated person is the model the tracker fits: the clean case of tracker/BENCHMARKS.md.
+    if (!std::filesystem::exists(s.motion))
+      throw ConfigError(config.source + ": key 'rig.simulation.motion': no such file '" + s.motion +
+                        "' (give a BVH file or \"builtin\")");
+    try {
+      tracker::RetargetOptions ro;
+      ro.target_fps = config.trigger.fps;
+      ro.scale_model_to_subject = false;
+      tracker::RetargetResult r = tracker::RetargetBvh(tracker::LoadBvh(s.motion), model, ro);
+      for (const std::string& w : r.report.warnings)
+        std::fprintf(stderr, "conetrackd: %s: %s\n", s.motion.c_str(), w.c_str());
+      motion = std::move(r.motion);
+    } catch (const std::exception& e) {
+      throw ConfigError(config.source + ": key 'rig.simulation.motion': " + e.what());
+    }
+    if (motion.poses.empty())
+      throw ConfigError(config.source + ": key 'rig.simulation.motion': " + s.motion + " has no frame to show");
   }
   return std::make_shared<SimulatedScene>(model, MakeRig(config), std::move(motion), s.empty_frames, s.noise_sigma,
                                           s.seed);

@@ -58,16 +58,6 @@ cv::Mat ToBgr(const cv::Mat& img) {
   return out;
 }
 
-const char* StatusName(TrackStatus s) {
-  switch (s) {
-    case TrackStatus::kInitialising: return "initialising";
-    case TrackStatus::kTracking: return "tracking";
-    case TrackStatus::kLost: return "lost";
-    case TrackStatus::kReinitialising: return "reinitialising";
-  }
-  return "?";
-}
-
 cv::Mat ToMask(const cv::Mat& img) {
   cv::Mat g;
   if (img.channels() == 3) cv::cvtColor(img, g, cv::COLOR_BGR2GRAY);
@@ -436,7 +426,7 @@ void Bootstrap(const TrackSessionOptions& o, const Segmenter& seg, TrackSessionR
     const FrameResult r = t.Track(observed[0]);
     double iou = 0;
     const double sc = score_of(model, r.pose, observed[0], &iou);
-    log << "initializer: status " << StatusName(r.status) << ", rms " << r.rms_px << " px, score " << sc
+    log << "initializer: status " << TrackStatusName(r.status) << ", rms " << r.rms_px << " px, score " << sc
         << " (IoU " << iou << "); ";
     best = sc;
     pose = r.pose;
@@ -669,7 +659,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
     }
     // Report rows.
     if (report) {
-      frames_csv << f << "," << (rec.tracked ? StatusName(rec.status) : "silhouette_only") << ","
+      frames_csv << f << "," << (rec.tracked ? TrackStatusName(rec.status) : "silhouette_only") << ","
                  << rec.initialised << "," << rec.iterations << "," << rec.rms_px;
       for (size_t c = 0; c < n; ++c)
         frames_csv << "," << (c < rec.rms_px_per_camera.size() ? rec.rms_px_per_camera[c] : 0.0);
@@ -694,7 +684,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
         std::ostringstream label;
         label << "frame " << f;
         if (rec.tracked)
-          label << "  " << StatusName(rec.status) << "  rms " << std::fixed << std::setprecision(2)
+          label << "  " << TrackStatusName(rec.status) << "  rms " << std::fixed << std::setprecision(2)
                 << rec.rms_px << " px";
         if (sheet) {
           // Crops around the person (box of the first frame's masks, fixed), at a common height.
@@ -743,7 +733,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
     std::ostringstream line;
     line << "frame " << f + 1 << "/" << (total > 0 ? std::to_string(total) : "?") << "  ";
     if (r.tracked)
-      line << StatusName(r.status) << "  rms " << std::fixed << std::setprecision(2) << r.rms_px << " px  iter "
+      line << TrackStatusName(r.status) << "  rms " << std::fixed << std::setprecision(2) << r.rms_px << " px  iter "
            << r.iterations << "  ";
     line << std::fixed << std::setprecision(1) << (r.ms_silhouette + r.ms_track) << " ms/frame";
     progress(line.str(), false);
