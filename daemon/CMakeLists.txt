@@ -29,6 +29,7 @@ target_link_libraries(conetrackd PRIVATE conetrack_daemon)
 install(TARGETS conetrackd RUNTIME DESTINATION ${CMAKE_INSTALL_SBINDIR})
 
 conetrack_test(NAME daemon_config_test SOURCES config_test.cc LIBS conetrack_daemon TIMEOUT 60)
+conetrack_test(NAME daemon_sources_test SOURCES sources_test.cc LIBS conetrack_daemon TIMEOUT 60)
 conetrack_test(NAME daemon_pose_message_test SOURCES pose_message_test.cc LIBS conetrack_daemon TIMEOUT 60)
 conetrack_test(NAME daemon_recording_format_test SOURCES recording_format_test.cc LIBS conetrack_daemon TIMEOUT 60)
 conetrack_test(NAME daemon_sockets_test SOURCES pose_stream_test.cc LIBS conetrack_daemon TIMEOUT 120)

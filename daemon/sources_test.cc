@@ -1,0 +1,74 @@
+// The simulated studio's motion sources (daemon/sources.h MakeSimulatedScene):
+// the built-in motion, a real BVH clip (skipped without ../shared/data), and
+// clear configuration errors for a missing or malformed BVH file.
+#include "daemon/sources.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "daemon/config.h"
+#include "tracker/body_model.h"
+
+namespace conetrack::daemon {
+namespace {
+
+std::string ErrorOf(const DaemonConfig& config) {
+  try {
+    MakeSimulatedScene(config, tracker::BodyModel::DefaultAdult());
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(SimulatedSceneMotion, BuiltinShowsTheSubjectAfterTheEmptyFrames) {
+  DaemonConfig c = LoadDefaultConfig();
+  auto scene = MakeSimulatedScene(c, tracker::BodyModel::DefaultAdult());
+  ASSERT_NE(scene, nullptr);
+  EXPECT_GT(scene->motion().num_frames(), 30);
+  EXPECT_FALSE(scene->HasSubject(0));
+  EXPECT_TRUE(scene->HasSubject(c.rig.simulation.empty_frames));
+}
+
+TEST(SimulatedSceneMotion, MissingBvhIsAConfigErrorNamingTheKeyAndFile) {
+  DaemonConfig c = LoadDefaultConfig();
+  c.rig.simulation.motion = "/nonexistent/clip.bvh";
+  const std::string e = ErrorOf(c);
+  EXPECT_NE(e.find("rig.simulation.motion"), std::string::npos) << e;
+  EXPECT_NE(e.find("/nonexistent/clip.bvh"), std::string::npos) << e;
+}
+
+TEST(SimulatedSceneMotion, MalformedBvhIsAConfigErrorWithFileAndLine) {
+  const std::string path = (std::filesystem::temp_directory_path() / "conetrack_sources_test_bad.bvh").string();
+  {
+    std::ofstream f(path);
+    f << "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n";
+  }
+  DaemonConfig c = LoadDefaultConfig();
+  c.rig.simulation.motion = path;
+  const std::string e = ErrorOf(c);
+  std::filesystem::remove(path);
+  EXPECT_NE(e.find("rig.simulation.motion"), std::string::npos) << e;
+  EXPECT_NE(e.find(path + ":"), std::string::npos) << "no file:line in: " << e;
+}
+
+TEST(SimulatedSceneMotion, RealBvhClipIsRetargetedAtTheTriggerRate) {
+  const char* data = std::getenv("CONETRACK_DATA");
+  const std::string clip = std::string(data ? data : "") + "/motions/16_07.bvh";
+  if (!data || !std::filesystem::exists(clip)) GTEST_SKIP() << "no " << clip << " (set CONETRACK_DATA to ../shared/data)";
+  DaemonConfig c = LoadDefaultConfig();
+  c.rig.simulation.motion = clip;
+  auto scene = MakeSimulatedScene(c, tracker::BodyModel::DefaultAdult());
+  ASSERT_NE(scene, nullptr);
+  // 16_07 is a few seconds at 120 fps; at the 30 fps trigger it keeps a quarter of its frames.
+  EXPECT_GT(scene->motion().num_frames(), 30);
+  EXPECT_NEAR(scene->motion().fps, c.trigger.fps, 1e-9);
+  EXPECT_TRUE(scene->HasSubject(c.rig.simulation.empty_frames));
+}
+
+}  // namespace
+}  // namespace conetrack::daemon
