@@ -210,43 +210,61 @@ void BackgroundModel::Classify(const cv::Mat& image, cv::Mat* classes) const {
       }
     }
   } else {
-    cv::Mat img;
-    image.convertTo(img, CV_32F, inv_gain);
-    const int k = 2 * o.ncc_radius + 1;
-    cv::Mat mi, mii, mie;
-    cv::boxFilter(img, mi, CV_32F, cv::Size(k, k));
-    cv::boxFilter(img.mul(img), mii, CV_32F, cv::Size(k, k));
-    cv::boxFilter(img.mul(mean_grey_), mie, CV_32F, cv::Size(k, k));
+    // The local statistics of I (mean, mean of I^2, mean of I*E over the
+    // (2r+1)^2 window, border BORDER_REFLECT_101 as cv::boxFilter) are needed
+    // only where the ratio test leaves a shadow candidate on a textured
+    // background: typically a few percent of the pixels (the cast shadow and
+    // the noise pixels just past bg_sigmas), so they are computed there,
+    // directly, instead of three full-image box filters.
+    const int r = o.ncc_radius, w = size_.width, h = size_.height;
+    const float inv_area = 1.f / static_cast<float>((2 * r + 1) * (2 * r + 1));
+    auto reflect = [](int i, int n) {
+      if (n == 1) return 0;
+      while (i < 0 || i >= n) i = i < 0 ? -i : 2 * n - 2 - i;
+      return i;
+    };
     const float min_std = static_cast<float>(o.ncc_min_std), ncc_min = static_cast<float>(o.ncc_min);
-    for (int y = 0; y < size_.height; ++y) {
-      const float* iv = img.ptr<float>(y);
+    for (int y = 0; y < h; ++y) {
+      const uint8_t* in = image.ptr<uint8_t>(y);
       const float* e = mean_.ptr<float>(y);
       const float* s = std_.ptr<float>(y);
-      const float* lmi = mi.ptr<float>(y);
-      const float* lmii = mii.ptr<float>(y);
-      const float* lmie = mie.ptr<float>(y);
       const float* lme = mean_local_mean_.ptr<float>(y);
       const float* lse = mean_local_std_.ptr<float>(y);
       uint8_t* out = classes->ptr<uint8_t>(y);
-      for (int x = 0; x < size_.width; ++x) {
-        const float d = (iv[x] - e[x]) / s[x];
+      for (int x = 0; x < w; ++x) {
+        const float iv = in[x] * inv_gain;
+        const float d = (iv - e[x]) / s[x];
         uint8_t cls;
-        if (d * d < bg2 || (e[x] < dark && iv[x] < dark)) {
+        if (d * d < bg2 || (e[x] < dark && iv < dark)) {
           cls = kSilhouetteBackground;
         } else {
-          const float ratio = iv[x] / std::max(e[x], 1.f);
+          const float ratio = iv / std::max(e[x], 1.f);
           if (ratio < lo || ratio > hi) {
             cls = kSilhouetteForeground;
           } else if (lse[x] < min_std) {
             cls = kSilhouetteShadow;  // flat background: the ratio decides
           } else {
-            const float vi = std::max(lmii[x] - lmi[x] * lmi[x], 0.f);
+            float si_sum = 0, sii_sum = 0, sie_sum = 0;
+            for (int dy = -r; dy <= r; ++dy) {
+              const int yy = reflect(y + dy, h);
+              const uint8_t* irow = image.ptr<uint8_t>(yy);
+              const float* erow = mean_grey_.ptr<float>(yy);
+              for (int dx = -r; dx <= r; ++dx) {
+                const int xx = reflect(x + dx, w);
+                const float v = irow[xx] * inv_gain;
+                si_sum += v;
+                sii_sum += v * v;
+                sie_sum += v * erow[xx];
+              }
+            }
+            const float lmi = si_sum * inv_area, lmii = sii_sum * inv_area, lmie = sie_sum * inv_area;
+            const float vi = std::max(lmii - lmi * lmi, 0.f);
             const float si = std::sqrt(vi);
             // A shadow scales the texture by the ratio: expect si ~ ratio * lse.
             if (si < 0.25f * ratio * lse[x]) {
               cls = kSilhouetteForeground;  // texture gone
             } else {
-              const float ncc = (lmie[x] - lmi[x] * lme[x]) / (si * lse[x]);
+              const float ncc = (lmie - lmi * lme[x]) / (si * lse[x]);
               cls = ncc >= ncc_min ? kSilhouetteShadow : kSilhouetteForeground;
             }
           }
@@ -286,10 +304,16 @@ void CleanSilhouette(const cv::Mat& raw, const SilhouetteOptions& o, cv::Mat* ma
   *mask = m;
 }
 
+// Labelling and relabelling work only inside the bounding box of the
+// non-zero pixels (the rest of the mask is background and stays so): the
+// results are those of the whole image.
 int KeepLargestBlobs(cv::Mat* mask, int max_blobs, double min_fraction, int min_area_px) {
   CV_Assert(mask->type() == CV_8UC1);
+  const cv::Rect box = cv::boundingRect(*mask);
+  if (box.area() == 0) return 0;
+  cv::Mat sub = (*mask)(box);
   cv::Mat labels, stats, centroids;
-  const int n = cv::connectedComponentsWithStats(*mask, labels, stats, centroids, 8, CV_32S);
+  const int n = cv::connectedComponentsWithStats(sub, labels, stats, centroids, 8, CV_32S);
   std::vector<std::pair<int, int>> areas;  // (area, label)
   for (int i = 1; i < n; ++i) areas.push_back({stats.at<int>(i, cv::CC_STAT_AREA), i});
   std::sort(areas.rbegin(), areas.rend());
@@ -301,31 +325,41 @@ int KeepLargestBlobs(cv::Mat* mask, int max_blobs, double min_fraction, int min_
     keep[areas[i].second] = 255;
     ++kept;
   }
-  for (int y = 0; y < mask->rows; ++y) {
+  for (int y = 0; y < sub.rows; ++y) {
     const int* l = labels.ptr<int>(y);
-    uint8_t* m = mask->ptr<uint8_t>(y);
-    for (int x = 0; x < mask->cols; ++x) m[x] = keep[l[x]];
+    uint8_t* m = sub.ptr<uint8_t>(y);
+    for (int x = 0; x < sub.cols; ++x) m[x] = keep[l[x]];
   }
   return kept;
 }
 
+// A hole lies inside the bounding box of the foreground: the search runs in
+// that box grown by one pixel (clipped to the image), whose outer ring is
+// background connected to the outside, so "touches the box's border" is
+// "connected to the image border" and the result is that of the whole image.
 void FillHoles(cv::Mat* mask, int max_area_px) {
   CV_Assert(mask->type() == CV_8UC1);
-  cv::Mat inv = *mask == 0;
+  const cv::Rect fg = cv::boundingRect(*mask);
+  if (fg.area() == 0) return;
+  const cv::Rect box = cv::Rect(fg.x - 1, fg.y - 1, fg.width + 2, fg.height + 2) & cv::Rect(0, 0, mask->cols, mask->rows);
+  cv::Mat sub = (*mask)(box);
+  cv::Mat inv = sub == 0;
   cv::Mat labels, stats, centroids;
   const int n = cv::connectedComponentsWithStats(inv, labels, stats, centroids, 4, CV_32S);
   std::vector<uint8_t> fill(n, 0);
+  bool any = false;
   for (int i = 1; i < n; ++i) {
     const int x = stats.at<int>(i, cv::CC_STAT_LEFT), y = stats.at<int>(i, cv::CC_STAT_TOP);
     const int w = stats.at<int>(i, cv::CC_STAT_WIDTH), h = stats.at<int>(i, cv::CC_STAT_HEIGHT);
-    const bool border = x == 0 || y == 0 || x + w == mask->cols || y + h == mask->rows;
+    const bool border = x == 0 || y == 0 || x + w == sub.cols || y + h == sub.rows;
     const int area = stats.at<int>(i, cv::CC_STAT_AREA);
-    if (!border && (max_area_px == 0 || area <= max_area_px)) fill[i] = 1;
+    if (!border && (max_area_px == 0 || area <= max_area_px)) fill[i] = 1, any = true;
   }
-  for (int y = 0; y < mask->rows; ++y) {
+  if (!any) return;
+  for (int y = 0; y < sub.rows; ++y) {
     const int* l = labels.ptr<int>(y);
-    uint8_t* m = mask->ptr<uint8_t>(y);
-    for (int x = 0; x < mask->cols; ++x)
+    uint8_t* m = sub.ptr<uint8_t>(y);
+    for (int x = 0; x < sub.cols; ++x)
       if (fill[l[x]]) m[x] = 255;
   }
 }
