@@ -4,6 +4,7 @@
 //
 //   bench_daemon [--width W] [--height H] [--cameras N] [--fps F] [--seconds S]
 //                [--max-fps F2] [--init ground_truth|silhouettes] [--mode paced|max|both]
+//                [--open-px R] [--close-px R]
 //
 // paced: the rig triggers at F fps (default 30) for S seconds, live queues
 //        (drop-oldest): published poses/s, frame sets dropped, latency from
@@ -16,9 +17,12 @@
 //        render as fast as they can are not synchronous.)
 // The tracker starts from the simulation's true pose (tracker.init
 // ground_truth) unless --init silhouettes: this measures frame-to-frame
-// tracking, not the automatic initialisation.
+// tracking, not the automatic initialisation. --open-px / --close-px override
+// silhouette.open_px / close_px (the masks' morphology) for measurements.
+// Printed per run: mean LM iterations per published pose.
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -34,6 +38,7 @@ namespace {
 
 struct Args {
   int width = 800, height = 600, cameras = 6;
+  int open_px = -1, close_px = -1;  // -1: the configuration's default
   double fps = 30, max_fps = 200, seconds = 20;
   std::string init = "ground_truth", mode = "both";
 };
@@ -48,15 +53,18 @@ void RunOnce(const Args& a, double fps, const char* label) {
   c.trigger.fps = fps;
   c.trigger.realtime = true;
   c.tracker.init = a.init;
+  if (a.open_px >= 0) c.silhouette.open_px = a.open_px;
+  if (a.close_px >= 0) c.silhouette.close_px = a.close_px;
   c.outputs.tcp_enabled = false;
   c.outputs.control_socket = "/tmp/bench_daemon-" + std::to_string(getpid()) + ".sock";
   PipelineOptions o;
   o.deterministic = false;
   o.publish_tcp = false;
   LivePipeline lp = BuildLivePipeline(c, o);
-  std::atomic<uint64_t> poses{0}, tracking{0};
+  std::atomic<uint64_t> poses{0}, tracking{0}, iterations{0};
   lp.pipeline->SetPoseCallback([&](const PoseSample& s) {
     ++poses;
+    iterations += static_cast<uint64_t>(std::max(s.iterations, 0));
     if (s.status == TrackStatus::kTracking) ++tracking;
   });
   std::string error;
@@ -78,13 +86,13 @@ void RunOnce(const Args& a, double fps, const char* label) {
   const nlohmann::json& sm = st["stage_ms"];
   std::printf("%-5s %4.0f fps %4dx%-4d %d cams  in %6.1f sets/s  out %6.1f poses/s  dropped %5.1f%%  latency med %7.1f p99 %7.1f ms"
               "  | ms/set med (p99): copy %.2f (%.2f) silhouette %.1f (%.1f) tracker %.1f (%.1f) output %.2f (%.2f)"
-              "  | %.0f%% of poses tracking, rms median %.2f px, last %.0f it, vs truth median %.0f mm\n",
+              "  | %.0f%% of poses tracking, rms median %.2f px, mean %.1f it, vs truth median %.0f mm\n",
               label, fps, a.width, a.height, a.cameras, (a1 - a0) / secs, (p1 - p0) / secs,
               a1 > a0 ? 100.0 * (d1 - d0) / (a1 - a0) : 0.0, J(st, "latency_ms", "median"), J(st, "latency_ms", "p99"),
               J(sm, "acquisition_tap", "median"), J(sm, "acquisition_tap", "p99"), J(sm, "silhouette", "median"),
               J(sm, "silhouette", "p99"), J(sm, "tracker", "median"), J(sm, "tracker", "p99"), J(sm, "output", "median"),
               J(sm, "output", "p99"), poses > 0 ? 100.0 * tracking / poses : 0.0,
-              J(st["tracker"], "rms_px_recent", "median"), st["tracker"]["iterations"].get<double>(),
+              J(st["tracker"], "rms_px_recent", "median"), poses > 0 ? static_cast<double>(iterations) / poses : 0.0,
               st["accuracy"].contains("median") ? st["accuracy"]["median"].get<double>() : -1.0);
   std::fflush(stdout);
 }
@@ -107,8 +115,10 @@ int main(int argc, char** argv) {
     else if (k == "--seconds") a.seconds = std::atof(next().c_str());
     else if (k == "--init") a.init = next();
     else if (k == "--mode") a.mode = next();
+    else if (k == "--open-px") a.open_px = std::atoi(next().c_str());
+    else if (k == "--close-px") a.close_px = std::atoi(next().c_str());
     else { std::fprintf(stderr, "usage: bench_daemon [--width W] [--height H] [--cameras N] [--fps F] [--seconds S] "
-                                "[--max-fps F2] [--init ground_truth|silhouettes] [--mode paced|max|both]\n"); return 2; }
+                                "[--max-fps F2] [--init ground_truth|silhouettes] [--mode paced|max|both] [--open-px R] [--close-px R]\n"); return 2; }
   }
   std::printf("bench_daemon: simulated rig, %d cameras %dx%d, triggers %.0f and %.0f fps, %.0f s per run, tracker.init %s, "
               "%u hardware threads\n", a.cameras, a.width, a.height, a.fps, a.max_fps, a.seconds, a.init.c_str(),
