@@ -99,7 +99,8 @@ int Stream(int argc, char** argv, int i) {
         }
         if (count > 0 && ++poses >= count) { close(fd); return 0; }
       } else if (!raw) {
-        std::printf("%s: %s\n", type.c_str(), type == "hello" ? "connected (protocol " + j["protocol"].dump() + ")" : line.c_str());
+        const std::string what = type == "hello" ? "connected (protocol " + j["protocol"].dump() + ")" : line;
+        std::printf("%s: %s\n", type.c_str(), what.c_str());
       }
       std::fflush(stdout);
       if (type == "bye") { close(fd); return 0; }
