@@ -94,7 +94,9 @@ TEST(IntrinsicCalibration, SyntheticCheckerboard) {
               r.views[17].rejected_reason == "no board")
       << r.views[17].rejected_reason;
   for (const auto& v : r.views) {
-    if (v.used) EXPECT_GT(v.rms_px, 0.0);
+    if (v.used) {
+      EXPECT_GT(v.rms_px, 0.0);
+    }
   }
   EXPECT_GT(r.coverage_fraction, 0.5);
   // Reprojection through the calibrated model agrees with the truth over the image.

@@ -353,7 +353,9 @@ TEST_F(FakeRigTest, PacketLossOnOneCameraIsCountedAndOthersFlow) {
     if (!set.complete()) ++partial;
     // The healthy cameras' frames are complete.
     for (int c : {0, 2})
-      if (set.frames[c]) EXPECT_EQ(set.frames[c].info().status, FrameStatus::kComplete);
+      if (set.frames[c]) {
+        EXPECT_EQ(set.frames[c].info().status, FrameStatus::kComplete);
+      }
   }
   acq.trigger()->Stop();
   std::this_thread::sleep_for(milliseconds(400));

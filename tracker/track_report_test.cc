@@ -102,8 +102,12 @@ TEST(TrackReport, SubjectPartGroupsPairSides) {
   int total = 0;
   for (const auto& g : groups) {
     total += static_cast<int>(g.parts.size());
-    if (g.name == "thigh") EXPECT_EQ(g.parts.size(), 2u);
-    if (g.name == "torso") EXPECT_EQ(g.parts.size(), 3u);
+    if (g.name == "thigh") {
+      EXPECT_EQ(g.parts.size(), 2u);
+    }
+    if (g.name == "torso") {
+      EXPECT_EQ(g.parts.size(), 3u);
+    }
   }
   EXPECT_EQ(total, m.num_parts());
 }

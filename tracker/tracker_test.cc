@@ -125,7 +125,9 @@ TEST(Tracker, RecoversPosePerturbedByFiveDegreesPerDof) {
                 "iterations\n",
                 sliding, visibility, recovered, trials, sum_err / trials, sum_mpjpe / trials, sum_rms / trials,
                 sum_it / trials);
-    if (variant == 0) EXPECT_GE(recovered, 4);
+    if (variant == 0) {
+      EXPECT_GE(recovered, 4);
+    }
   }
   EXPECT_GT(mean_rms[2], 2 * mean_rms[0]);  // the visibility test matters
 }
