@@ -43,7 +43,9 @@ silhouette:
   shadow_ratio_low: 0.45  # darkest shadow: I/mean >= this (and texture kept) is background
   highlight_ratio_max: 1.3  # brightest highlight: I/mean <= this (and texture kept) is background
   open_px: 1              # morphological opening radius (removes specks)
-  close_px: 2             # morphological closing radius (fills holes)
+  close_px: 0             # morphological closing radius; 0 keeps the narrow gaps between legs and
+                          # under arms that the fit needs (2 cost 19 vs 5.5 LM iterations on the
+                          # simulated rig, daemon/README.md); real cameras may want 1
   roi_margin_px: 40       # outline + distance transform only inside the predicted body's box plus this margin
 
 body_model:

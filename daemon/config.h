@@ -70,7 +70,7 @@ struct SilhouetteConfig {
   double highlight_ratio_max = 1.3;    // brightest highlight: I/mean <= this can be background
   bool shadow_tolerance = true;
   int open_px = 1;                     // morphological opening radius
-  int close_px = 2;                    // morphological closing radius
+  int close_px = 0;                    // morphological closing radius (0: none; see the example YAML)
   int roi_margin_px = 40;              // distance transform only in the predicted body's box + margin
 };
 
