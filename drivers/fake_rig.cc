@@ -1,4 +1,5 @@
 #include "drivers/fake_rig.h"
+#include "drivers/frame.h"
 #include "drivers/trigger.h"
 
 #include <arv.h>
@@ -138,6 +139,9 @@ struct FakeGigeRig::Impl {
   bool realtime = false;
   ArvGvFakeCamera* camera = nullptr;
   std::atomic<uint64_t> frames{0};
+  // Build times (host clock) for min_build_interval_ns; written by the fake camera's thread only.
+  std::atomic<int64_t> last_build_ns{0};
+  std::atomic<int64_t> min_build_interval_ns{0};
   double lost_ratio = 0;
   cv::Mat render_buffer;
 
@@ -150,6 +154,12 @@ struct FakeGigeRig::Impl {
     thread_local bool raised = false;
     if (!raised && self->realtime) raised = RaiseThreadPriority(15, nullptr) || true;
     const uint64_t counter = self->frames.fetch_add(1);
+    const int64_t now = HostNowNs();
+    const int64_t prev = self->last_build_ns.exchange(now);
+    if (prev > 0) {
+      const int64_t gap = now - prev, min = self->min_build_interval_ns.load();
+      if (min == 0 || gap < min) self->min_build_interval_ns.store(gap);
+    }
     // The buffer was allocated by the fake camera for its payload (width x
     // height Mono8); arv_buffer_get_data's size is the received size, which
     // is not set yet at this point, so it is not checked against.
@@ -262,7 +272,15 @@ std::string FakeGigeRig::serial(int i) const { return cameras_.at(i)->serial; }
 FakeCameraStats FakeGigeRig::stats(int i) const {
   FakeCameraStats s;
   s.frames_generated = cameras_.at(i)->frames.load();
+  s.min_build_interval_ns = cameras_.at(i)->min_build_interval_ns.load();
   return s;
+}
+
+void FakeGigeRig::ResetTimingStats() {
+  for (auto& c : cameras_) {
+    c->last_build_ns.store(0);
+    c->min_build_interval_ns.store(0);
+  }
 }
 
 bool FakeGigeRig::ReadRegister(int i, uint32_t address, uint32_t* value) const {

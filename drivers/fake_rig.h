@@ -52,6 +52,11 @@ struct FakeRigOptions {
 // What one fake camera did (read from its side, for tests and the CLI).
 struct FakeCameraStats {
   uint64_t frames_generated = 0;  // fill-pattern calls (frames the camera built)
+  // Shortest host-clock interval between two consecutive frames built since
+  // the last ResetTimingStats() (0: fewer than two). With a trigger period T,
+  // a value well below T means the camera's thread was delayed and then built
+  // two frames close together: its timestamps no longer tell its triggers apart.
+  int64_t min_build_interval_ns = 0;
 };
 
 class FakeGigeRig {
@@ -77,6 +82,7 @@ class FakeGigeRig {
   std::string serial(int i) const;
   int num_cameras() const { return options_.num_cameras; }
   FakeCameraStats stats(int i) const;
+  void ResetTimingStats();  // restarts min_build_interval_ns of every camera
   // Reads one register of fake camera i as the camera sees it (the
   // ARV_FAKE_CAMERA_REGISTER_* addresses of arvfakecamera.h: width, x offset,
   // exposure, trigger mode, ...), to check what a client configured. False
