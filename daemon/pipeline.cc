@@ -1,5 +1,7 @@
 #include "daemon/pipeline.h"
 
+#include "drivers/frame.h"
+
 #include <time.h>
 
 #include <algorithm>
@@ -8,11 +10,6 @@
 namespace conetrack::daemon {
 namespace {
 
-int64_t NowNs() {
-  timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
 double Ms(int64_t ns) { return ns * 1e-6; }
 constexpr auto kPoll = std::chrono::milliseconds(100);
 
@@ -71,7 +68,7 @@ Pipeline::Pipeline(DaemonConfig config, std::unique_ptr<FrameSetSource> source, 
 Pipeline::~Pipeline() { Stop(); }
 
 bool Pipeline::Start(std::string* error) {
-  start_ns_ = NowNs();
+  start_ns_ = drivers::HostNowNs();
   if (options_.publish_tcp && config_.outputs.tcp_enabled) {
     PoseStreamServer::Options so;
     so.bind_address = config_.outputs.tcp_bind;
@@ -133,11 +130,11 @@ bool Pipeline::PushQueue(BoundedQueue<std::shared_ptr<Work>>* q, std::shared_ptr
 void Pipeline::AcquisitionLoop() {
   while (!stop_) {
     auto set = std::make_shared<FrameSet>();
-    const int64_t t0 = NowNs();
+    const int64_t t0 = drivers::HostNowNs();
     const FrameSetSource::Result r = source_->Next(set.get(), 100);
     if (r == FrameSetSource::Result::kEnd) break;
     if (r == FrameSetSource::Result::kTimeout) continue;
-    const int64_t t1 = NowNs();
+    const int64_t t1 = drivers::HostNowNs();
     (void)t0;
     acquired_.fetch_add(1);
     camera_frames_dropped_.store(set->camera_frames_dropped);
@@ -172,7 +169,7 @@ void Pipeline::AcquisitionLoop() {
         --learn_remaining_;
       }
     }
-    cost_copy_.Add(Ms(NowNs() - t1));
+    cost_copy_.Add(Ms(drivers::HostNowNs() - t1));
     const bool keep = w->learn;
     if (!PushQueue(&q_silhouette_, std::move(w), keep)) break;
   }
@@ -188,7 +185,7 @@ void Pipeline::SilhouetteLoop() {
       continue;
     }
     const FrameSet& set = *w->set;
-    const int64_t t0 = NowNs();
+    const int64_t t0 = drivers::HostNowNs();
     bool learn = false, first = false, last = false;
     if (options_.replay) {
       const auto& s = *options_.replay;
@@ -221,7 +218,7 @@ void Pipeline::SilhouetteLoop() {
     }
     if (!silhouettes_.ready()) continue;
     silhouettes_.Segment(set, &w->masks);
-    w->silhouette_done_ns = NowNs();
+    w->silhouette_done_ns = drivers::HostNowNs();
     cost_silhouette_.Add(Ms(w->silhouette_done_ns - t0));
     if (!PushQueue(&q_tracker_, std::move(w))) break;
   }
@@ -253,9 +250,9 @@ void Pipeline::TrackerLoop() {
       std::lock_guard<std::mutex> lock(stats_mutex_);
       ++reinit_count_;
     }
-    const int64_t t0 = NowNs();
+    const int64_t t0 = drivers::HostNowNs();
     w->track = tracker_->Track(w->masks, w->set->ground_truth);
-    cost_tracker_.Add(Ms(NowNs() - t0));
+    cost_tracker_.Add(Ms(drivers::HostNowNs() - t0));
     tracked_.fetch_add(1);
     w->masks.clear();
     if (!PushQueue(&q_output_, std::move(w))) break;
@@ -270,7 +267,7 @@ void Pipeline::OutputLoop() {
       if (q_output_.closed() && q_output_.size() == 0) break;
       continue;
     }
-    const int64_t t0 = NowNs();
+    const int64_t t0 = drivers::HostNowNs();
     const FrameSet& set = *w->set;
     PoseSample s;
     s.frame = set.number;
@@ -290,13 +287,13 @@ void Pipeline::OutputLoop() {
       s.ground_truth_error_mm = JointCentreErrorMm(tracker_->model(), s.params, set.ground_truth);
       if (s.ground_truth_error_mm >= 0 && s.status == TrackStatus::kTracking) gt_error_mm_.Add(s.ground_truth_error_mm);
     }
-    s.output_time_ns = NowNs();
+    s.output_time_ns = drivers::HostNowNs();
     if (stream_.port() > 0) stream_.Publish(EncodePose(s));
     // Only poses of sets acquired during the recording: a set still in the
     // pipeline when the recording started has no frames in it to replay.
     if (w->recorded) recorder_.AddPose(s);
     published_.fetch_add(1);
-    const int64_t done = NowNs();
+    const int64_t done = drivers::HostNowNs();
     if (set.trigger_time_ns > 0 && !options_.replay) latency_.Add(Ms(done - set.trigger_time_ns));
     cost_output_.Add(Ms(done - t0));
     if (s.status == TrackStatus::kTracking) rms_px_.Add(s.rms_px);
@@ -432,7 +429,7 @@ std::string Pipeline::state() const {
 
 nlohmann::json Pipeline::Status() const {
   nlohmann::json j;
-  const double up = (NowNs() - start_ns_) * 1e-9;
+  const double up = (drivers::HostNowNs() - start_ns_) * 1e-9;
   std::vector<bool> present;
   TrackerStage::Output last;
   uint64_t last_frame, lost, reinit;

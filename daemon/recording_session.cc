@@ -1,5 +1,7 @@
 #include "daemon/recording_session.h"
 
+#include "drivers/frame.h"
+
 #include <sys/stat.h>
 #include <sys/statvfs.h>
 #include <time.h>
@@ -12,12 +14,6 @@
 
 namespace conetrack::daemon {
 namespace {
-
-int64_t NowNs() {
-  timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
 
 std::string UtcNow() {
   std::time_t t = std::time(nullptr);
@@ -122,7 +118,7 @@ bool SessionRecorder::Start(const std::string& name, const RecorderOptions& opti
     files_.clear();
   }
   frames_in_chunk_ = poses_in_chunk_ = 0;
-  start_ns_ = NowNs();
+  start_ns_ = drivers::HostNowNs();
   first_frame_ = last_frame_ = 0;
   stop_requested_ = false;
   recording_ = true;
@@ -256,7 +252,7 @@ void SessionRecorder::Finish(const std::string& state, const std::string& messag
   std::lock_guard<std::mutex> lock(mutex_);
   status_.state = state;
   if (!message.empty()) status_.message = message;
-  status_.seconds = (NowNs() - start_ns_) * 1e-9;
+  status_.seconds = (drivers::HostNowNs() - start_ns_) * 1e-9;
   status_.bytes_written = frames_.bytes_written() + track_.bytes_written();
   files_ = {status_.directory + "/session.json", status_.directory + "/frames.ctrk",
             status_.directory + "/track.ctrk"};
@@ -291,7 +287,7 @@ RecorderStatus SessionRecorder::Stop(const std::string& reason) {
 RecorderStatus SessionRecorder::status() const {
   std::lock_guard<std::mutex> lock(mutex_);
   RecorderStatus s = status_;
-  if (s.state == "recording") s.seconds = (NowNs() - start_ns_) * 1e-9;
+  if (s.state == "recording") s.seconds = (drivers::HostNowNs() - start_ns_) * 1e-9;
   return s;
 }
 
