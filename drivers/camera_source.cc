@@ -1,10 +1,12 @@
 #include "drivers/camera_source.h"
 
 #include <algorithm>
+#include <chrono>
 #include <climits>
 #include <cmath>
 #include <cstdlib>
 #include <set>
+#include <thread>
 
 #include <nlohmann/json.hpp>
 
@@ -336,6 +338,30 @@ void PublishFrame(FrameRef frame, FrameRing* ring, SourceCounters* counters) {
   counters->last_frame_host_ns = info.host_timestamp_ns;
   counters->fps.Add(info.host_timestamp_ns);
   ring->Push(std::move(frame));
+}
+
+void PaceIndexedSource(bool paced, int64_t period_ns, int64_t* next_ns, const FrameRing& ring,
+                       const std::atomic<bool>& stop) {
+  if (paced) {
+    const int64_t now = HostNowNs();
+    if (*next_ns > now) std::this_thread::sleep_for(std::chrono::nanoseconds(*next_ns - now));
+    *next_ns += period_ns;
+  } else {
+    while (!stop && ring.size() >= ring.capacity()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+}
+
+void FillIndexedFrameInfo(FrameInfo* info, int camera_index, int64_t index, int64_t period_ns, int width,
+                          int height) {
+  info->camera_index = camera_index;
+  info->camera_frame_id = index;
+  info->camera_timestamp_ns = index * period_ns;
+  info->host_timestamp_ns = HostNowNs();
+  info->trigger_sequence = index;
+  info->width = width;
+  info->height = height;
+  info->stride = width;
+  info->status = FrameStatus::kComplete;
 }
 
 FrameRef AcquireWritable(FramePool* pool, FrameRing* ring) {

@@ -72,6 +72,19 @@ struct SourceCounters {
 // Puts a filled frame into the ring (drop-oldest policy) and updates counters.
 void PublishFrame(FrameRef frame, FrameRing* ring, SourceCounters* counters);
 
+// Sources whose frames are numbered by their index k (video files, the
+// synthetic rig), on the source's thread before producing frame k: paced,
+// sleeps until *next_ns and advances it by period_ns; unpaced, waits until the
+// ring has room (a file or a renderer can wait, unlike a camera) or `stop`.
+void PaceIndexedSource(bool paced, int64_t period_ns, int64_t* next_ns, const FrameRing& ring,
+                       const std::atomic<bool>& stop);
+
+// The metadata of frame k of such a source: camera_frame_id = trigger_sequence
+// = k, camera_timestamp_ns = k * period_ns (a perfect shared clock), host
+// timestamp now, width x height Mono8 without padding, complete.
+void FillIndexedFrameInfo(FrameInfo* info, int camera_index, int64_t index, int64_t period_ns, int width,
+                          int height);
+
 // Gets a writable buffer: a free one from the pool, else the oldest frame
 // still waiting in the ring (dropped, counted by the ring), else none.
 FrameRef AcquireWritable(FramePool* pool, FrameRing* ring);

@@ -67,14 +67,7 @@ class SyntheticSource : public CameraSource {
     const int64_t period = static_cast<int64_t>(1e9 / config_.frame_rate_hz);
     int64_t next = HostNowNs();
     while (!stop_) {
-      if (config_.paced) {
-        const int64_t now = HostNowNs();
-        if (next > now) std::this_thread::sleep_for(std::chrono::nanoseconds(next - now));
-        next += period;
-      } else {
-        while (!stop_ && ring_->size() >= ring_->capacity())
-          std::this_thread::sleep_for(std::chrono::milliseconds(1));
-      }
+      PaceIndexedSource(config_.paced, period, &next, *ring_, stop_);
       if (stop_) break;
       FrameRef frame = AcquireWritable(pool_.get(), ring_.get());
       if (!frame) {
@@ -89,15 +82,7 @@ class SyntheticSource : public CameraSource {
         cv::Mat dst(height_, width_, CV_8UC1, frame.mutable_data());
         if (out.type() == CV_8UC1 && out.size() == dst.size()) out.copyTo(dst);
       }
-      FrameInfo* info = frame.mutable_info();
-      info->camera_index = camera_index_;
-      info->camera_frame_id = index_;
-      info->camera_timestamp_ns = index_ * period;
-      info->host_timestamp_ns = HostNowNs();
-      info->trigger_sequence = index_;
-      info->width = width_;
-      info->height = height_;
-      info->stride = width_;
+      FillIndexedFrameInfo(frame.mutable_info(), camera_index_, index_, period, width_, height_);
       ++index_;
       PublishFrame(std::move(frame), ring_.get(), &counters_);
     }

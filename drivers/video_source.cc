@@ -95,14 +95,7 @@ class VideoSource : public CameraSource {
         counters_.SetState(ConnectionState::kClosed);
         break;
       }
-      if (config_.paced) {
-        const int64_t now = HostNowNs();
-        if (next > now) std::this_thread::sleep_for(std::chrono::nanoseconds(next - now));
-        next += period;
-      } else {
-        while (!stop_ && ring_->size() >= ring_->capacity())
-          std::this_thread::sleep_for(std::chrono::milliseconds(1));
-      }
+      PaceIndexedSource(config_.paced, period, &next, *ring_, stop_);
       FrameRef frame = AcquireWritable(pool_.get(), ring_.get());
       if (!frame) {
         counters_.dropped_no_buffer++;
@@ -117,16 +110,7 @@ class VideoSource : public CameraSource {
         cv::cvtColor(roi, out, cv::COLOR_BGRA2GRAY);
       else
         roi.copyTo(out);
-      FrameInfo* info = frame.mutable_info();
-      info->camera_index = camera_index_;
-      info->camera_frame_id = index_;
-      info->camera_timestamp_ns = index_ * period;
-      info->host_timestamp_ns = HostNowNs();
-      info->trigger_sequence = index_;
-      info->width = width_;
-      info->height = height_;
-      info->stride = width_;
-      info->status = FrameStatus::kComplete;
+      FillIndexedFrameInfo(frame.mutable_info(), camera_index_, index_, period, width_, height_);
       ++index_;
       PublishFrame(std::move(frame), ring_.get(), &counters_);
     }
