@@ -358,8 +358,9 @@ TEST_F(FakeRigTest, SixCamerasThirtyFpsTenSecondsLosesNothing) {
     std::printf("cam%d: %lld frames in sets, %llu late, %llu dropped, %llu missing from sets\n", c,
                 (long long)in_sets[c], (unsigned long long)sc.late, (unsigned long long)sc.dropped,
                 (unsigned long long)sc.missing);
+    // offset[c] frames were made while priming, before numbered pulse 0; +1: the pulse in flight at Stop.
     EXPECT_GE(in_sets[c] + static_cast<int64_t>(sc.late + sc.dropped) + 1,
-              static_cast<int64_t>(st.cameras[c].frames_received))
+              static_cast<int64_t>(st.cameras[c].frames_received) - offset[c])
         << "frames received but neither delivered in a set nor counted late or dropped";
     EXPECT_LE(static_cast<int64_t>(sc.missing), trigger->fire_errors(c) + 1 + static_cast<int64_t>(sc.late));
   }
