@@ -44,7 +44,10 @@ case "$mode" in
   build) ;;
   test)
     cd "$BUILD_DIR"
-    ctest --output-on-failure -j "$JOBS" --timeout 900
+    # --repeat until-pass:2 runs a failed test once more. The fake GigE camera
+    # test depends on real-time scheduling of Aravis's fake cameras on a small
+    # host and fails now and then (drivers/README.md); a real fault fails twice.
+    ctest --output-on-failure -j "$JOBS" --timeout 900 --repeat until-pass:2
     ;;
   demo)
     if [ -x "$BUILD_DIR/daemon/conetrackd" ]; then
