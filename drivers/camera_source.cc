@@ -331,6 +331,33 @@ void SourceCounters::Fill(const CameraSource& source, CameraStatistics* s) const
   s->last_error = last_error;
 }
 
+bool ThreadedSource::Start(std::string* error) {
+  if (!IsOpen()) {
+    if (error) *error = "camera '" + config_.name + "': Start() before Open()";
+    return false;
+  }
+  if (thread_.joinable()) return true;  // already streaming
+  if (!BeginStreaming(error)) return false;
+  stop_ = false;
+  ring_->Reopen();
+  counters_.SetState(ConnectionState::kStreaming);
+  thread_ = std::thread([this] { ReceiveLoop(); });
+  return true;
+}
+
+void ThreadedSource::Stop() {
+  stop_ = true;
+  if (thread_.joinable()) thread_.join();
+  EndStreaming();
+  if (IsOpen()) counters_.SetState(ConnectionState::kOpen);
+}
+
+CameraStatistics ThreadedSource::statistics() const {
+  CameraStatistics s;
+  counters_.Fill(*this, &s);
+  return s;
+}
+
 void PublishFrame(FrameRef frame, FrameRing* ring, SourceCounters* counters) {
   const FrameInfo& info = frame.info();
   counters->received++;

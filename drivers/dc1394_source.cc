@@ -42,9 +42,9 @@ PixelFormat ToBayer(dc1394color_filter_t f) {
   return PixelFormat::kBayerRG8;
 }
 
-class Dc1394Source : public CameraSource {
+class Dc1394Source : public ThreadedSource {
  public:
-  Dc1394Source(const CameraConfig& config, int index) : CameraSource(config, index) {}
+  Dc1394Source(const CameraConfig& config, int index) : ThreadedSource(config, index) {}
   ~Dc1394Source() override {
     Stop();
     Close();
@@ -171,35 +171,6 @@ class Dc1394Source : public CameraSource {
     return true;
   }
 
-  bool Start(std::string* error) override {
-    if (!camera_) {
-      if (error) *error = "camera '" + config_.name + "': Start() before Open()";
-      return false;
-    }
-    if (dc1394_capture_setup(camera_, config_.stream_buffers, DC1394_CAPTURE_FLAGS_DEFAULT) != DC1394_SUCCESS ||
-        dc1394_video_set_transmission(camera_, DC1394_ON) != DC1394_SUCCESS) {
-      if (error) *error = "camera '" + config_.name + "': cannot start the DMA capture (bandwidth? try fewer cameras per bus)";
-      return false;
-    }
-    capturing_ = true;
-    stop_ = false;
-    ring_->Reopen();
-    counters_.SetState(ConnectionState::kStreaming);
-    thread_ = std::thread(&Dc1394Source::Run, this);
-    return true;
-  }
-
-  void Stop() override {
-    stop_ = true;
-    if (thread_.joinable()) thread_.join();
-    if (capturing_) {
-      dc1394_video_set_transmission(camera_, DC1394_OFF);
-      dc1394_capture_stop(camera_);
-      capturing_ = false;
-    }
-    if (camera_) counters_.SetState(ConnectionState::kOpen);
-  }
-
   bool FireSoftwareTrigger(int64_t sequence) override {
     if (!camera_) return false;
     NoteTriggerFired(sequence);
@@ -208,15 +179,28 @@ class Dc1394Source : public CameraSource {
     return false;
   }
 
-  CameraStatistics statistics() const override {
-    CameraStatistics s;
-    counters_.Fill(*this, &s);
-    return s;
-  }
-  ConnectionState state() const override { return counters_.GetState(); }
   CameraInfo info() const override { return info_; }
 
  private:
+  bool IsOpen() const override { return camera_ != nullptr; }
+
+  bool BeginStreaming(std::string* error) override {
+    if (dc1394_capture_setup(camera_, config_.stream_buffers, DC1394_CAPTURE_FLAGS_DEFAULT) != DC1394_SUCCESS ||
+        dc1394_video_set_transmission(camera_, DC1394_ON) != DC1394_SUCCESS) {
+      if (error) *error = "camera '" + config_.name + "': cannot start the DMA capture (bandwidth? try fewer cameras per bus)";
+      return false;
+    }
+    capturing_ = true;
+    return true;
+  }
+
+  void EndStreaming() override {
+    if (!capturing_) return;
+    dc1394_video_set_transmission(camera_, DC1394_OFF);
+    dc1394_capture_stop(camera_);
+    capturing_ = false;
+  }
+
   void Close() {
     if (camera_) dc1394_camera_free(camera_);
     if (bus_) dc1394_free(bus_);
@@ -224,7 +208,7 @@ class Dc1394Source : public CameraSource {
     bus_ = nullptr;
   }
 
-  void Run() {
+  void ReceiveLoop() override {
     const int fd = dc1394_capture_get_fileno(camera_);
     const int64_t stall_ns = static_cast<int64_t>(config_.effective_stall_timeout_ms() * 1e6);
     int64_t last = HostNowNs();
@@ -295,10 +279,7 @@ class Dc1394Source : public CameraSource {
   CameraInfo info_;
   int width_ = 0, height_ = 0;
   std::shared_ptr<FramePool> pool_;
-  std::thread thread_;
-  std::atomic<bool> stop_{false};
   uint64_t frame_counter_ = 0;
-  SourceCounters counters_;
 };
 
 }  // namespace

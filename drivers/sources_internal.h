@@ -7,6 +7,7 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <thread>
 
 #include "drivers/camera_source.h"
 
@@ -67,6 +68,39 @@ struct SourceCounters {
   ConnectionState GetState() const { return static_cast<ConnectionState>(state.load()); }
   // Fills the common fields of `s`.
   void Fill(const CameraSource& source, CameraStatistics* s) const;
+};
+
+// Base of the sources whose frames come from one receive thread of their own
+// (video files, the synthetic renderer, libdc1394's DMA ring): it owns that
+// thread, the stop flag and the common counters, so that each source only
+// writes Open(), info() and its ReceiveLoop().
+// Start(): refused before a successful Open() (IsOpen()), then
+// BeginStreaming() (e.g. start the camera's transmission), the ring is
+// reopened, the state becomes streaming and ReceiveLoop() runs on the new
+// thread until stop_ is set. Stop(): sets stop_, joins the thread, then
+// EndStreaming(); the state goes back to open. A derived destructor must call
+// Stop() itself (ReceiveLoop() uses the derived object's members).
+// Thread-safety: Start()/Stop() from the owner's thread; statistics() and
+// state() from any thread.
+class ThreadedSource : public CameraSource {
+ public:
+  using CameraSource::CameraSource;
+  bool Start(std::string* error) override;
+  void Stop() override;
+  CameraStatistics statistics() const override;
+  ConnectionState state() const override { return counters_.GetState(); }
+
+ protected:
+  virtual bool IsOpen() const = 0;
+  virtual bool BeginStreaming(std::string* /*error*/) { return true; }
+  virtual void EndStreaming() {}
+  virtual void ReceiveLoop() = 0;
+
+  std::atomic<bool> stop_{false};
+  SourceCounters counters_;
+
+ private:
+  std::thread thread_;
 };
 
 // Puts a filled frame into the ring (drop-oldest policy) and updates counters.

@@ -12,10 +12,10 @@
 namespace conetrack::drivers::internal {
 namespace {
 
-class SyntheticSource : public CameraSource {
+class SyntheticSource : public ThreadedSource {
  public:
   SyntheticSource(const CameraConfig& config, int index, const SourceOptions& options)
-      : CameraSource(config, index), render_(options.render) {
+      : ThreadedSource(config, index), render_(options.render) {
     width_ = options.synthetic_width > 0 ? options.synthetic_width : (config.roi.width > 0 ? config.roi.width : 640);
     height_ =
         options.synthetic_height > 0 ? options.synthetic_height : (config.roi.height > 0 ? config.roi.height : 480);
@@ -31,28 +31,6 @@ class SyntheticSource : public CameraSource {
     counters_.SetState(ConnectionState::kOpen);
     return true;
   }
-  bool Start(std::string* error) override {
-    if (!pool_) {
-      if (error) *error = "camera '" + config_.name + "': Start() before Open()";
-      return false;
-    }
-    stop_ = false;
-    ring_->Reopen();
-    counters_.SetState(ConnectionState::kStreaming);
-    thread_ = std::thread(&SyntheticSource::Run, this);
-    return true;
-  }
-  void Stop() override {
-    stop_ = true;
-    if (thread_.joinable()) thread_.join();
-    if (pool_) counters_.SetState(ConnectionState::kOpen);
-  }
-  CameraStatistics statistics() const override {
-    CameraStatistics s;
-    counters_.Fill(*this, &s);
-    return s;
-  }
-  ConnectionState state() const override { return counters_.GetState(); }
   CameraInfo info() const override {
     CameraInfo i;
     i.vendor = "conetrack";
@@ -63,7 +41,9 @@ class SyntheticSource : public CameraSource {
   }
 
  private:
-  void Run() {
+  bool IsOpen() const override { return pool_ != nullptr; }
+
+  void ReceiveLoop() override {
     const int64_t period = static_cast<int64_t>(1e9 / config_.frame_rate_hz);
     int64_t next = HostNowNs();
     while (!stop_) {
@@ -91,10 +71,7 @@ class SyntheticSource : public CameraSource {
   RenderFn render_;
   int width_ = 0, height_ = 0;
   std::shared_ptr<FramePool> pool_;
-  std::thread thread_;
-  std::atomic<bool> stop_{false};
   int64_t index_ = 0;
-  SourceCounters counters_;
 };
 
 }  // namespace

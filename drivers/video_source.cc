@@ -17,9 +17,9 @@
 namespace conetrack::drivers::internal {
 namespace {
 
-class VideoSource : public CameraSource {
+class VideoSource : public ThreadedSource {
  public:
-  VideoSource(const CameraConfig& config, int index) : CameraSource(config, index) {}
+  VideoSource(const CameraConfig& config, int index) : ThreadedSource(config, index) {}
   ~VideoSource() override { Stop(); }
 
   bool Open(std::string* error) override {
@@ -53,35 +53,13 @@ class VideoSource : public CameraSource {
     return true;
   }
 
-  bool Start(std::string* error) override {
-    if (!pool_) {
-      if (error) *error = "camera '" + config_.name + "': Start() before Open()";
-      return false;
-    }
-    stop_ = false;
-    ring_->Reopen();
-    counters_.SetState(ConnectionState::kStreaming);
-    thread_ = std::thread(&VideoSource::Run, this);
-    return true;
-  }
-
-  void Stop() override {
-    stop_ = true;
-    if (thread_.joinable()) thread_.join();
-    if (pool_) counters_.SetState(ConnectionState::kOpen);
-  }
-
-  CameraStatistics statistics() const override {
-    CameraStatistics s;
-    counters_.Fill(*this, &s);
-    return s;
-  }
-  ConnectionState state() const override { return counters_.GetState(); }
   CameraInfo info() const override { return info_; }
   bool finished() const { return finished_; }
 
  private:
-  void Run() {
+  bool IsOpen() const override { return pool_ != nullptr; }
+
+  void ReceiveLoop() override {
     const int64_t period = static_cast<int64_t>(1e9 / config_.frame_rate_hz);
     int64_t next = HostNowNs();
     cv::Mat image, grey;
@@ -120,11 +98,8 @@ class VideoSource : public CameraSource {
   CameraInfo info_;
   int width_ = 0, height_ = 0;
   std::shared_ptr<FramePool> pool_;
-  std::thread thread_;
-  std::atomic<bool> stop_{false};
   std::atomic<bool> finished_{false};
   int64_t index_ = 0;
-  SourceCounters counters_;
 };
 
 }  // namespace
