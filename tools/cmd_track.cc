@@ -57,6 +57,13 @@ const char* kUsage =
     "  --lost-rms PX        a frame whose RMS after fitting exceeds this is lost (default 6; the tracker's\n"
     "                       synthetic default of 4 px is below what a cone model reaches on 644x486 footage)\n"
     "  --no-static-model    do not model static foreground objects (e.g. a chair)\n"
+    "  --prior-weight W     temporal prior of the tracking (not the bootstrap): pull of each joint angle towards\n"
+    "                       the previous frame's value (px^2/rad^2; the tracker's default is 100)\n"
+    "  --rest-prior W       pull of each joint angle towards the zero pose (TrackerOptions::rest_prior_weight)\n"
+    "  --max-iterations N   LM iterations per frame\n"
+    "  --no-coarse-to-fine  no torso-first refit of frames with a large start residual\n"
+    "  --jump-reject MM     keep the previous pose when the fit moves a joint centre by more than MM (rig units\n"
+    "                       x 1000) while lowering the RMS by less than --jump-gain PX (default 0.5); 0: off\n"
     "  --background-frames N  use at most N background frames (default: all)\n"
     "  --contact-every N    contact sheet: every Nth frame (default 25)\n"
     "  --video-frames N     overlays.avi: first N frames only (default: all; 0 disables the video)\n"
@@ -74,9 +81,13 @@ int RunTrack(int argc, char** argv) {
   std::string report, world_up = "auto", model_file;
   int frames = 0, bg_frames = 0, contact_every = 25, video_frames = -1;
   bool subject_fit = true, static_model = true, quiet = false, part_fit = true, posture_init = true;
-  double height = 0, scale_min = 0.8, scale_max = 1.2, lost_rms = 6.0;
+  const tracker::TrackSessionOptions defaults = tracker::TrackSessionDefaults();
+  double height = 0, scale_min = 0.8, scale_max = 1.2, lost_rms = defaults.tracker.lost_rms_px;
   int bootstrap = 8;
-  bool constant_velocity = false;
+  bool constant_velocity = defaults.tracker.constant_velocity, coarse_to_fine = true;
+  double prior_weight = defaults.temporal_prior_weight, rest_prior = -1, jump_reject = defaults.jump_reject_mm,
+         jump_gain = defaults.jump_min_gain_px;
+  int max_iterations = -1;
   tracker::RobustLoss robust = tracker::TrackerOptions{}.robust_loss;
   auto real = [&](int& i, const char* name, double* out) -> bool {
     if (i + 1 >= argc) return false;
@@ -84,6 +95,17 @@ int RunTrack(int argc, char** argv) {
     const double v = std::strtod(argv[++i], &end);
     if (*end || !(v > 0)) {
       std::fprintf(stderr, "conetrack track: %s expects a positive number, got '%s'\n", name, argv[i]);
+      return false;
+    }
+    *out = v;
+    return true;
+  };
+  auto real0 = [&](int& i, const char* name, double* out) -> bool {  // >= 0
+    if (i + 1 >= argc) return false;
+    char* end = nullptr;
+    const double v = std::strtod(argv[++i], &end);
+    if (*end || !(v >= 0)) {
+      std::fprintf(stderr, "conetrack track: %s expects a number >= 0, got '%s'\n", name, argv[i]);
       return false;
     }
     *out = v;
@@ -140,6 +162,12 @@ int RunTrack(int argc, char** argv) {
     }
     else if (a == "--bootstrap-frames") { if (!integer(i, "--bootstrap-frames", &bootstrap)) return 2; }
     else if (a == "--no-static-model") static_model = false;
+    else if (a == "--prior-weight") { if (!real(i, "--prior-weight", &prior_weight)) return 2; }
+    else if (a == "--rest-prior") { if (!real(i, "--rest-prior", &rest_prior)) return 2; }
+    else if (a == "--max-iterations") { if (!integer(i, "--max-iterations", &max_iterations)) return 2; }
+    else if (a == "--no-coarse-to-fine") coarse_to_fine = false;
+    else if (a == "--jump-reject") { if (!real0(i, "--jump-reject", &jump_reject)) return 2; }
+    else if (a == "--jump-gain") { if (!real0(i, "--jump-gain", &jump_gain)) return 2; }
     else if (a == "--quiet") quiet = true;
     else return Fail("unknown or incomplete argument '" + a + "'");
   }
@@ -154,7 +182,7 @@ int RunTrack(int argc, char** argv) {
     return Fail(std::to_string(backgrounds.size()) + " --background inputs for " + std::to_string(videos.size()) +
                 " --videos: one per camera");
 
-  tracker::TrackSessionOptions o;
+  tracker::TrackSessionOptions o = defaults;
   try {
     calib::Rig rig = calibs.size() == 1 ? calib::LoadRig(calibs[0]) : calib::LoadRig(calibs);
     if (rig.cameras.size() != videos.size())
@@ -182,6 +210,12 @@ int RunTrack(int argc, char** argv) {
   o.tracker.lost_rms_px = lost_rms;
   o.tracker.robust_loss = robust;
   o.tracker.constant_velocity = constant_velocity;
+  if (prior_weight > 0) o.temporal_prior_weight = prior_weight;
+  if (rest_prior > 0) o.tracker.rest_prior_weight = rest_prior;
+  if (max_iterations > 0) o.tracker.max_iterations = max_iterations;
+  if (!coarse_to_fine) o.tracker.coarse_to_fine_rms_px = 0;
+  o.jump_reject_mm = jump_reject;
+  o.jump_min_gain_px = jump_gain;
   o.posture_init = posture_init;
   o.bootstrap_frames = std::max(1, bootstrap);
   o.subject_fit.min_scale = scale_min;

@@ -21,6 +21,8 @@
 #include "calib/synthetic_rig.h"
 #include "tracker/posture_init.h"
 #include "tracker/render.h"
+#include "tracker/solver.h"
+#include "tracker/visibility.h"
 
 namespace conetrack::tracker {
 
@@ -278,6 +280,7 @@ TrackSummary Summarise(const std::vector<FrameRecord>& frames, int num_cameras) 
     if (f.status != TrackStatus::kTracking || (!first && f.initialised)) ++s.lost_frames;
     if (!first) {
       if (f.initialised) ++s.reinitialisations;
+      if (f.jump_rejected) ++s.jump_rejections;
       steps.push_back(f.joint_step_mm);
     }
     first = false;
@@ -307,6 +310,7 @@ std::string SummaryJson(const TrackSessionResult& r) {
   j["frames"] = s.frames;
   j["lost_frames"] = s.lost_frames;
   j["reinitialisations"] = s.reinitialisations;
+  j["jump_rejections"] = s.jump_rejections;
   j["median_rms_px"] = s.median_rms_px;
   j["max_rms_px"] = s.max_rms_px;
   nlohmann::json iou;
@@ -388,6 +392,37 @@ std::vector<Pose> TrackFrames(const BodyModel& model, const calib::Rig& rig, con
     poses.push_back(r.status == TrackStatus::kTracking ? r.pose : t.pose());
   }
   return poses;
+}
+
+// The tracker's chamfer statistics (RMS overall and per camera, signed distance in the predicted body's box)
+// of `pose` against `masks`, without fitting: for a pose kept instead of the fitted one.
+FitStats EvaluatePose(const BodyModel& model, const calib::Rig& rig, const TrackerOptions& to,
+                      const std::vector<cv::Mat>& masks, const Pose& pose) {
+  ContourFitProblem problem(model, rig);
+  problem.options.use_sliding = to.use_sliding;
+  problem.options.visibility = to.visibility;
+  problem.options.visibility_margin_px = to.visibility_margin_px;
+  problem.options.samples_per_ruling = to.samples_per_ruling;
+  problem.options.robust_loss = to.robust_loss;
+  problem.options.robust_cap_px = to.robust_cap_px;
+  KinematicsData fk(model);
+  ForwardKinematics(model, pose, &fk, false);
+  PredictedSilhouettes sil;
+  sil.Compute(model, fk, rig);
+  std::vector<DistanceImage> images(rig.cameras.size());
+  for (size_t c = 0; c < rig.cameras.size(); ++c) {
+    cv::Rect box = sil.BoundingBox(static_cast<int>(c));
+    const int m = to.roi_margin_px;
+    if (box.area() > 0) box = cv::Rect(box.x - m, box.y - m, box.width + 2 * m, box.height + 2 * m);
+    box &= cv::Rect(0, 0, masks[c].cols, masks[c].rows);
+    if (box.area() == 0) box = cv::Rect(0, 0, 2, 2);
+    images[c].Compute(masks[c], box, to.signed_distance);
+  }
+  problem.SetDistanceImages(&images);
+  problem.UpdateVisibility(pose);
+  FitStats st;
+  problem.Evaluate(pose, false, &st);
+  return st;
 }
 
 // Bootstrap on the first frames: initialisation (tracker initializer vs posture templates),
@@ -500,6 +535,18 @@ void Bootstrap(const TrackSessionOptions& o, const Segmenter& seg, TrackSessionR
 
 }  // namespace
 
+TrackSessionOptions TrackSessionDefaults() {
+  TrackSessionOptions o;
+  // The synthetic default of 4 px is below what a cone model reaches on 644x486 footage.
+  o.tracker.lost_rms_px = 6.0;
+  // Utrecht: 8 instead of 53 losses without it (the person barely moves; a prediction overshoots).
+  o.tracker.constant_velocity = false;
+  o.temporal_prior_weight = 3000;
+  o.jump_reject_mm = 30;
+  o.jump_min_gain_px = 0.5;
+  return o;
+}
+
 TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
   const size_t n = o.videos.size();
   if (n == 0) throw std::runtime_error("no input video given");
@@ -561,7 +608,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
   const auto param_names = o.model.ParamNames();
   if (report) {
     frames_csv.open(o.report_dir + "/frames.csv");
-    frames_csv << "frame,status,initialised,iterations,rms_px";
+    frames_csv << "frame,status,initialised,jump_rejected,iterations,rms_px";
     for (const auto& c : result.camera_names) frames_csv << ",rms_px_" << c;
     for (const auto& c : result.camera_names) frames_csv << ",iou_" << c;
     for (const auto& c : result.camera_names) frames_csv << ",raw_iou_" << c;
@@ -582,6 +629,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
   // silhouettes), so that the re-initialised pose is one of the fitted model.
   TrackerOptions track_options = o.tracker;
   track_options.auto_reinitialise = false;
+  if (o.temporal_prior_weight > 0) track_options.prior_weight = o.temporal_prior_weight;
   auto tracker = std::make_unique<Tracker>(result.model, o.rig, track_options);
   tracker->SetPose(start_pose);
   PostureInitOptions reinit;
@@ -626,7 +674,28 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
         track_masks = masks;
         person_masks = masks;
       }
+      const Pose start = tracker->pose();
       FrameResult fr = tracker->Track(track_masks);
+      bool jump_rejected = false;
+      if (o.jump_reject_mm > 0 && fr.status == TrackStatus::kTracking && !prev_joints.empty()) {
+        // Temporal stability: a large joint motion that barely lowers the residual is a flip between two
+        // local optima of an ambiguous limb, not a motion; keep the start pose (the previous estimate).
+        ForwardKinematics(result.model, fr.pose, &fk);
+        const std::vector<Eigen::Vector3d> fitted_joints = JointCentres(fk);
+        ForwardKinematics(result.model, start, &fk);
+        const std::vector<Eigen::Vector3d> start_joints = JointCentres(fk);
+        double step = 0;
+        for (size_t j = 0; j < fitted_joints.size(); ++j)
+          step = std::max(step, 1000 * (fitted_joints[j] - start_joints[j]).norm());
+        if (step > o.jump_reject_mm && fr.initial_rms_px - fr.rms_px < o.jump_min_gain_px) {
+          const FitStats st = EvaluatePose(result.model, o.rig, track_options, track_masks, start);
+          tracker->SetPose(start);
+          fr.pose = start;
+          fr.rms_px = st.rms_px;
+          fr.rms_px_per_camera = st.rms_px_per_camera;
+          jump_rejected = true;
+        }
+      }
       if (fr.status != TrackStatus::kTracking && o.tracker.auto_reinitialise) {
         const PostureInitResult pr = InitialiseFromPostures(result.model, o.rig, track_options, track_masks, reinit);
         if (pr.ok) {
@@ -641,6 +710,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
       rec.tracked = true;
       rec.status = fr.status;
       rec.initialised = fr.initialised || f == 0;  // frame 0: initialised by the bootstrap
+      rec.jump_rejected = jump_rejected;
       rec.rms_px = fr.rms_px;
       rec.rms_px_per_camera = fr.rms_px_per_camera;
       rec.iterations = fr.iterations;
@@ -660,7 +730,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
     // Report rows.
     if (report) {
       frames_csv << f << "," << (rec.tracked ? TrackStatusName(rec.status) : "silhouette_only") << ","
-                 << rec.initialised << "," << rec.iterations << "," << rec.rms_px;
+                 << rec.initialised << "," << rec.jump_rejected << "," << rec.iterations << "," << rec.rms_px;
       for (size_t c = 0; c < n; ++c)
         frames_csv << "," << (c < rec.rms_px_per_camera.size() ? rec.rms_px_per_camera[c] : 0.0);
       for (size_t c = 0; c < n; ++c) frames_csv << "," << (c < rec.iou_per_camera.size() ? rec.iou_per_camera[c] : 0.0);

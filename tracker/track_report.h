@@ -96,6 +96,16 @@ struct TrackSessionOptions {
   bool static_object_model = true;       // chair: foreground that stays and the model does not explain
   StaticObjectOptions static_objects;
   SubjectFitOptions subject_fit;
+  // Temporal prior of the tracking (not of the bootstrap): when > 0, TrackerOptions::prior_weight of the
+  // per-frame tracker (px^2/rad^2, the pull of every joint angle towards its value at the frame's start, i.e.
+  // the previous estimate) is this. The bootstrap (initialisation, subject fit) keeps tracker.prior_weight.
+  double temporal_prior_weight = 0;
+  // Temporal stability (the tracker's LM finds a different local optimum for a limb from one frame to the
+  // next although the person barely moves): a fitted pose whose largest joint-centre displacement from the
+  // frame's start pose (the previous estimate) exceeds jump_reject_mm is rejected, and the start pose kept,
+  // unless the fit lowered the RMS by more than jump_min_gain_px (a real motion does). 0 disables it.
+  double jump_reject_mm = 0;
+  double jump_min_gain_px = 0.5;
   std::string report_dir;                // empty: no report files
   int contact_sheet_every = 25;
   bool write_video = true;
@@ -109,6 +119,7 @@ struct FrameRecord {
   bool tracked = false;               // the tracker ran (false: silhouettes only)
   TrackStatus status = TrackStatus::kInitialising;
   bool initialised = false;           // automatic (re-)initialisation ran on this frame
+  bool jump_rejected = false;         // the fit jumped with little RMS gain; the previous pose was kept
   double rms_px = 0;
   std::vector<double> rms_px_per_camera;
   std::vector<double> iou_per_camera;  // rendered prediction vs the observed person (mask minus static objects)
@@ -125,6 +136,7 @@ struct TrackSummary {
   int frames = 0;
   int lost_frames = 0;                // frames not ending in kTracking, plus re-initialised frames after the first
   int reinitialisations = 0;          // automatic initialisations after the first frame
+  int jump_rejections = 0;            // frames whose fit was rejected for a jump (jump_reject_mm)
   double median_rms_px = 0, max_rms_px = 0;
   std::vector<double> median_iou_per_camera;
   double median_iou = 0;              // over all cameras and frames
@@ -148,6 +160,11 @@ struct TrackSessionResult {
   std::vector<std::string> files;     // report files written
   double fps = 25;
 };
+
+// The defaults of `conetrack track` (and of its ctest) for real footage, which differ from the synthetic rig's
+// TrackerOptions where measured on Utrecht (tracker/README.md): lost_rms_px, no constant-velocity prediction,
+// the temporal prior and the jump rejection.
+TrackSessionOptions TrackSessionDefaults();
 
 // Runs the whole session; throws std::runtime_error with a clear message on
 // bad input (unreadable file, size mismatch with the calibration, ...).

@@ -1,0 +1,251 @@
+// bench_hull: the consistency ceiling of a calibrated multi-view recording
+// (calibration + silhouettes), independent of any body model.
+//
+//   bench_hull [--data DIR] [--frames F1,F2,...] [--voxel M] [--dump DIR]
+//
+// For each frame: the silhouettes of every camera (tracker::BackgroundModel
+// learnt from background.avi, the same segmentation as `conetrack track`), a
+// visual hull carved from them (voxel centres that project inside the mask of
+// EVERY camera, through the same distorted projection calib::Camera::Project
+// the tracker uses), and its reprojection into every camera (each occupied
+// surface voxel's centre marks its pixel; voxels finer than a pixel, 3x3 closing). Printed
+// per camera:
+//   IoU       reprojected hull vs the observed mask: 1 when the calibration and
+//             the masks are consistent; a camera whose mask has parts that no
+//             other camera confirms (a calibration error, a segmentation error
+//             seen by one camera only) scores lower;
+//   rms_in    RMS distance (px) of the hull's outline pixels to the observed
+//             outline (the direction of the tracker's chamfer RMS: prediction ->
+//             observation): the best RMS any 3-D shape can reach;
+//   rms_out   the same from the observed outline to the hull outline.
+// Inputs: DIR/camN/{video,background}.avi and config.xml (Utrecht layout,
+// default $CONETRACK_DATA/utrecht or ../shared/data/utrecht). Units: the
+// calibration's (mm read as m / 1000), pixels.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "calib/rig_io.h"
+#include "tracker/silhouette.h"
+
+namespace {
+
+using namespace conetrack;
+
+struct Grid {
+  Eigen::Vector3d lo;
+  double step = 0;
+  int nx = 0, ny = 0, nz = 0;
+  std::vector<uint8_t> occ;
+  Eigen::Vector3d Centre(int i, int j, int k) const { return lo + step * Eigen::Vector3d(i + 0.5, j + 0.5, k + 0.5); }
+  uint8_t& at(int i, int j, int k) { return occ[(static_cast<size_t>(k) * ny + j) * nx + i]; }
+  uint8_t get(int i, int j, int k) const {
+    if (i < 0 || j < 0 || k < 0 || i >= nx || j >= ny || k >= nz) return 0;
+    return occ[(static_cast<size_t>(k) * ny + j) * nx + i];
+  }
+};
+
+bool InAll(const calib::Rig& rig, const std::vector<cv::Mat>& masks, const Eigen::Vector3d& p) {
+  Eigen::Vector2d px;
+  for (size_t c = 0; c < rig.cameras.size(); ++c) {
+    if (!rig.cameras[c].Project(p, &px)) return false;
+    const int x = static_cast<int>(std::lround(px.x())), y = static_cast<int>(std::lround(px.y()));
+    if (x < 0 || y < 0 || x >= masks[c].cols || y >= masks[c].rows) return false;
+    if (!masks[c].at<uint8_t>(y, x)) return false;
+  }
+  return true;
+}
+
+Grid Carve(const calib::Rig& rig, const std::vector<cv::Mat>& masks, const Eigen::Vector3d& lo,
+           const Eigen::Vector3d& hi, double step) {
+  Grid g;
+  g.lo = lo;
+  g.step = step;
+  g.nx = static_cast<int>(std::ceil((hi.x() - lo.x()) / step));
+  g.ny = static_cast<int>(std::ceil((hi.y() - lo.y()) / step));
+  g.nz = static_cast<int>(std::ceil((hi.z() - lo.z()) / step));
+  g.occ.assign(static_cast<size_t>(g.nx) * g.ny * g.nz, 0);
+  for (int k = 0; k < g.nz; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nx; ++i) g.at(i, j, k) = InAll(rig, masks, g.Centre(i, j, k));
+  return g;
+}
+
+bool Bounds(const Grid& g, Eigen::Vector3d* lo, Eigen::Vector3d* hi) {
+  Eigen::Vector3i a(1 << 30, 1 << 30, 1 << 30), b(-1, -1, -1);
+  for (int k = 0; k < g.nz; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nx; ++i)
+        if (g.get(i, j, k)) {
+          a = a.cwiseMin(Eigen::Vector3i(i, j, k));
+          b = b.cwiseMax(Eigen::Vector3i(i, j, k));
+        }
+  if (b.x() < 0) return false;
+  *lo = g.lo + g.step * a.cast<double>();
+  *hi = g.lo + g.step * (b.cast<double>() + Eigen::Vector3d::Ones());
+  return true;
+}
+
+// The hull's reprojection into camera c: the pixel of every surface voxel's centre (the voxel must be
+// smaller than a pixel's footprint), then a 3x3 closing for the gaps between them. No dilation: a pixel is
+// in when a voxel centre rounds to it, the same pixel-centre rule as the carving.
+cv::Mat Reproject(const Grid& g, const calib::Camera& cam) {
+  cv::Mat out = cv::Mat::zeros(cam.height(), cam.width(), CV_8UC1);
+  for (int k = 0; k < g.nz; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nx; ++i) {
+        if (!g.get(i, j, k)) continue;
+        if (g.get(i - 1, j, k) && g.get(i + 1, j, k) && g.get(i, j - 1, k) && g.get(i, j + 1, k) &&
+            g.get(i, j, k - 1) && g.get(i, j, k + 1))
+          continue;  // interior: covered by its neighbours
+        Eigen::Vector2d px;
+        if (!cam.Project(g.Centre(i, j, k), &px)) continue;
+        const int x = static_cast<int>(std::lround(px.x())), y = static_cast<int>(std::lround(px.y()));
+        if (x >= 0 && y >= 0 && x < out.cols && y < out.rows) out.at<uint8_t>(y, x) = 255;
+      }
+  cv::morphologyEx(out, out, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(3, 3)));
+  return out;
+}
+
+cv::Mat Outline(const cv::Mat& mask) {  // inner boundary: mask pixels with a background 4-neighbour
+  cv::Mat eroded;
+  cv::erode(mask, eroded, cv::getStructuringElement(cv::MORPH_CROSS, cv::Size(3, 3)), cv::Point(-1, -1), 1,
+            cv::BORDER_CONSTANT, cv::Scalar(0));
+  return (mask != 0) & (eroded == 0);
+}
+
+// RMS over the outline pixels of `from` of the distance to the outline of `to`.
+double OutlineRms(const cv::Mat& from, const cv::Mat& to, double* p90) {
+  cv::Mat dist;
+  cv::distanceTransform(Outline(to) == 0, dist, cv::DIST_L2, cv::DIST_MASK_PRECISE);
+  const cv::Mat of = Outline(from);
+  std::vector<double> d;
+  for (int y = 0; y < of.rows; ++y)
+    for (int x = 0; x < of.cols; ++x)
+      if (of.at<uint8_t>(y, x)) d.push_back(dist.at<float>(y, x));
+  if (d.empty()) return 0;
+  double s = 0;
+  for (double v : d) s += v * v;
+  std::sort(d.begin(), d.end());
+  *p90 = d[static_cast<size_t>(0.9 * (d.size() - 1))];
+  return std::sqrt(s / d.size());
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string data;
+  if (const char* e = std::getenv("CONETRACK_DATA")) data = std::string(e) + "/utrecht";
+  if (data.empty() || !std::filesystem::exists(data)) data = "../shared/data/utrecht";
+  std::vector<int> frames = {0, 100, 200, 300, 400};
+  double voxel = 0.005;
+  std::string dump;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--data" && i + 1 < argc) data = argv[++i];
+    else if (a == "--voxel" && i + 1 < argc) voxel = std::atof(argv[++i]);
+    else if (a == "--dump" && i + 1 < argc) dump = argv[++i];
+    else if (a == "--frames" && i + 1 < argc) {
+      frames.clear();
+      std::stringstream ss(argv[++i]);
+      for (std::string t; std::getline(ss, t, ',');) frames.push_back(std::atoi(t.c_str()));
+    } else {
+      std::fprintf(stderr, "usage: bench_hull [--data DIR] [--frames F1,F2,...] [--voxel M] [--dump DIR]\n");
+      return 2;
+    }
+  }
+  if (!std::filesystem::exists(data + "/cam1/config.xml")) {
+    std::fprintf(stderr, "bench_hull: %s/cam1/config.xml not found (give --data DIR)\n", data.c_str());
+    return 1;
+  }
+  if (!(voxel > 0)) {
+    std::fprintf(stderr, "bench_hull: --voxel must be > 0\n");
+    return 2;
+  }
+  std::vector<std::string> calibs;
+  int n = 0;
+  while (std::filesystem::exists(data + "/cam" + std::to_string(n + 1) + "/config.xml"))
+    calibs.push_back(data + "/cam" + std::to_string(++n) + "/config.xml");
+  const calib::Rig rig = calib::LoadRig(calibs);
+  std::vector<tracker::BackgroundModel> bg(n);
+  std::vector<cv::VideoCapture> vids;
+  for (int c = 0; c < n; ++c) {
+    cv::VideoCapture cap(data + "/cam" + std::to_string(c + 1) + "/background.avi");
+    for (cv::Mat f; cap.read(f) && !f.empty();) bg[c].AddFrame(f);
+    bg[c].Finish();
+    vids.emplace_back(data + "/cam" + std::to_string(c + 1) + "/video.avi");
+  }
+  std::sort(frames.begin(), frames.end());
+  if (!dump.empty()) std::filesystem::create_directories(dump);
+  std::vector<std::vector<double>> iou(n), rin(n), rout(n);
+  int next = 0;
+  std::printf("voxel %.4f m (calibration units); per frame and camera: IoU, rms_in px (p90), rms_out px (p90)\n",
+              voxel);
+  for (int f = 0; next < static_cast<int>(frames.size()); ++f) {
+    std::vector<cv::Mat> img(n), masks(n);
+    bool ok = true;
+    for (int c = 0; c < n; ++c) ok = ok && vids[c].read(img[c]) && !img[c].empty();
+    if (!ok) break;
+    if (f != frames[next]) continue;
+    ++next;
+    for (int c = 0; c < n; ++c) bg[c].Segment(img[c], &masks[c]);
+    const auto t0 = std::chrono::steady_clock::now();
+    // Coarse carve over a large box around the world origin, then fine inside the occupied box.
+    Grid coarse = Carve(rig, masks, Eigen::Vector3d(-4, -4, -4), Eigen::Vector3d(4, 4, 4), 0.05);
+    Eigen::Vector3d lo, hi;
+    if (!Bounds(coarse, &lo, &hi)) {
+      std::printf("frame %d: empty hull\n", f);
+      continue;
+    }
+    lo -= Eigen::Vector3d::Constant(0.1);
+    hi += Eigen::Vector3d::Constant(0.1);
+    const Grid g = Carve(rig, masks, lo, hi, voxel);
+    size_t occupied = std::count(g.occ.begin(), g.occ.end(), 1);
+    const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    std::printf("frame %d: hull box (%.2f %.2f %.2f)-(%.2f %.2f %.2f), %zu voxels, %.0f ms\n", f, lo.x(), lo.y(),
+                lo.z(), hi.x(), hi.y(), hi.z(), occupied, ms);
+    for (int c = 0; c < n; ++c) {
+      const cv::Mat rep = Reproject(g, rig.cameras[c]);
+      const double i = tracker::MaskIoU(rep, masks[c]);
+      double p_in = 0, p_out = 0;
+      const double a = OutlineRms(rep, masks[c], &p_in), b = OutlineRms(masks[c], rep, &p_out);
+      iou[c].push_back(i);
+      rin[c].push_back(a);
+      rout[c].push_back(b);
+      std::printf("  %s: IoU %.3f  rms_in %.2f (%.1f)  rms_out %.2f (%.1f)  mask %d px, hull %d px\n",
+                  rig.cameras[c].name().c_str(), i, a, p_in, b, p_out, cv::countNonZero(masks[c]),
+                  cv::countNonZero(rep));
+      if (!dump.empty()) {
+        cv::Mat vis = img[c].clone();
+        std::vector<std::vector<cv::Point>> cs;
+        cv::findContours(masks[c].clone(), cs, cv::RETR_LIST, cv::CHAIN_APPROX_NONE);
+        cv::drawContours(vis, cs, -1, cv::Scalar(0, 255, 0), 1);
+        cs.clear();
+        cv::findContours(rep.clone(), cs, cv::RETR_LIST, cv::CHAIN_APPROX_NONE);
+        cv::drawContours(vis, cs, -1, cv::Scalar(0, 0, 255), 1);
+        cv::imwrite(dump + "/hull_f" + std::to_string(f) + "_" + rig.cameras[c].name() + ".png", vis);
+      }
+    }
+  }
+  std::printf("mean over frames:\n");
+  for (int c = 0; c < n; ++c) {
+    auto mean = [](const std::vector<double>& v) {
+      double s = 0;
+      for (double x : v) s += x;
+      return v.empty() ? 0 : s / v.size();
+    };
+    std::printf("  %s: IoU %.3f  rms_in %.2f px  rms_out %.2f px\n", rig.cameras[c].name().c_str(), mean(iou[c]),
+                mean(rin[c]), mean(rout[c]));
+  }
+  return 0;
+}
