@@ -135,6 +135,11 @@ class AravisSource : public CameraSource {
   }
 
   bool FireSoftwareTrigger(int64_t sequence) override {
+    if (counters_.GetState() != ConnectionState::kStreaming) return false;
+    // One numbered fire outstanding at a time (see AwaitOutstandingFrame):
+    // hold this one until the previous fire's frame arrived, for at most 3/4
+    // period. Unnumbered priming fires (Acquisition::Start) are not held.
+    if (sequence >= 0) AwaitOutstandingFrame(trigger_period_ns_.load() * 3 / 4);
     std::unique_lock<std::mutex> lock(control_mutex_, std::try_to_lock);
     if (!lock.owns_lock() || !camera_ || counters_.GetState() != ConnectionState::kStreaming)
       return false;

@@ -170,16 +170,33 @@ void CameraSource::NoteTriggerFired(int64_t sequence) {
 }
 
 void CameraSource::WithdrawTriggerFired(int64_t sequence) {
-  std::lock_guard<std::mutex> lock(fired_mutex_);
-  const int cap = static_cast<int>(fired_.size());
-  if (fired_count_ > 0 && fired_[(fired_head_ + fired_count_ - 1) % cap].sequence == sequence) --fired_count_;
+  {
+    std::lock_guard<std::mutex> lock(fired_mutex_);
+    const int cap = static_cast<int>(fired_.size());
+    if (fired_count_ > 0 && fired_[(fired_head_ + fired_count_ - 1) % cap].sequence == sequence) --fired_count_;
+  }
+  fired_cv_.notify_all();
+}
+
+bool CameraSource::AwaitOutstandingFrame(int64_t timeout_ns) {
+  std::unique_lock<std::mutex> lock(fired_mutex_);
+  if (fired_count_ == 0) return true;
+  fires_held_++;
+  if (fired_cv_.wait_for(lock, std::chrono::nanoseconds(std::max<int64_t>(0, timeout_ns)),
+                         [this] { return fired_count_ == 0; }))
+    return true;
+  fires_overlapped_++;
+  return false;
 }
 
 void CameraSource::ResetTriggerAssociation() {
-  std::lock_guard<std::mutex> lock(fired_mutex_);
-  fired_head_ = fired_count_ = 0;
-  last_sequence_ = -1;
-  last_camera_ns_ = last_fire_host_ns_ = 0;
+  {
+    std::lock_guard<std::mutex> lock(fired_mutex_);
+    fired_head_ = fired_count_ = 0;
+    last_sequence_ = -1;
+    last_camera_ns_ = last_fire_host_ns_ = 0;
+  }
+  fired_cv_.notify_all();
 }
 
 int64_t CameraSource::TriggerSequenceFor(int64_t host_ns, uint64_t skipped, int64_t camera_ns) {
@@ -225,6 +242,7 @@ int64_t CameraSource::TriggerSequenceFor(int64_t host_ns, uint64_t skipped, int6
       fired_head_ = (fired_head_ + 1) % cap;
       --fired_count_;
       last_sequence_ = s;
+      if (fired_count_ == 0) fired_cv_.notify_all();  // the hand-shake may send the next fire
       return s;
     }
     // A frame without a recorded fire: fall through to the time association.
@@ -327,6 +345,8 @@ void SourceCounters::Fill(const CameraSource& source, CameraStatistics* s) const
   s->queue_capacity = ring.capacity();
   s->last_frame_host_ns = last_frame_host_ns;
   s->arrival_to_pop = source.pop_latency();
+  s->trigger_fires_held = source.trigger_fires_held();
+  s->trigger_fires_overlapped = source.trigger_fires_overlapped();
   std::lock_guard<std::mutex> lock(error_mutex);
   s->last_error = last_error;
 }

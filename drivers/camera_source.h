@@ -19,6 +19,7 @@
 #pragma once
 
 #include <atomic>
+#include <condition_variable>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -129,6 +130,9 @@ struct CameraStatistics {
   uint64_t driver_underruns = 0;
   uint64_t driver_missing_packets = 0;
   uint64_t driver_resent_packets = 0;
+  // Software trigger hand-shake (CameraSource::AwaitOutstandingFrame).
+  uint64_t trigger_fires_held = 0;        // fires that waited for the previous frame
+  uint64_t trigger_fires_overlapped = 0;  // fires sent with the previous frame still missing
   std::string last_error;           // the most recent fault, human-readable
 };
 
@@ -169,6 +173,11 @@ class CameraSource {
   // Forget recorded fires and the frame-counter continuity (after a
   // reconnection, or after priming a software-triggered camera).
   void ResetTriggerAssociation();
+  // Software-trigger hand-shake counters (see AwaitOutstandingFrame): fires
+  // held back until the previous fire's frame had arrived, and fires sent
+  // anyway because that frame was still missing after the hold limit.
+  uint64_t trigger_fires_held() const { return fires_held_.load(); }
+  uint64_t trigger_fires_overlapped() const { return fires_overlapped_.load(); }
   // Called by the consumer after each ring pop (latency bookkeeping).
   void NotePopped(const FrameRef& frame);
   LatencySummary pop_latency() const { return pop_latency_.Summary(); }
@@ -199,6 +208,17 @@ class CameraSource {
   // withdraws it when the command failed and the record is still unused.
   void NoteTriggerFired(int64_t sequence);
   void WithdrawTriggerFired(int64_t sequence);
+  // Software-trigger hand-shake, called by FireSoftwareTrigger before it
+  // sends the command: waits up to timeout_ns until every fire recorded so
+  // far has been matched to a frame. With at most one fire outstanding per
+  // camera, the frame that arrives next can only answer that fire, so the
+  // association needs no timing at all, and a camera never receives a trigger
+  // while it has not yet acted on the previous one (ArvGvFakeCamera merges
+  // such triggers; a real camera may ignore them). Returns false (counted in
+  // trigger_fires_overlapped) when the limit passed with a fire outstanding:
+  // the fire is then sent anyway, and TriggerSequenceFor falls back to the
+  // camera-clock match.
+  bool AwaitOutstandingFrame(int64_t timeout_ns);
 
   CameraConfig config_;
   int camera_index_;
@@ -209,6 +229,8 @@ class CameraSource {
 
  private:
   std::mutex fired_mutex_;
+  std::condition_variable fired_cv_;  // a recorded fire was matched, withdrawn or forgotten
+  std::atomic<uint64_t> fires_held_{0}, fires_overlapped_{0};
   struct Fired {
     int64_t sequence = -1;
     int64_t host_ns = 0;

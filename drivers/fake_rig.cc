@@ -3,10 +3,16 @@
 #include "drivers/trigger.h"
 
 #include <arv.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/resource.h>
+#include <sys/socket.h>
+#include <sys/syscall.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <cstring>
 #include <mutex>
@@ -137,6 +143,8 @@ struct FakeGigeRig::Impl {
   RenderFn render;
   int width = 0, height = 0;
   bool realtime = false;
+  double trigger_poll_hz = 100.0;
+  int nice = 0;
   ArvGvFakeCamera* camera = nullptr;
   std::atomic<uint64_t> frames{0};
   // Build times (host clock) for min_build_interval_ns; written by the fake camera's thread only.
@@ -144,6 +152,11 @@ struct FakeGigeRig::Impl {
   std::atomic<int64_t> min_build_interval_ns{0};
   double lost_ratio = 0;
   cv::Mat render_buffer;
+  // camera is created / destroyed under this lock, so that the waker thread
+  // never reads a camera being destroyed.
+  std::mutex mutex;
+  int64_t trigger_pending_since_ns = 0;  // waker thread only
+  std::atomic<uint64_t> wakeups{0};
 
   static void Fill(ArvBuffer* buffer, void* user, guint32 exposure_us, guint32 gain,
                    ArvPixelFormat pixel_format) {
@@ -152,7 +165,13 @@ struct FakeGigeRig::Impl {
     // Aravis's; optionally raise it to real-time the first time it runs our
     // code (see FakeRigOptions::realtime_priority for why this is off).
     thread_local bool raised = false;
-    if (!raised && self->realtime) raised = RaiseThreadPriority(15, nullptr) || true;
+    if (!raised) {
+      if (self->realtime)
+        RaiseThreadPriority(15, nullptr);
+      else if (self->nice != 0)
+        setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), self->nice);  // failure: stays at 0
+      raised = true;
+    }
     const uint64_t counter = self->frames.fetch_add(1);
     const int64_t now = HostNowNs();
     const int64_t prev = self->last_build_ns.exchange(now);
@@ -183,6 +202,7 @@ struct FakeGigeRig::Impl {
   }
 
   bool StartCamera(std::string* error) {
+    std::lock_guard<std::mutex> lock(mutex);
     camera = arv_gv_fake_camera_new_full(address.c_str(), serial.c_str(), nullptr);
     if (!camera || !arv_gv_fake_camera_is_running(camera)) {
       if (camera) g_object_unref(camera);
@@ -197,13 +217,13 @@ struct FakeGigeRig::Impl {
     arv_fake_camera_write_register(fake, ARV_FAKE_CAMERA_REGISTER_HEIGHT, height);
     arv_fake_camera_set_fill_pattern(fake, &Impl::Fill, this);
     // In trigger mode the fake camera looks for a software trigger once per
-    // 1/trigger_frequency (default 25 Hz, which would merge triggers at 30 Hz):
-    // poll every millisecond instead.
-    arv_fake_camera_set_trigger_frequency(fake, 1000.0);
+    // 1/trigger_frequency (FakeRigOptions::trigger_poll_hz explains the choice).
+    arv_fake_camera_set_trigger_frequency(fake, trigger_poll_hz);
     g_object_set(camera, "gvsp-lost-ratio", lost_ratio, nullptr);
     return true;
   }
   void StopCamera() {
+    std::lock_guard<std::mutex> lock(mutex);
     if (camera) g_object_unref(camera);  // joins the fake camera's thread
     camera = nullptr;
   }
@@ -219,11 +239,15 @@ FakeGigeRig::FakeGigeRig(FakeRigOptions options) : options_(std::move(options)) 
     impl->width = options_.width;
     impl->height = options_.height;
     impl->realtime = options_.realtime_priority;
+    impl->trigger_poll_hz = options_.trigger_poll_hz;
+    impl->nice = options_.nice;
     cameras_.push_back(std::move(impl));
   }
 }
 
 FakeGigeRig::~FakeGigeRig() {
+  waker_stop_ = true;
+  if (waker_.joinable()) waker_.join();
   StopAll();
   for (const auto& a : added_addresses_) RemoveLoopbackAddress(a, nullptr);
 }
@@ -245,7 +269,54 @@ bool FakeGigeRig::Start(std::string* error) {
       return false;
     }
   }
+  if (options_.wake_stalled_triggers && !waker_.joinable()) {
+    waker_stop_ = false;
+    waker_ = std::thread(&FakeGigeRig::WakeLoop, this);
+  }
   return true;
+}
+
+void FakeGigeRig::WakeLoop() {
+  const int fd = socket(AF_INET, SOCK_DGRAM | SOCK_NONBLOCK, 0);
+  if (fd < 0) return;
+  const int64_t limit_ns = static_cast<int64_t>(1.5e9 / options_.trigger_poll_hz);
+  uint16_t request_id = 1;
+  char sink[64];
+  while (!waker_stop_) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    while (recv(fd, sink, sizeof sink, 0) > 0) {  // drop the cameras' acknowledgements
+    }
+    const int64_t now = HostNowNs();
+    for (auto& c : cameras_) {
+      std::lock_guard<std::mutex> lock(c->mutex);
+      if (!c->camera) continue;
+      guint32 pending = 0;
+      arv_fake_camera_read_register(arv_gv_fake_camera_get_fake_camera(c->camera),
+                                    ARV_FAKE_CAMERA_REGISTER_TRIGGER_SOFTWARE, &pending);
+      if (pending != 1) {
+        c->trigger_pending_since_ns = 0;
+        continue;
+      }
+      if (c->trigger_pending_since_ns == 0) {
+        c->trigger_pending_since_ns = now;
+        continue;
+      }
+      if (now - c->trigger_pending_since_ns < limit_ns) continue;
+      // GVCP READREG_CMD of register 0 (version): key 0x42, flags, command
+      // 0x0080, length 4, request id, then the address, big endian.
+      request_id = static_cast<uint16_t>(request_id == 0xffff ? 1 : request_id + 1);
+      const uint8_t packet[12] = {0x42, 0x00, 0x00, 0x80, 0x00, 0x04, static_cast<uint8_t>(request_id >> 8),
+                                  static_cast<uint8_t>(request_id & 0xff), 0, 0, 0, 0};
+      sockaddr_in to{};
+      to.sin_family = AF_INET;
+      to.sin_port = htons(3956);
+      inet_pton(AF_INET, c->address.c_str(), &to.sin_addr);
+      sendto(fd, packet, sizeof packet, 0, reinterpret_cast<const sockaddr*>(&to), sizeof to);
+      c->wakeups++;
+      c->trigger_pending_since_ns = now;
+    }
+  }
+  close(fd);
 }
 
 void FakeGigeRig::StopAll() {
@@ -273,6 +344,7 @@ FakeCameraStats FakeGigeRig::stats(int i) const {
   FakeCameraStats s;
   s.frames_generated = cameras_.at(i)->frames.load();
   s.min_build_interval_ns = cameras_.at(i)->min_build_interval_ns.load();
+  s.trigger_wakeups = cameras_.at(i)->wakeups.load();
   return s;
 }
 
@@ -284,6 +356,7 @@ void FakeGigeRig::ResetTimingStats() {
 }
 
 bool FakeGigeRig::ReadRegister(int i, uint32_t address, uint32_t* value) const {
+  std::lock_guard<std::mutex> lock(cameras_.at(i)->mutex);
   ArvGvFakeCamera* camera = cameras_.at(i)->camera;
   if (!camera) return false;
   guint32 v = 0;

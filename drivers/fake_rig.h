@@ -20,12 +20,25 @@
 // is emulated with its "gvsp-lost-ratio" property (leader, data and trailer
 // packets are dropped at random with that probability).
 //
+// Stalled triggers: ArvGvFakeCamera's thread (Aravis 0.8.26) computes its
+// g_poll timeout as (next_timestamp_us - g_get_real_time ()) / 1000 with an
+// unsigned next_timestamp_us; when the thread reaches that line just after
+// the boundary it was waiting for, the difference wraps and the thread sleeps
+// the full 100 ms clamp, with a TriggerSoftware already written to its
+// register, until some GVCP packet wakes it (measured: register 1 for 56 ms,
+// cleared 0.35 ms after the next trigger's write, one frame for the two). The
+// rig's waker thread reads each camera's TriggerSoftware register every
+// millisecond and, when it has been pending for 1.5 poll intervals, sends
+// the camera one GVCP READREG packet, which ends its g_poll.
+//
 // Thread-safety: control methods from one thread. The fill callback runs on
-// the fake camera's thread.
+// the fake camera's thread; the waker on its own.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <memory>
+#include <thread>
 #include <string>
 #include <vector>
 
@@ -47,6 +60,27 @@ struct FakeRigOptions {
   // starve the receivers' stream threads on a 2-core host (measured: 0 of
   // ~300 frames per camera received).
   bool realtime_priority = false;
+  // Nice value for the fake cameras' threads when realtime_priority is off
+  // (applied to the thread the first time it builds a frame; needs root for
+  // < 0, silently kept at 0 otherwise). The fake cameras stand in for cameras
+  // that have processors of their own: at nice 0 they compete with every
+  // other job on the host, and a fake camera thread stalled for 40-60 ms (a
+  // build on the other core) acts on a trigger late or merges two.
+  int nice = -10;
+  // How often a fake camera in trigger mode looks at its TriggerSoftware
+  // register (arv_fake_camera_set_trigger_frequency). ArvGvFakeCamera's
+  // thread waits for the next 1/trigger_poll_hz boundary with g_poll and a
+  // timeout in whole milliseconds, so it busy-polls the last millisecond of
+  // every interval: at 1000 Hz each fake camera spins a whole core (six of
+  // them starved everything else on a 2-core host and stalled their own
+  // threads for 40-60 ms, which made them merge triggers). At 100 Hz a camera
+  // spins ~10 % of the time and answers a trigger within 10 ms. Must exceed
+  // the trigger rate (Aravis's default, 25 Hz, merges triggers at 30 Hz).
+  double trigger_poll_hz = 100.0;
+  // Wake a fake camera that sits on a pending software trigger (see
+  // FakeGigeRig: Aravis 0.8.26's ArvGvFakeCamera sometimes sleeps 100 ms in
+  // g_poll with a trigger pending, and then merges it with the next one).
+  bool wake_stalled_triggers = true;
 };
 
 // What one fake camera did (read from its side, for tests and the CLI).
@@ -57,6 +91,9 @@ struct FakeCameraStats {
   // a value well below T means the camera's thread was delayed and then built
   // two frames close together: its timestamps no longer tell its triggers apart.
   int64_t min_build_interval_ns = 0;
+  // Times the rig woke this camera because a software trigger had been
+  // pending for more than 1.5 poll intervals (FakeRigOptions::wake_stalled_triggers).
+  uint64_t trigger_wakeups = 0;
 };
 
 class FakeGigeRig {
@@ -99,6 +136,9 @@ class FakeGigeRig {
   FakeRigOptions options_;
   std::vector<std::unique_ptr<Impl>> cameras_;
   std::vector<std::string> added_addresses_;
+  void WakeLoop();
+  std::thread waker_;
+  std::atomic<bool> waker_stop_{false};
 };
 
 // Writes the counter blocks into a grey image (used by the fill pattern and by

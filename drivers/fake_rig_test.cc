@@ -215,29 +215,21 @@ TEST_F(FakeRigTest, SixCamerasThirtyFpsTenSecondsLosesNothing) {
   for (int c = 0; c < 6; ++c) offset[c] = static_cast<int64_t>(rig.stats(c).frames_generated);
   rig.ResetTimingStats();
 
-  // Grouping check from the frame numbers drawn in the images. Trigger k
-  // makes frame k + offset[c] on camera c, unless some earlier pulse was not
-  // fired to c (the software trigger skips a pulse when camera c's previous
-  // TriggerSoftware command is still in flight: a host-overload fault that is
-  // counted in fire_errors). So d_c = key + offset[c] - counter must be >= 0,
-  // never decrease, grow only across sets (or keys) in which camera c was
-  // absent, and grow in total by at most fire_errors(c) (+1 for the pulse
-  // left unfired at Stop). A frame put into the wrong set breaks one of these.
+  // Grouping check from the frame numbers drawn in the images: trigger k
+  // makes frame k + offset[c] on camera c, so d_c = key + offset[c] - counter
+  // is 0 for every frame of every set as long as every pulse was fired to c
+  // and c made one frame per trigger (checked below from the camera's side).
   int64_t sets = 0, complete = 0, mismatched = 0, undecodable = 0, out_of_order = 0;
   int64_t last_key = -1;
-  std::vector<int64_t> last_d(6, 0);
-  std::vector<bool> absent_since(6, false);
   std::vector<int64_t> in_sets(6, 0);  // frames of each camera delivered inside a set
   auto check_set = [&](const FrameSet& set) {
     ++sets;
     if (set.complete()) ++complete;
     if (set.key <= last_key) ++out_of_order;
-    const bool key_gap = last_key >= 0 && set.key > last_key + 1;
     last_key = std::max(last_key, set.key);
     for (int c = 0; c < 6; ++c) {
-      if (key_gap) absent_since[c] = true;
       if (!set.frames[c]) {
-        absent_since[c] = true;
+        if (sets - complete <= 20) std::printf("set %lld: camera %d absent\n", (long long)set.key, c);
         continue;
       }
       const FrameRef& f = set.frames[c];
@@ -250,23 +242,20 @@ TEST_F(FakeRigTest, SixCamerasThirtyFpsTenSecondsLosesNothing) {
         continue;
       }
       EXPECT_EQ(index, c);
-      const int64_t d = set.key + offset[c] - static_cast<int64_t>(counter);
-      const bool ok = d >= 0 && d >= last_d[c] && (d == last_d[c] || absent_since[c]);
-      if (!ok) {
+      if (set.key + offset[c] != static_cast<int64_t>(counter)) {
         if (mismatched < 20)
-          std::printf("set %lld camera %d: frame number %u, expected %lld - (pulses not fired so far)\n",
-                      (long long)set.key, c, counter, (long long)(set.key + offset[c]));
+          std::printf("set %lld camera %d: frame number %u, made by trigger %lld\n", (long long)set.key, c, counter,
+                      (long long)(counter - offset[c]));
         ++mismatched;
       }
-      last_d[c] = d;
-      absent_since[c] = false;
     }
   };
   const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(10);
   FrameSet set;
   while (std::chrono::steady_clock::now() < end)
     if (acq.WaitFrameSet(&set, 100'000'000)) check_set(set);
-  // Stop the trigger first and let in-flight frames arrive.
+  // Stop the trigger first (it fires the last recorded pulse to every camera)
+  // and let in-flight frames arrive.
   acq.trigger()->Stop();
   std::this_thread::sleep_for(milliseconds(400));
   while (acq.WaitFrameSet(&set, 50'000'000)) check_set(set);
@@ -275,29 +264,42 @@ TEST_F(FakeRigTest, SixCamerasThirtyFpsTenSecondsLosesNothing) {
 
   const int64_t pulses = st.trigger_pulses;
   auto* trigger = static_cast<SoftwareTrigger*>(acq.trigger());
-  int64_t fire_errors = 0;
+  // Camera-side timing, measured on the fake cameras and on our trigger:
+  //  - fire errors: a pulse not sent to a camera because its previous
+  //    TriggerSoftware command was still in flight a period later;
+  //  - merged: triggers a fake camera received but made no frame for (its
+  //    thread handled two TriggerSoftware commands between two polls of the
+  //    trigger register): pulses fired - frames it made after priming;
+  //  - overlapped: fires sent while the camera's previous frame was still
+  //    missing 3/4 period after it was due (a fake camera thread stalled
+  //    that long), when frame-to-trigger association falls back to timing.
+  int64_t fire_errors = 0, merged = 0, overlapped = 0, held = 0, primed = 0;
   for (int c = 0; c < 6; ++c) {
+    const int64_t made = static_cast<int64_t>(rig.stats(c).frames_generated) - offset[c];
     fire_errors += trigger->fire_errors(c);
-    std::printf("cam%d: state %s error '%s' fire errors %lld generated %llu received %llu\n", c,
-                ConnectionStateName(st.cameras[c].state), st.cameras[c].last_error.c_str(),
-                (long long)trigger->fire_errors(c), (unsigned long long)rig.stats(c).frames_generated,
-                (unsigned long long)st.cameras[c].frames_received);
+    merged += std::llabs(pulses - trigger->fire_errors(c) - made);
+    overlapped += static_cast<int64_t>(st.cameras[c].trigger_fires_overlapped);
+    held += static_cast<int64_t>(st.cameras[c].trigger_fires_held);
+    primed += offset[c];
+    std::printf("cam%d: state %s error '%s' primed %lld fire errors %lld made %lld received %llu held %llu "
+                "overlapped %llu woken %llu min build interval %.1f ms\n",
+                c, ConnectionStateName(st.cameras[c].state), st.cameras[c].last_error.c_str(), (long long)offset[c],
+                (long long)trigger->fire_errors(c), (long long)made,
+                (unsigned long long)st.cameras[c].frames_received,
+                (unsigned long long)st.cameras[c].trigger_fires_held,
+                (unsigned long long)st.cameras[c].trigger_fires_overlapped,
+                (unsigned long long)rig.stats(c).trigger_wakeups, rig.stats(c).min_build_interval_ns * 1e-6);
   }
-  // Triggers the fake cameras received but made no frame for (their thread
-  // was late and two TriggerSoftware merged): the camera loses them silently,
-  // so no receiver can number the next frames by fire order. Measured only
-  // under host overload (see README); the grouping checks below need none.
-  int64_t merged = 0;
-  for (int c = 0; c < 6; ++c)
-    merged += std::max<int64_t>(0, pulses + offset[c] - trigger->fire_errors(c) - 1 -
-                                       static_cast<int64_t>(rig.stats(c).frames_generated));
-  std::printf("pulses %lld sets %lld complete %lld; pulses not fired (host overload) %lld; triggers merged by "
-              "the fake cameras %lld\n",
-              (long long)pulses, (long long)sets, (long long)complete, (long long)fire_errors, (long long)merged);
+  std::printf("pulses %lld sets %lld complete %lld mis-grouped %lld; fire errors %lld, merged %lld, overlapped %lld, "
+              "held %lld\n",
+              (long long)pulses, (long long)sets, (long long)complete, (long long)mismatched, (long long)fire_errors,
+              (long long)merged, (long long)overlapped, (long long)held);
+  // Always: reception is lossless and the statistics agree.
   EXPECT_GE(pulses, 290);  // ~300 at 30 Hz over 10 s
   EXPECT_EQ(undecodable, 0);
   EXPECT_EQ(out_of_order, 0) << "a set delivered twice or out of order";
   EXPECT_LE(sets, pulses);
+  EXPECT_EQ(static_cast<int64_t>(st.primed_frames), primed);
   for (int c = 0; c < 6; ++c) {
     const CameraStatistics& cs = st.cameras[c];
     SCOPED_TRACE(cs.name);
@@ -315,56 +317,35 @@ TEST_F(FakeRigTest, SixCamerasThirtyFpsTenSecondsLosesNothing) {
     EXPECT_EQ(static_cast<int64_t>(cs.driver_completed), generated);
     EXPECT_EQ(cs.driver_failures, 0u);
     EXPECT_EQ(cs.driver_underruns, 0u);
+    // Every frame after priming went to the synchroniser, which accounts for each.
+    const auto& sc = st.synchronizer.cameras[c];
+    EXPECT_EQ(static_cast<int64_t>(sc.frames_in), generated - offset[c]);
+    EXPECT_EQ(static_cast<int64_t>(sc.frames_in), in_sets[c] + static_cast<int64_t>(sc.late + sc.dropped))
+        << "frames neither delivered in a set nor counted late or dropped";
   }
   EXPECT_EQ(static_cast<int64_t>(st.synchronizer.sets_complete), complete);
+  EXPECT_EQ(static_cast<int64_t>(st.synchronizer.sets_complete + st.synchronizer.sets_partial), sets);
   EXPECT_EQ(st.sets_dropped_output, 0u);
-  // The fake cameras stamp a frame when their thread builds it, not when the
-  // trigger arrives (a real camera stamps the exposure). A thread delayed by
-  // more than half a period builds two frames close together, and no receiver
-  // can then tell from the timestamps which trigger each answered. Measured on
-  // the cameras' side, so a grouping fault of ours cannot cause it.
-  const int64_t period_ns = 1'000'000'000 / 30;
-  int64_t min_build_ns = period_ns;
-  int min_build_camera = -1;
-  for (int c = 0; c < 6; ++c) {
-    const int64_t m = rig.stats(c).min_build_interval_ns;
-    if (m > 0 && m < min_build_ns) {
-      min_build_ns = m;
-      min_build_camera = c;
-    }
-  }
-  std::printf("shortest interval between two frames built by one fake camera: %.1f ms (camera %d)\n",
-              min_build_ns * 1e-6, min_build_camera);
-  if (min_build_ns < period_ns / 2)
-    GTEST_SKIP() << "host overloaded: fake camera " << min_build_camera << " built two frames "
-                 << min_build_ns * 1e-6 << " ms apart at a 33.3 ms trigger period, so its timestamps cannot tell "
-                    "its triggers apart; reception was checked, grouping was not";
-  if (merged > 0)
-    GTEST_SKIP() << "host overloaded: the fake cameras merged " << merged
-                 << " triggers (made one frame for two), so frame numbering by fire order cannot hold; reception "
-                    "was checked, grouping was not";
-  // Grouping: every frame in the set its pulse made, every pulse fired to
-  // every camera gives a complete set, a camera is absent only for a pulse it
-  // was not sent.
+  if (fire_errors + merged + overlapped > 0)
+    GTEST_SKIP() << "host overloaded (the fake cameras run on this 2-core host): " << fire_errors
+                 << " pulses not fired (command still in flight a period later), " << merged
+                 << " triggers merged by a fake camera, " << overlapped
+                 << " fires sent while a fake camera's previous frame was >3/4 period late; "
+                 << complete << " of " << pulses << " sets complete, " << mismatched
+                 << " frames mis-grouped. Reception and statistics were checked; complete grouping was not";
+  // Clean camera-side timing: every pulse made one frame on every camera, so
+  // every set is complete, correctly grouped, and nothing is late or dropped.
   EXPECT_EQ(mismatched, 0);
-  // Completeness. On the 2-core development host a few sets (up to 2 of 300
-  // in quiet runs; cause not pinned down: the pulse in flight at Stop, or a
-  // fake camera's delayed thread) come partial with the absent frame counted
-  // as missing. So: no received frame may vanish uncounted, and at least 98 %
-  // of the sets must be complete (the issue asks for all: see drivers/README.md).
+  EXPECT_EQ(sets, pulses);
+  EXPECT_EQ(complete, pulses) << "partial sets with every pulse fired and answered";
   for (int c = 0; c < 6; ++c) {
-    SCOPED_TRACE(st.cameras[c].name);
     const auto& sc = st.synchronizer.cameras[c];
-    std::printf("cam%d: %lld frames in sets, %llu late, %llu dropped, %llu missing from sets\n", c,
-                (long long)in_sets[c], (unsigned long long)sc.late, (unsigned long long)sc.dropped,
-                (unsigned long long)sc.missing);
-    // offset[c] frames were made while priming, before numbered pulse 0; +1: the pulse in flight at Stop.
-    EXPECT_GE(in_sets[c] + static_cast<int64_t>(sc.late + sc.dropped) + 1,
-              static_cast<int64_t>(st.cameras[c].frames_received) - offset[c])
-        << "frames received but neither delivered in a set nor counted late or dropped";
-    EXPECT_LE(static_cast<int64_t>(sc.missing), trigger->fire_errors(c) + 1 + static_cast<int64_t>(sc.late));
+    SCOPED_TRACE(st.cameras[c].name);
+    EXPECT_EQ(sc.late, 0u);
+    EXPECT_EQ(sc.dropped, 0u);
+    EXPECT_EQ(sc.missing, 0u);
+    EXPECT_EQ(in_sets[c], pulses);
   }
-  EXPECT_GE(complete, (pulses - fire_errors - 1) * 98 / 100) << "more than 2 % of the sets partial";
 }
 
 TEST_F(FakeRigTest, PacketLossOnOneCameraIsCountedAndOthersFlow) {

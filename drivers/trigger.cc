@@ -350,7 +350,9 @@ void SoftwareTrigger::Worker(size_t index) {
     {
       std::unique_lock<std::mutex> lock(mutex_);
       cv_.wait(lock, [&] { return stop_ || pending_ > done; });
-      if (stop_) return;
+      // At Stop, the pulse already recorded in the log is still fired: every
+      // numbered pulse reaches every camera or is counted in fire_errors.
+      if (pending_ <= done) return;
       sequence = pending_;
     }
     if (sequence > done + 1) fire_errors_[index] += sequence - done - 1;  // missed while busy

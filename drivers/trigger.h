@@ -21,7 +21,9 @@
 //     for every pulse, each from its own worker thread so that one slow
 //     control channel does not delay the others; numbered the same way. A
 //     worker that is still busy when the next pulse comes skips the missed
-//     pulse and counts it in fire_errors().
+//     pulse and counts it in fire_errors(). Stop() lets every worker fire
+//     the last recorded pulse first, so that every pulse in the log reached
+//     every camera or was counted.
 //   - FreeRunTrigger: emits nothing; cameras run on their own clocks and frames
 //     carry trigger_sequence -1 (the synchroniser then groups by timestamp).
 //

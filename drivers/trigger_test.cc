@@ -47,6 +47,7 @@ class TestSource : public CameraSource {
   // A fire recorded at an explicit host time (tests of the camera-clock match).
   void FireAt(int64_t sequence) { NoteTriggerFired(sequence); }
   void Withdraw(int64_t sequence) { WithdrawTriggerFired(sequence); }
+  bool Await(int64_t timeout_ns) { return AwaitOutstandingFrame(timeout_ns); }
 };
 
 TEST(TriggerLog, SequenceForArrival) {
@@ -268,13 +269,15 @@ TEST(SoftwareTrigger, EveryFunctionGetsEveryNumberInOrder) {
     for (size_t k = 1; k < seen[i].size(); ++k) EXPECT_GT(seen[i][k], seen[i][k - 1]);
     const int64_t skipped = n - static_cast<int64_t>(seen[i].size());
     EXPECT_GE(skipped, 0);
-    // (the last pulse may be left unfired by Stop, uncounted)
+    // Stop fires the last recorded pulse too: every pulse in the log was
+    // fired to every function or counted.
     if (i < 2) {
-      EXPECT_LE(trigger.fire_errors(i), skipped);
-      EXPECT_GE(trigger.fire_errors(i), skipped - 1);
+      EXPECT_EQ(trigger.fire_errors(i), skipped);
     }
+    ASSERT_FALSE(seen[i].empty());
+    EXPECT_EQ(seen[i].back(), n - 1) << "the last pulse was not fired at Stop";
   }
-  EXPECT_GE(trigger.fire_errors(2), n - 1);  // every fire of camera 2 failed
+  EXPECT_EQ(trigger.fire_errors(2), n);  // every fire of camera 2 failed
   EXPECT_GE(trigger.fire_errors(2), static_cast<int64_t>(seen[2].size()));  // each failed fire counted
 }
 
@@ -299,6 +302,43 @@ TEST(SoftwareTrigger, FrameGetsTheSequenceOfItsFire) {
   camera.ResetTriggerAssociation();
   camera.FireSoftwareTrigger(6);
   EXPECT_EQ(camera.FrameArrived(HostNowNs()), 6);
+}
+
+TEST(SoftwareTrigger, HandshakeHoldsTheNextFireUntilTheFrameArrived) {
+  TestSource camera(TriggerMode::kSoftware);
+  camera.SetTriggerLog(std::make_shared<TriggerLog>(), 10'000'000);
+  EXPECT_TRUE(camera.Await(0));  // nothing outstanding: not held
+  EXPECT_EQ(camera.trigger_fires_held(), 0u);
+  camera.FireSoftwareTrigger(0);
+  // The frame of fire 0 arrives 20 ms later, from another thread: the
+  // waiting fire is released then, well before its 2 s limit.
+  std::thread receiver([&] {
+    std::this_thread::sleep_for(milliseconds(20));
+    EXPECT_EQ(camera.FrameArrived(HostNowNs()), 0);
+  });
+  const int64_t t0 = HostNowNs();
+  EXPECT_TRUE(camera.Await(2'000'000'000));
+  const int64_t waited = HostNowNs() - t0;
+  receiver.join();
+  EXPECT_GE(waited, 15'000'000);
+  EXPECT_LT(waited, 1'000'000'000);
+  EXPECT_EQ(camera.trigger_fires_held(), 1u);
+  EXPECT_EQ(camera.trigger_fires_overlapped(), 0u);
+  // A frame that never comes: the fire is let through after the limit and
+  // counted as overlapped.
+  camera.FireSoftwareTrigger(1);
+  EXPECT_FALSE(camera.Await(5'000'000));
+  EXPECT_EQ(camera.trigger_fires_held(), 2u);
+  EXPECT_EQ(camera.trigger_fires_overlapped(), 1u);
+  // A withdrawn fire (command failed) releases the hold as well.
+  camera.ResetTriggerAssociation();
+  camera.FireSoftwareTrigger(2);
+  std::thread withdraw([&] {
+    std::this_thread::sleep_for(milliseconds(10));
+    camera.Withdraw(2);
+  });
+  EXPECT_TRUE(camera.Await(2'000'000'000));
+  withdraw.join();
 }
 
 TEST(SoftwareTrigger, CameraClockMatchSkipsMergedFiresDespiteLateArrival) {
