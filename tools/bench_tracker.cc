@@ -17,7 +17,8 @@
 // Usage: bench_tracker [--frames N] [--bvh FILE] [--no-sliding] [--no-visibility]
 //                      [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W]
 //                      [--floor F] [--min-lambda L] [--ftol T] [--max-iterations N] [--margin PX]
-//                      [--visibility-updates N] [--no-jacobian-check] [--csv FILE] [--verbose]
+//                      [--visibility-updates N] [--no-jacobian-check] [--coverage F]
+//                      [--no-coverage-recovery] [--csv FILE] [--verbose]
 // Benchmarks print figures; nothing here is a timed test.
 #include <opencv2/core.hpp>
 #include <time.h>
@@ -33,6 +34,8 @@
 #include "calib/synthetic_rig.h"
 #include "tracker/bvh.h"
 #include "tracker/chamfer.h"
+#include "tracker/coverage.h"
+#include "tracker/visibility.h"
 #include "tracker/motion.h"
 #include "tracker/render.h"
 #include "tracker/retarget.h"
@@ -101,6 +104,8 @@ int main(int argc, char** argv) {
     else if (a == "--visibility-updates") options.max_visibility_updates = std::atoi(value().c_str());
     else if (a == "--margin") options.visibility_margin_px = std::atof(value().c_str());
     else if (a == "--no-jacobian-check") jacobian_check = false;
+    else if (a == "--coverage") options.coverage_lost_fraction = std::atof(value().c_str());
+    else if (a == "--no-coverage-recovery") options.coverage_recovery = false;
     else if (a == "--verbose") verbose = true;
     else Usage(("unknown option " + a).c_str());
   }
@@ -137,7 +142,11 @@ int main(int argc, char** argv) {
   std::vector<cv::Mat> masks(rig.cameras.size());
   std::vector<double> iters, ms_total, ms_dt, ms_fit, angle_err, mpjpe, rms, cpu_ms;
   std::vector<double> worst_dof(model.num_joint_dofs(), 0.0), sum_dof(model.num_joint_dofs(), 0.0);
-  int lost = 0, lost_status = 0, reinit = 0;
+  int lost = 0, lost_status = 0, reinit = 0, coverage_flagged = 0, recovered = 0, lost_flagged = 0;
+  std::vector<double> lm_solves, coverage_cpu_ms, unexplained;
+  SilhouetteCoverage coverage_probe;  // the coverage test's own cost, measured apart (same computation as Track's)
+  PredictedSilhouettes probe_silhouettes;
+  CoverageStats probe_stats;
   FILE* csv = csv_path.empty() ? nullptr : std::fopen(csv_path.c_str(), "w");
   if (csv) std::fprintf(csv, "frame,status,iterations,initial_rms_px,rms_px,angle_err_deg,mpjpe_mm,ms_dt,ms_fit\n");
   for (int f = 0; f < frames; ++f) {
@@ -162,11 +171,22 @@ int main(int argc, char** argv) {
       j += (fk_true.world_from_part[p].translation() - fk_est.world_from_part[p].translation()).norm();
     j = 1000 * j / model.num_parts();
     if (j > 100) ++lost;
+    if (r.coverage_lost) ++coverage_flagged;
+    if (r.recovered) ++recovered;
+    if (j > 100 && (r.coverage_lost || r.status != TrackStatus::kTracking)) ++lost_flagged;
+    if (r.unexplained_fraction >= 0) unexplained.push_back(r.unexplained_fraction);
+    {
+      const double c0 = ThreadCpuMs();
+      probe_silhouettes.Compute(model, fk_est, rig);
+      coverage_probe.Compute(probe_silhouettes, masks, &probe_stats);
+      coverage_cpu_ms.push_back(ThreadCpuMs() - c0);
+    }
     if (r.status != TrackStatus::kTracking) ++lost_status;
     if (r.initialised) ++reinit;
     const bool timed = !r.initialised;  // initialisation frames are not tracking frames
     if (timed) {
       iters.push_back(r.iterations);
+      lm_solves.push_back(r.lm_solves);
       ms_total.push_back(r.ms_total);
       ms_dt.push_back(r.ms_distance_transform);
       ms_fit.push_back(r.ms_fit);
@@ -192,6 +212,13 @@ int main(int argc, char** argv) {
   std::printf("\nquality: mean_angle_error_deg %.3f  mpjpe_mm %.2f  rms_px %.3f  median_iterations %.1f  "
               "mean_iterations %.2f  lost_frames %d (status not tracking: %d, initialisations: %d)\n",
               mean(angle_err), mean(mpjpe), mean(rms), Median(iters), mean(iters), lost, lost_status, reinit);
+  std::printf("lost-track detection: coverage test flagged %d frames (threshold %.3f), %d recovered by chain re-fits, "
+              "%d of the %d lost frames flagged; unexplained fraction mean %.4f max %.4f; LM solves per tracked frame "
+              "mean %.2f\n",
+              coverage_flagged, options.coverage_lost_fraction, recovered, lost_flagged, lost, mean(unexplained),
+              unexplained.empty() ? 0.0 : *std::max_element(unexplained.begin(), unexplained.end()), mean(lm_solves));
+  std::printf("coverage test cost (thread CPU, predicted silhouettes + coverage, measured apart): %.3f ms/frame\n",
+              mean(coverage_cpu_ms));
   std::printf("speed (tracking frames, one core): %.2f ms/frame (median %.2f) = distance transforms %.2f + fit %.2f\n",
               mean(ms_total), Median(ms_total), mean(ms_dt), mean(ms_fit));
   std::printf("speed (thread CPU time of Track(), unaffected by other processes' load): %.2f ms/frame (median %.2f)\n",

@@ -49,6 +49,10 @@ const char* kUsage =
     "                       jitter=PX,wavelength=PX,holes=N,hole-radius=PX,blobs=N,blob-radius=PX\n"
     "  --calib-error SPEC   calibration error of the tracker's rig: 'none', 'default' (= rot=0.1,trans=3,\n"
     "                       focal=0.2) or a list rot=DEG,trans=MM,focal=PERCENT (standard deviations)\n"
+    "  --coverage F         tracker: lost-track threshold on the unexplained silhouette fraction\n"
+    "                       (TrackerOptions::coverage_lost_fraction, default 0.05; 0: test off)\n"
+    "  --no-coverage-recovery  only flag coverage failures, do not re-fit the chains\n"
+    "  --rest W / --prior W / --ftol T  tracker rest prior weight, prior to the start pose, LM function tolerance\n"
     "  --seed N             seed of the shape mismatch, noise and calibration error (default 1)\n"
     "  --max-iterations N   LM iterations per frame (default: the tracker's)\n"
     "  --overlay-frames L   comma-separated frames that get overlay images (default: 4 evenly spaced)\n"
@@ -160,6 +164,8 @@ int RunEval(int argc, char** argv) {
     if (a == "--help" || a == "-h") {
       std::fputs(kUsage, stdout);
       return 0;
+    } else if (a == "--no-coverage-recovery") {
+      o.tracker.coverage_recovery = false;
     } else if (a == "--no-sliding") {
       o.tracker.use_sliding = false;
     } else if (a == "--compare-sliding") {
@@ -186,6 +192,12 @@ int RunEval(int argc, char** argv) {
       if (a == "--cameras") o.cameras = static_cast<int>(n);
       if (a == "--seed") o.scene.seed = static_cast<std::uint64_t>(n);
       if (a == "--max-iterations") o.tracker.max_iterations = static_cast<int>(n);
+    } else if (a == "--coverage" || a == "--rest" || a == "--prior" || a == "--ftol") {
+      if (!ParseDouble(v, &d) || !(d >= 0)) return Fail(a + " expects a number >= 0, got '" + v + "'");
+      if (a == "--coverage") o.tracker.coverage_lost_fraction = d;
+      if (a == "--rest") o.tracker.rest_prior_weight = d;
+      if (a == "--prior") o.tracker.prior_weight = d;
+      if (a == "--ftol") o.tracker.function_tolerance = d;
     } else if (a == "--fps") {
       if (!ParseDouble(v, &d)) return Fail("--fps expects a number, got '" + v + "'");
       o.fps = d;

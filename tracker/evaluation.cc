@@ -144,7 +144,7 @@ EvalSummary SummariseEval(const std::vector<EvalFrame>& frames, double lost_thre
   EvalSummary s;
   s.frames = static_cast<int>(frames.size());
   std::vector<double> no_twist, bone_dir;
-  std::vector<double> angle, mpjpe, rms, iters, ms, ms_dt, ms_fit, init_ms, angle_b, mpjpe_b, rms0, points;
+  std::vector<double> angle, mpjpe, rms, iters, ms, ms_dt, ms_fit, init_ms, angle_b, mpjpe_b, rms0, points, unexplained, ious;
   for (const EvalFrame& f : frames) {
     auto accumulate = [](const std::vector<double>& v, std::vector<double>* sum) {
       if (sum->empty()) sum->assign(v.size(), 0.0);
@@ -160,7 +160,18 @@ EvalSummary SummariseEval(const std::vector<EvalFrame>& frames, double lost_thre
     s.max_angle_error_deg = std::max(s.max_angle_error_deg, f.after.max_angle_error_deg);
     if (f.after.mpjpe_mm > lost_threshold_mm) ++s.lost_frames;
     if (f.after.max_joint_error_mm > lost_threshold_mm) ++s.frames_any_joint_over_threshold;
-    if (f.status == TrackStatus::kLost || f.status == TrackStatus::kReinitialising) ++s.tracker_lost_frames;
+    const bool status_flag = f.status == TrackStatus::kLost || f.status == TrackStatus::kReinitialising;
+    if (status_flag) ++s.tracker_lost_frames;
+    if (f.coverage_lost) ++s.coverage_flagged_frames;
+    if (f.recovered) ++s.recovered_frames;
+    if (status_flag || f.coverage_lost) {
+      ++s.flagged_frames;
+      if (f.after.mpjpe_mm > lost_threshold_mm) ++s.lost_frames_flagged;
+    }
+    if (f.unexplained_fraction >= 0) {
+      unexplained.push_back(f.unexplained_fraction);
+      ious.push_back(f.iou);
+    }
     if (f.initialised) {
       ++s.initialisations;
       init_ms.push_back(f.ms_track);
@@ -181,6 +192,9 @@ EvalSummary SummariseEval(const std::vector<EvalFrame>& frames, double lost_thre
   for (double& v : s.angle_error_deg_per_dof) v /= s.frames;
   for (double& v : s.joint_error_mm_per_part) v /= s.frames;
   s.mean_angle_error_deg = Mean(angle);
+  s.mean_unexplained_fraction = Mean(unexplained);
+  s.max_unexplained_fraction = Max(unexplained);
+  s.mean_iou = Mean(ious);
   s.mean_angle_error_no_twist_deg = Mean(no_twist);
   s.mean_bone_direction_error_deg = Mean(bone_dir);
   s.median_angle_error_deg = Median(angle);
@@ -308,6 +322,12 @@ EvalRun TrackRun(const SyntheticScene& scene, const Motion& motion, const Tracke
     ef.ms_fit = res.ms_fit;
     ef.num_points = res.num_points;
     ef.num_hidden = res.num_hidden;
+    ef.lm_solves = res.lm_solves;
+    ef.unexplained_fraction = res.unexplained_fraction;
+    ef.iou = res.iou;
+    ef.unexplained_opened = res.unexplained_opened;
+    ef.coverage_lost = res.coverage_lost;
+    ef.recovered = res.recovered;
     ef.estimate = res.pose;
     ef.after = ComparePoses(tm, res.pose, rm, truth);
 
@@ -318,7 +338,7 @@ EvalRun TrackRun(const SyntheticScene& scene, const Motion& motion, const Tracke
     } else if (res.status == TrackStatus::kTracking) {
       prev = pose;
       pose = res.pose;
-      have_prev = true;
+      have_prev = !res.recovered;  // the tracker keeps no velocity across a recovery (tracker.cc)
     } else {
       have_pose = have_prev = false;
     }
@@ -413,6 +433,13 @@ nlohmann::json SummaryObject(const EvalRun& run, const BodyModel& model) {
   j["lost_frames"] = s.lost_frames;
   j["frames_any_joint_over_100mm"] = s.frames_any_joint_over_threshold;
   j["tracker_lost_frames"] = s.tracker_lost_frames;
+  j["coverage_flagged_frames"] = s.coverage_flagged_frames;
+  j["recovered_frames"] = s.recovered_frames;
+  j["flagged_frames"] = s.flagged_frames;
+  j["lost_frames_flagged"] = s.lost_frames_flagged;
+  j["mean_unexplained_fraction"] = s.mean_unexplained_fraction;
+  j["max_unexplained_fraction"] = s.max_unexplained_fraction;
+  j["mean_iou"] = s.mean_iou;
   j["initialisations"] = s.initialisations;
   j["tracked_frames"] = s.tracked_frames;
   j["tracker_ms_per_frame"] = s.tracker_ms_per_frame;
@@ -498,7 +525,8 @@ std::vector<std::string> WriteEvalReport(const EvalResult& r, const std::string&
     std::ostringstream o;
     o << "frame,status,initialised,iterations,initial_rms_px,rms_px,angle_err_before_deg,angle_err_deg,"
          "max_angle_err_deg,mpjpe_before_mm,mpjpe_mm,max_joint_err_mm,root_pos_err_mm,root_rot_err_deg,"
-         "num_points,num_hidden,ms_track,ms_distance_transform,ms_fit";
+         "num_points,num_hidden,ms_track,ms_distance_transform,ms_fit,lm_solves,unexplained_fraction,iou,"
+         "coverage_lost,recovered,unexplained_opened";
     for (const auto& d : r.plotted_dofs) o << "," << d.name << "_true_deg," << d.name << "_est_deg";
     if (r.ablation) o << ",ablation_iterations,ablation_rms_px,ablation_angle_err_deg,ablation_mpjpe_mm";
     o << "\n";
@@ -510,7 +538,9 @@ std::vector<std::string> WriteEvalReport(const EvalResult& r, const std::string&
         << Csv(f.before.mpjpe_mm, 3) << "," << Csv(f.after.mpjpe_mm, 3) << "," << Csv(f.after.max_joint_error_mm, 3)
         << "," << Csv(f.after.root_position_error_mm, 3) << "," << Csv(f.after.root_rotation_error_deg, 4) << ","
         << f.num_points << "," << f.num_hidden << "," << Csv(f.ms_track, 3) << "," << Csv(f.ms_distance_transform, 3)
-        << "," << Csv(f.ms_fit, 3);
+        << "," << Csv(f.ms_fit, 3) << "," << f.lm_solves << "," << Csv(f.unexplained_fraction, 4) << ","
+        << Csv(f.iou, 4) << "," << (f.coverage_lost ? 1 : 0) << "," << (f.recovered ? 1 : 0) << ","
+        << Csv(f.unexplained_opened, 4);
       for (const auto& d : r.plotted_dofs)
         o << "," << Csv(f.truth.joint_angles_rad[d.dof] * kRadToDeg, 3) << ","
           << Csv(f.estimate.joint_angles_rad[d.dof] * kRadToDeg, 3);

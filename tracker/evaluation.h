@@ -118,6 +118,10 @@ struct EvalFrame {
   double ms_track = 0;              // wall time of Tracker::Track()
   double ms_distance_transform = 0, ms_fit = 0;
   int num_points = 0, num_hidden = 0;
+  int lm_solves = 0;                // FrameResult::lm_solves
+  double unexplained_fraction = -1; // FrameResult::unexplained_fraction (coverage.h), -1 when not computed
+  double iou = -1, unexplained_opened = -1;
+  bool coverage_lost = false, recovered = false;
   Pose truth, estimate;
 };
 
@@ -134,6 +138,11 @@ struct EvalSummary {
   int lost_frames = 0;              // MPJPE > lost_threshold_mm
   int frames_any_joint_over_threshold = 0;
   int tracker_lost_frames = 0;      // frames the tracker itself flagged (lost / re-initialising)
+  int coverage_flagged_frames = 0;  // frames whose fit the coverage test flagged (FrameResult::coverage_lost)
+  int recovered_frames = 0;         // frames where a chain re-fit was accepted (FrameResult::recovered)
+  int flagged_frames = 0;           // tracker_lost or coverage-flagged
+  int lost_frames_flagged = 0;      // lost frames (MPJPE > threshold) that were flagged
+  double mean_unexplained_fraction = 0, max_unexplained_fraction = 0, mean_iou = 0;  // frames where computed
   double tracker_ms_per_frame = 0, median_tracker_ms = 0, ms_distance_transform = 0, ms_fit = 0;
   double init_ms = 0;               // mean wall time of the initialisation frames
   double mean_points = 0;

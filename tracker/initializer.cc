@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <map>
 
 namespace conetrack::tracker {
@@ -114,6 +116,17 @@ LmSummary Initializer::Fit(const std::vector<bool>& active, const std::vector<bo
   problem_.active_parts = active;
   problem_.occluders = active;
   LmOptions lo;
+  if (recovering_) {
+    // Recovery: the rest of the body is placed and held; only the parts that move enter the cost (the others
+    // still occlude), with at most two visibility updates per fit: the same minimum at a fraction of the cost.
+    for (int p = 0; p < model_.num_parts(); ++p) {
+      bool moves = false;
+      for (int j = 0; j < model_.num_params() && !moves; ++j) moves = free[j] && model_.ParamMovesPart(j, p);
+      problem_.active_parts[p] = active[p] && moves;
+    }
+    lo.max_visibility_updates = 2;
+    max_iterations = std::min(max_iterations, 10);
+  }
   lo.max_iterations = max_iterations;
   lo.function_tolerance = options_.function_tolerance;
   lo.step_tolerance = options_.step_tolerance;
@@ -126,7 +139,7 @@ LmSummary Initializer::Fit(const std::vector<bool>& active, const std::vector<bo
 }
 
 double Initializer::FitChainFromStarts(const std::vector<int>& chain, std::vector<bool>* placed, Pose* pose,
-                                       int* iterations) {
+                                       int* iterations, bool keep_current) {
   const int n = model_.num_params();
   std::vector<bool> free(n, false), active = *placed;
   for (int p : chain) {
@@ -151,10 +164,21 @@ double Initializer::FitChainFromStarts(const std::vector<int>& chain, std::vecto
   } else {
     starts = {{}, {{"neck.flex", 30}}, {{"neck.flex", -30}}};
   }
-  const int num_starts = std::min<int>(starts.size(), std::max(1, options_.init_starts_per_chain));
+  if (root_name.find("thigh") != std::string::npos) {  // running / walking strides: the shin folded back
+    starts.push_back({{"thigh.flex", -25}, {"shin.flex", -100}});
+    starts.push_back({{"thigh.flex", 40}, {"shin.flex", -110}});
+  }
+  const int num_starts = recovering_ ? static_cast<int>(starts.size())
+                                     : std::min<int>(starts.size(), std::max(1, options_.init_starts_per_chain));
   const std::string prefix = left ? "l_" : (root_name.rfind("r_", 0) == 0 ? "r_" : "");
   Pose best = *pose;
   double best_score = 1e30;
+  if (keep_current) {
+    Pose q = *pose;
+    *iterations += Fit(active, free, 15, &q).iterations;
+    best_score = Disagreement(q, &active);
+    best = q;
+  }
   for (int s = 0; s < num_starts; ++s) {
     Pose q = *pose;
     for (int p : chain)
@@ -171,6 +195,157 @@ double Initializer::FitChainFromStarts(const std::vector<int>& chain, std::vecto
   *pose = best;
   *placed = active;
   return best_score;
+}
+
+bool Initializer::SwapMirrored(const std::vector<int>& a, const std::vector<int>& b, Pose* pose) const {
+  std::vector<int> da, db;
+  for (int p : a) da.insert(da.end(), model_.parts()[p].dofs.begin(), model_.parts()[p].dofs.end());
+  for (int p : b) db.insert(db.end(), model_.parts()[p].dofs.begin(), model_.parts()[p].dofs.end());
+  if (da.size() != db.size() || da.empty()) return false;
+  auto partner = [](const std::string& n) {
+    if (n.rfind("l_", 0) == 0) return "r_" + n.substr(2);
+    if (n.rfind("r_", 0) == 0) return "l_" + n.substr(2);
+    return std::string();
+  };
+  for (size_t i = 0; i < da.size(); ++i)
+    if (partner(model_.dofs()[da[i]].name) != model_.dofs()[db[i]].name) return false;
+  Pose q = *pose;
+  for (size_t i = 0; i < da.size(); ++i) {
+    // Reflection through x = 0: a rotation about x is unchanged, one about y or z changes sign.
+    const double sa = std::abs(model_.dofs()[da[i]].axis_in_part.x()) > 0.9 ? 1.0 : -1.0;
+    const double sb = std::abs(model_.dofs()[db[i]].axis_in_part.x()) > 0.9 ? 1.0 : -1.0;
+    q.joint_angles_rad[da[i]] = sa * pose->joint_angles_rad[db[i]];
+    q.joint_angles_rad[db[i]] = sb * pose->joint_angles_rad[da[i]];
+  }
+  q.ClampToLimits(model_);
+  *pose = q;
+  return true;
+}
+
+double Initializer::TryMirroredPairs(const std::vector<bool>& active, Pose* pose, int* iterations) {
+  double best = Disagreement(*pose, &active);
+  const std::vector<std::vector<int>> chains = LimbChains(model_);
+  const int n = model_.num_params();
+  for (size_t i = 0; i < chains.size(); ++i)
+    for (size_t j = i + 1; j < chains.size(); ++j) {
+      Pose q = *pose;
+      if (!SwapMirrored(chains[i], chains[j], &q)) continue;
+      std::vector<bool> free(n, false);
+      for (const auto* ch : {&chains[i], &chains[j]})
+        for (int p : *ch)
+          for (int d : model_.parts()[p].dofs) free[BodyModel::kRootParams + d] = true;
+      *iterations += Fit(active, free, 15, &q).iterations;
+      const double score = Disagreement(q, &active);
+      if (score < best) best = score, *pose = q;
+    }
+  return best;
+}
+
+std::vector<double> Initializer::ChainSupport(const Pose& pose, const std::vector<std::vector<int>>& chains) {
+  ForwardKinematics(model_, pose, &fk_, false);
+  silhouettes_.Compute(model_, fk_, rig_);
+  const int K = static_cast<int>(chains.size());
+  std::vector<bool> rest(model_.num_parts(), true);
+  std::vector<std::vector<bool>> use(K, std::vector<bool>(model_.num_parts(), false));
+  for (int k = 0; k < K; ++k)
+    for (int p : chains[k]) use[k][p] = true, rest[p] = false;
+  std::vector<double> own(K, 0), unique_observed(K, 0);
+  chain_small_.resize(K);
+  for (size_t c = 0; c < rig_.cameras.size(); ++c) {
+    const cv::Mat& obs = observed_small_[c];
+    for (int k = 0; k < K; ++k)
+      silhouettes_.Rasterise(static_cast<int>(c), &use[k], rois_[c].tl(), kStep, obs.size(), &chain_small_[k]);
+    silhouettes_.Rasterise(static_cast<int>(c), &rest, rois_[c].tl(), kStep, obs.size(), &predicted_small_);
+    for (int y = 0; y < obs.rows; ++y) {
+      const unsigned char* o = obs.ptr<unsigned char>(y);
+      const unsigned char* r = predicted_small_.ptr<unsigned char>(y);
+      for (int x = 0; x < obs.cols; ++x) {
+        int covering = r[x] ? 1 : 0, last = -1;
+        for (int k = 0; k < K; ++k)
+          if (chain_small_[k].ptr<unsigned char>(y)[x]) ++covering, last = k, ++own[k];
+        if (covering == 1 && last >= 0 && o[x]) ++unique_observed[last];
+      }
+    }
+  }
+  std::vector<double> support(K);
+  for (int k = 0; k < K; ++k) support[k] = own[k] > 0 ? unique_observed[k] / own[k] : 0.0;
+  return support;
+}
+
+double Initializer::RefitLeastSupported(const std::vector<std::vector<int>>& chains, int count, Pose* pose,
+                                        int* iterations) {
+  const std::vector<bool> all_active(model_.num_parts(), true), all_free(model_.num_params(), true);
+  const double before = Disagreement(*pose);
+  Pose q = *pose;
+  recovering_ = true;
+  const std::vector<double> support = ChainSupport(q, chains);
+  std::vector<int> order(chains.size());
+  for (size_t k = 0; k < order.size(); ++k) order[k] = static_cast<int>(k);
+  std::sort(order.begin(), order.end(), [&](int a, int b) { return support[a] < support[b]; });
+  for (int t = 0; t < std::min<int>(count, static_cast<int>(order.size())); ++t) {
+    std::vector<bool> placed = all_active;
+    FitChainFromStarts(chains[order[t]], &placed, &q, iterations, /*keep_current=*/true);
+  }
+  recovering_ = false;
+  *iterations += Fit(all_active, all_free, 20, &q).iterations;
+  const double after = Disagreement(q);
+  if (std::getenv("CONETRACK_INIT_TRACE"))
+    std::fprintf(stderr, "init: re-fit of the %d least supported chains: disagreement %.4f -> %.4f\n", count, before,
+                 after);
+  if (after < before) {
+    *pose = q;
+    return after;
+  }
+  return before;
+}
+
+InitResult Initializer::Recover(const std::vector<cv::Mat>& masks, const Pose& pose) {
+  InitResult res;
+  Prepare(masks, nullptr);
+  recovering_ = true;
+  const std::vector<bool> all_active(model_.num_parts(), true), all_free(model_.num_params(), true);
+  res.swap_pose = pose;
+  res.swap_disagreement = Disagreement(pose);
+  const std::vector<std::vector<int>> chains = LimbChains(model_);
+  // The chains least supported by the observation first: a limb folded into the torso, or lying on the other
+  // leg, explains (almost) no observed pixel that the rest of the body does not explain already.
+  const std::vector<double> support = ChainSupport(pose, chains);
+  std::vector<int> order(chains.size());
+  for (size_t k = 0; k < order.size(); ++k) order[k] = static_cast<int>(k);
+  std::sort(order.begin(), order.end(), [&](int a, int b) { return support[a] < support[b]; });
+  Pose q = pose;
+  const int tries = std::min<int>(2, static_cast<int>(order.size()));
+  for (int t = 0; t < tries; ++t) {
+    std::vector<bool> placed = all_active;
+    FitChainFromStarts(chains[order[t]], &placed, &q, &res.iterations, /*keep_current=*/true);
+  }
+  // The least supported chain may have taken its partner's silhouette: try the pair swapped.
+  const std::string& worst = model_.parts()[chains[order[0]][0]].name;
+  for (size_t k = 0; k < chains.size(); ++k) {
+    const std::string& other = model_.parts()[chains[k][0]].name;
+    if (static_cast<int>(k) == order[0] || worst.size() < 3 || other.size() < 3 || worst.substr(2) != other.substr(2))
+      continue;
+    Pose sw = q;
+    if (!SwapMirrored(chains[order[0]], chains[k], &sw)) continue;
+    std::vector<bool> free(model_.num_params(), false);
+    for (const auto* ch : {&chains[order[0]], &chains[k]})
+      for (int p : *ch)
+        for (int d : model_.parts()[p].dofs) free[BodyModel::kRootParams + d] = true;
+    res.iterations += Fit(all_active, free, 15, &sw).iterations;
+    if (Disagreement(sw) < Disagreement(q)) q = sw;
+  }
+  recovering_ = false;
+  res.iterations += Fit(all_active, all_free, 20, &q).iterations;
+  res.pose = q;
+  res.disagreement = Disagreement(q);
+  problem_.active_parts = all_active;
+  problem_.occluders = all_active;
+  problem_.UpdateVisibility(q);
+  FitStats st;
+  problem_.Evaluate(q, false, &st);
+  res.rms_px = st.rms_px;
+  res.ok = true;
+  return res;
 }
 
 InitResult Initializer::Run(const std::vector<cv::Mat>& masks) {
@@ -243,6 +418,14 @@ InitResult Initializer::Run(const std::vector<cv::Mat>& masks) {
       chosen.push_back(cands[i]);
       break;
     }
+  // More headings, each more than 60 degrees from those kept: with the limbs spread (a running stride) the torso
+  // alone can prefer a heading 90 degrees off (seen on CMU 09_01, frame 0).
+  for (size_t i = 1; i < cands.size() && static_cast<int>(chosen.size()) < options_.init_heading_candidates; ++i) {
+    bool far = true;
+    for (const Candidate& c : chosen)
+      far = far && std::abs(std::remainder(cands[i].heading - c.heading, 2 * M_PI)) > M_PI / 3;
+    if (far) chosen.push_back(cands[i]);
+  }
 
   // 3-4. Limbs chain by chain, then everything, for each candidate.
   const std::vector<std::vector<int>> chains = LimbChains(model_);
@@ -252,8 +435,17 @@ InitResult Initializer::Run(const std::vector<cv::Mat>& masks) {
     std::vector<bool> placed = torso_active;
     Pose q = cand.pose;
     for (const auto& chain : chains) FitChainFromStarts(chain, &placed, &q, &res.iterations);
+    // Legs (and arms) placed one after the other can take each other's silhouettes (a running stride):
+    // try each pair swapped and mirrored.
+    TryMirroredPairs(all_active, &q, &res.iterations);
     res.iterations += Fit(all_active, all_free, 40, &q).iterations;
+    // The least supported chains re-fitted from every start, as in Recover(): a leg fitted on the other leg's
+    // silhouette, an arm inside the torso.
+    RefitLeastSupported(chains, 2, &q, &res.iterations);
     finals.push_back({Disagreement(q), q});
+    if (std::getenv("CONETRACK_INIT_TRACE"))
+      std::fprintf(stderr, "init candidate heading %.1f deg torso cost %.1f -> disagreement %.4f\n",
+                   cand.heading * 180 / M_PI, cand.cost, finals.back().first);
   }
   std::sort(finals.begin(), finals.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
   res.pose = finals[0].second;

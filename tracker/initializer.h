@@ -8,8 +8,10 @@
 //  2. Root orientation: a search over init_heading_samples headings, each
 //     refined by fitting the torso parts only (pelvis, abdomen, thorax: root
 //     6 DOF + spine DOFs). The torso is nearly front/back symmetric, so the
-//     best heading AND the best one about 180 degrees away are both kept.
-//  3. For each of these two candidates, the limbs incrementally, chain by
+//     best heading AND the best one about 180 degrees away are both kept,
+//     and further headings more than 60 degrees from those kept, up to
+//     init_heading_candidates in all.
+//  3. For each of these candidates, the limbs incrementally, chain by
 //     chain (legs, arms, head), with only that chain's DOFs free, from
 //     init_starts_per_chain starting configurations each; the start whose
 //     fit best explains the silhouettes (fewest pixels of disagreement
@@ -20,6 +22,12 @@
 //     swaps the sides), so the margin between them (swap_margin) tells how
 //     well the sides are determined: the feet, knees and elbows bend one way
 //     only and give it away; a small margin is reported, never silent.
+//     Before each final fit, each left/right pair of chains is also tried
+//     swapped and mirrored (TryMirroredPairs: legs placed one after the
+//     other can take each other's silhouettes in a stride).
+//     After the final fit, the candidate's two least supported chains
+//     (ChainSupport) are re-fitted from every start, as in Recover(), and
+//     all 54 parameters again; kept when the disagreement drops.
 //
 // Units: metres, radians, pixels. Thread-safety: a per-thread workspace.
 #pragma once
@@ -58,10 +66,40 @@ class Initializer {
   double Disagreement(const Pose& pose, const std::vector<bool>* use = nullptr);
   // Computes the distance images and subsampled masks of Run() without fitting.
   bool Prepare(const std::vector<cv::Mat>& masks, std::string* error);
+  // Recovery from a fit that leaves observed silhouette unexplained (tracker.h, coverage test): starting from
+  // `pose`, the two limb chains least supported by the observation (ChainSupport) are re-fitted (the rest of the
+  // body held, all parts occluding) from their current configuration and every init start; then the least
+  // supported chain and its left/right partner are tried swapped (each takes the other's configuration,
+  // mirrored, and both are refitted); each change is kept only when it lowers the silhouette disagreement.
+  // A final 54-DOF fit follows. InitResult::disagreement is that of the result, and
+  // swap_disagreement that of `pose` itself (the score to beat).
+  InitResult Recover(const std::vector<cv::Mat>& masks, const Pose& pose);
+  // The mirror image of the left/right chain pair (a, b) of LimbChains(): a takes b's joint angles and b takes
+  // a's, reflected through the sagittal plane (x): angles about x are kept, about y and z negated.
+  // Returns false (pose unchanged) when the chains are not mirror images of each other.
+  bool SwapMirrored(const std::vector<int>& a, const std::vector<int>& b, Pose* pose) const;
 
  private:
-  double FitChainFromStarts(const std::vector<int>& chain_parts, std::vector<bool>* placed, Pose* pose, int* iterations);
+  // keep_current: the chain's configuration in *pose is one of the starts (recovery).
+  double FitChainFromStarts(const std::vector<int>& chain_parts, std::vector<bool>* placed, Pose* pose, int* iterations,
+                            bool keep_current = false);
+  // Tries the mirrored (swapped) configuration of each left/right pair of limb chains (legs, arms), refitting
+  // both chains of the pair; keeps it when the disagreement (parts `active`) drops. Returns the disagreement.
+  double TryMirroredPairs(const std::vector<bool>& active, Pose* pose, int* iterations);
+  // Re-fits the `count` chains of lowest ChainSupport from every start (keeping the current configuration as
+  // one), then all 54 parameters; keeps the result when the disagreement drops. Returns the disagreement.
+  double RefitLeastSupported(const std::vector<std::vector<int>>& chains, int count, Pose* pose, int* iterations);
   LmSummary Fit(const std::vector<bool>& active, const std::vector<bool>& free, int max_iterations, Pose* pose);
+
+ public:
+  // Per chain of `chains`: the fraction of its predicted pixels (all cameras) that are observed foreground and
+  // covered by no other part. Near 0 for a limb folded into the torso or lying on another limb (Recover() re-fits
+  // the least supported chains first). Uses the masks of the last Prepare().
+  std::vector<double> ChainSupport(const Pose& pose, const std::vector<std::vector<int>>& chains);
+
+ private:
+  bool recovering_ = false;              // Recover(): all starts, cheaper fits (see Fit)
+  std::vector<cv::Mat> chain_small_;
 
   const BodyModel& model_;
   const calib::Rig& rig_;

@@ -28,6 +28,10 @@ const std::vector<Case> kCases = {
     {"walk", 35, {{"r_thigh.flex", 25}, {"r_shin.flex", -20}, {"l_thigh.flex", -15}, {"l_shin.flex", -35},
                   {"r_upperarm.flex", -20}, {"l_upperarm.flex", 25}, {"l_forearm.flex", 40}, {"r_forearm.flex", 15}}},
     {"arms_up", 200, {{"r_upperarm.flex", 160}, {"l_upperarm.flex", 150}, {"r_forearm.flex", 20}, {"abdomen.flex", -5}}},
+    // A running stride (CMU 09_01, frame 0 was initialised with a wrong leg before the mirrored-pair and
+    // least-supported-chain re-fits): one shin folded back, arms swinging.
+    {"run", 120, {{"r_thigh.flex", 50}, {"r_shin.flex", -30}, {"l_thigh.flex", -25}, {"l_shin.flex", -100},
+                  {"r_upperarm.flex", -40}, {"r_forearm.flex", 90}, {"l_upperarm.flex", 40}, {"l_forearm.flex", 90}}},
     {"reach", 290, {{"r_upperarm.abd", -80}, {"r_forearm.flex", 30}, {"l_upperarm.flex", 70}, {"l_forearm.flex", 90},
                     {"l_thigh.flex", 60}, {"l_shin.flex", -80}, {"abdomen.flex", 15}, {"neck.flex", 20}}},
 };
@@ -92,6 +96,85 @@ TEST(Initializer, FindsPosesOfTheBuiltinMotion) {
     truth.root_translation_m += Eigen::Vector3d(0.2 * k - 0.3, 0.3 - 0.15 * k, 0);
     CheckInitialisation(model, rig, &init, truth, "builtin frame " + std::to_string(frames[k]));
   }
+}
+
+Pose WithJoints(const BodyModel& model, const std::vector<std::pair<const char*, double>>& joints) {
+  Pose p = Pose::Zero(model);
+  for (const auto& [n, deg] : joints) p.joint_angles_rad[model.DofIndex(n)] = deg * M_PI / 180;
+  return p;
+}
+
+std::vector<int> ChainOf(const BodyModel& model, const char* root) {
+  for (const auto& c : LimbChains(model))
+    if (model.parts()[c[0]].name == root) return c;
+  return {};
+}
+
+// The swapped, mirrored leg pair is the mirror image of the body (x -> -x in the model frame, root at identity):
+// every left part ends where the right part ended, reflected. Checks the signs of the DOFs about y and z.
+TEST(Initializer, SwapMirroredReflectsThePair) {
+  const BodyModel model = BodyModel::DefaultAdult();
+  const calib::Rig rig = calib::MakeRingRig();
+  Initializer init(model, rig, TrackerOptions());
+  const Pose p = WithJoints(model, {{"r_thigh.flex", 35}, {"r_thigh.abd", -12}, {"r_thigh.twist", 20},
+                                    {"r_shin.flex", -50}, {"r_foot.flex", 15}, {"l_thigh.flex", -20},
+                                    {"l_thigh.abd", 8}, {"l_shin.flex", -10}, {"l_foot.twist", 10}});
+  Pose q = p;
+  ASSERT_TRUE(init.SwapMirrored(ChainOf(model, "l_thigh"), ChainOf(model, "r_thigh"), &q));
+  EXPECT_FALSE(init.SwapMirrored(ChainOf(model, "l_thigh"), ChainOf(model, "r_clavicle"), &q));
+  KinematicsData fp(model), fq(model);
+  ForwardKinematics(model, p, &fp, false);
+  ForwardKinematics(model, q, &fq, false);
+  const Eigen::Vector3d root = fp.world_from_part[model.root()].translation();
+  const Eigen::Matrix3d M = Eigen::Vector3d(-1, 1, 1).asDiagonal();
+  for (const char* n : {"r_thigh", "r_shin", "r_foot", "l_thigh", "l_shin", "l_foot"}) {
+    const int a = model.PartIndex(n), b = model.MirrorPart(a);
+    const Cone& cone = model.parts()[a].cone;
+    const Eigen::Vector3d tip_p = fp.world_from_part[b] * (model.parts()[b].cone.part_from_cone *
+                                                           Eigen::Vector3d(0, 0, model.parts()[b].cone.z2));
+    const Eigen::Vector3d tip_q = fq.world_from_part[a] * (cone.part_from_cone * Eigen::Vector3d(0, 0, cone.z2));
+    EXPECT_LT((root + M * (tip_p - root) - tip_q).norm(), 1e-9) << n;
+  }
+  // Twice is the identity.
+  ASSERT_TRUE(init.SwapMirrored(ChainOf(model, "l_thigh"), ChainOf(model, "r_thigh"), &q));
+  EXPECT_LT((q.joint_angles_rad - p.joint_angles_rad).norm(), 1e-12);
+}
+
+// A right arm folded inside the torso (the built-in motion's old failure) explains no observed pixel of its own:
+// it is the least supported chain, and Recover() puts it back where the silhouettes show it.
+TEST(Initializer, RecoverRefitsAnArmFoldedIntoTheTorso) {
+  const BodyModel model = BodyModel::DefaultAdult();
+  const calib::Rig rig = calib::MakeRingRig();
+  Initializer init(model, rig, TrackerOptions());
+  Pose truth = WithJoints(model, {{"r_upperarm.abd", -75}, {"r_forearm.flex", 20}, {"l_upperarm.flex", 20},
+                                  {"r_thigh.flex", 10}});
+  truth.root_rotation = RotationFromVector(Eigen::Vector3d(0, 0, 0.6));
+  Pose folded = truth;
+  for (const auto& [n, deg] : std::vector<std::pair<const char*, double>>{
+           {"r_upperarm.abd", 10}, {"r_upperarm.flex", -30}, {"r_forearm.flex", 140}})
+    folded.joint_angles_rad[model.DofIndex(n)] = deg * M_PI / 180;
+  const auto masks = Render(model, rig, truth);
+  std::string err;
+  ASSERT_TRUE(init.Prepare(masks, &err)) << err;
+  const auto chains = LimbChains(model);
+  const std::vector<double> support = init.ChainSupport(folded, chains);
+  int worst = 0;
+  for (size_t k = 0; k < chains.size(); ++k) {
+    std::printf("chain %s: support %.3f\n", model.parts()[chains[k][0]].name.c_str(), support[k]);
+    if (support[k] < support[worst]) worst = static_cast<int>(k);
+  }
+  EXPECT_EQ(model.parts()[chains[worst][0]].name, "r_clavicle");
+  const InitResult r = init.Recover(masks, folded);
+  ASSERT_TRUE(r.ok);
+  KinematicsData ft(model), fe(model);
+  ForwardKinematics(model, truth, &ft, false);
+  ForwardKinematics(model, r.pose, &fe, false);
+  const int hand = model.PartIndex("r_hand");
+  const double hand_err = (ft.world_from_part[hand].translation() - fe.world_from_part[hand].translation()).norm();
+  std::printf("recover: disagreement %.4f -> %.4f, wrist error %.1f mm, %d iterations\n", r.swap_disagreement,
+              r.disagreement, hand_err * 1000, r.iterations);
+  EXPECT_LT(r.disagreement, r.swap_disagreement);
+  EXPECT_LT(hand_err, 0.03);
 }
 
 TEST(Initializer, ChainsCoverEveryPartOnce) {

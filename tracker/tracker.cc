@@ -4,6 +4,7 @@
 #include <stdexcept>
 
 #include "tracker/chamfer.h"
+#include "tracker/coverage.h"
 #include "tracker/initializer.h"
 #include "tracker/solver.h"
 #include "tracker/visibility.h"
@@ -27,6 +28,9 @@ bool TrackerOptions::IsValid(std::string* error) const {
   if (!(prior_weight >= 0) || !(rest_prior_weight >= 0)) return fail("prior_weight and rest_prior_weight must be >= 0");
   if (!(lost_rms_px > 0) || !(lost_jump_factor > 1)) return fail("lost_rms_px must be > 0 and lost_jump_factor > 1");
   if (min_points < 0) return fail("min_points must be >= 0");
+  if (!(coverage_lost_fraction >= 0) || coverage_lost_fraction > 1)
+    return fail("coverage_lost_fraction must be in [0, 1], got " + std::to_string(coverage_lost_fraction));
+  if (!(coverage_dilate_px >= 0)) return fail("coverage_dilate_px must be >= 0");
   if (init_heading_samples < 1 || init_starts_per_chain < 1)
     return fail("init_heading_samples and init_starts_per_chain must be >= 1");
   if (error) error->clear();
@@ -47,7 +51,7 @@ class TrackerImpl {
  public:
   TrackerImpl(BodyModel m, calib::Rig r, TrackerOptions o)
       : model(std::move(m)), rig(std::move(r)), options(o), problem(model, rig), lm(model.num_params()),
-        initializer(model, rig, options), fk(model) {
+        initializer(model, rig, options), fk(model), coverage(CoverageFor(options)) {
     std::string err;
     if (!options.IsValid(&err)) throw std::invalid_argument(err);
     if (rig.cameras.empty()) throw std::invalid_argument("Tracker: the rig has no camera");
@@ -74,6 +78,23 @@ class TrackerImpl {
 
   FrameResult Track(const std::vector<cv::Mat>& masks);
   FrameResult Initialise(const std::vector<cv::Mat>& masks, TrackStatus status);
+  static CoverageOptions CoverageFor(const TrackerOptions& o) {
+    CoverageOptions c;
+    c.dilate_px = o.coverage_dilate_px;
+    return c;
+  }
+  // Coverage of `pose` against masks (fills the FrameResult fields); returns the unexplained fraction.
+  double MeasureCoverage(const Pose& pose, const std::vector<cv::Mat>& masks, FrameResult* res) {
+    ForwardKinematics(model, pose, &fk, false);
+    coverage_silhouettes.Compute(model, fk, rig);
+    coverage.Compute(coverage_silhouettes, masks, &coverage_stats);
+    res->unexplained_fraction = coverage_stats.unexplained;
+    res->iou = coverage_stats.iou;
+    res->unexplained_opened = coverage_stats.unexplained_opened;
+    res->unexplained_per_camera = coverage_stats.unexplained_per_camera;
+    return coverage_stats.unexplained;
+  }
+  bool CoverageOn() const { return options.coverage_lost_fraction > 0; }
 
   BodyModel model;
   calib::Rig rig;
@@ -83,6 +104,9 @@ class TrackerImpl {
   Initializer initializer;
   KinematicsData fk;
   PredictedSilhouettes roi_silhouettes;
+  SilhouetteCoverage coverage;
+  PredictedSilhouettes coverage_silhouettes;
+  CoverageStats coverage_stats;
   std::vector<DistanceImage> images;
   Pose pose, prev_pose, start;
   bool has_pose = false, has_prev = false;
@@ -117,6 +141,8 @@ FrameResult TrackerImpl::Initialise(const std::vector<cv::Mat>& masks, TrackStat
   running_rms = -1;
   res.pose = pose;
   res.rms_px = res.initial_rms_px = init.rms_px;
+  res.lm_solves = 1;
+  if (CoverageOn()) res.coverage_lost = MeasureCoverage(pose, masks, &res) > options.coverage_lost_fraction;
   res.status = init.rms_px <= options.lost_rms_px ? TrackStatus::kTracking : status;
   if (res.status != TrackStatus::kTracking) has_pose = false;  // try again next frame
   return res;
@@ -174,6 +200,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   const LmSummary sum = lm.Solve(&problem, lo, {}, &fitted, &st);
   res.initial_rms_px = sum.initial_rms_px;
   int iterations = sum.iterations;
+  res.lm_solves = 1;
   // Far from the solution (a large residual at the start that the fit did not remove): coarse to fine from the
   // start pose, the root and torso first (limbs still drawn, as occluders), then everything; keep the better.
   if (options.coarse_to_fine_rms_px > 0 && sum.initial_rms_px > options.coarse_to_fine_rms_px &&
@@ -186,9 +213,45 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
     FitStats alt_st;
     LmSummary s2 = lm.Solve(&problem, lo, {}, &alt, &alt_st);
     iterations += s1.iterations + s2.iterations;
+    res.lm_solves += 2;
     if (alt_st.rms_px < st.rms_px) {
       fitted = alt;
       st = alt_st;
+    }
+  }
+  // Silhouette coverage: observed foreground that no predicted part explains (a limb folded into the torso, a
+  // wrong leg) is invisible to the model-to-image chamfer; re-fit the limb chains when it is too large.
+  bool coverage_lost = false;
+  if (CoverageOn() && MeasureCoverage(fitted, masks, &res) > options.coverage_lost_fraction) {
+    res.coverage_lost = coverage_lost = true;
+    if (options.coverage_recovery) {
+      const InitResult rec = initializer.Recover(masks, fitted);
+      iterations += rec.iterations;
+      ++res.lm_solves;
+      FrameResult cov;
+      const double u = rec.ok ? MeasureCoverage(rec.pose, masks, &cov) : 1.0;
+      if (rec.ok && u < res.unexplained_fraction && rec.disagreement < rec.swap_disagreement) {
+        fitted = rec.pose;
+        res.recovered = true;
+        res.unexplained_fraction = cov.unexplained_fraction;
+        res.iou = cov.iou;
+        res.unexplained_opened = cov.unexplained_opened;
+        res.unexplained_per_camera = cov.unexplained_per_camera;
+        coverage_lost = u > options.coverage_lost_fraction;
+        // The tracker's statistics at the recovered pose, with distance images that cover it.
+        ForwardKinematics(model, fitted, &fk, false);
+        roi_silhouettes.Compute(model, fk, rig);
+        for (size_t c = 0; c < rig.cameras.size(); ++c) {
+          cv::Rect box = roi_silhouettes.BoundingBox(static_cast<int>(c));
+          const int m = options.roi_margin_px;
+          if (box.area() > 0) box = cv::Rect(box.x - m, box.y - m, box.width + 2 * m, box.height + 2 * m);
+          box &= cv::Rect(0, 0, masks[c].cols, masks[c].rows);
+          if (box.area() == 0) box = cv::Rect(0, 0, 2, 2);
+          images[c].Compute(masks[c], box, options.signed_distance);
+        }
+        problem.UpdateVisibility(fitted);
+        problem.Evaluate(fitted, false, &st);
+      }
     }
   }
   const auto t2 = Clock::now();
@@ -203,6 +266,29 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
 
   const bool jump = running_rms > 0 && st.rms_px > options.lost_jump_factor * std::max(running_rms, 0.5);
   const bool lost = st.rms_px > options.lost_rms_px || jump || st.num_points < options.min_points;
+  if (!lost && coverage_lost && options.coverage_recovery && options.auto_reinitialise) {
+    // The chain re-fits did not explain the silhouettes: re-initialise the body, kept only if it explains more.
+    const Pose keep_pose = pose, keep_prev = prev_pose;
+    const bool keep_has_prev = has_prev;
+    const double keep_running = running_rms;
+    FrameResult re = Initialise(masks, TrackStatus::kReinitialising);
+    if (re.status == TrackStatus::kTracking && re.unexplained_fraction >= 0 &&
+        re.unexplained_fraction < res.unexplained_fraction) {
+      re.ms_distance_transform += res.ms_distance_transform;
+      re.ms_total += res.ms_total;
+      re.iterations += res.iterations;
+      re.lm_solves += res.lm_solves;
+      re.initial_rms_px = res.initial_rms_px;
+      re.coverage_lost = true;
+      return re;
+    }
+    pose = keep_pose, prev_pose = keep_prev, has_prev = keep_has_prev, running_rms = keep_running;
+    has_pose = true;
+    res.ms_fit += re.ms_fit;
+    res.ms_total += re.ms_fit;
+    res.iterations += re.iterations;
+    res.lm_solves += re.lm_solves;
+  }
   if (lost) {
     res.status = TrackStatus::kLost;
     if (options.auto_reinitialise) {
@@ -210,7 +296,9 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
       re.ms_distance_transform += res.ms_distance_transform;
       re.ms_total += res.ms_total;
       re.iterations += res.iterations;
+      re.lm_solves += res.lm_solves;
       re.initial_rms_px = res.initial_rms_px;
+      re.coverage_lost = re.coverage_lost || res.coverage_lost;
       if (re.status != TrackStatus::kTracking) re.status = TrackStatus::kReinitialising;
       return re;
     }
@@ -219,7 +307,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   }
   res.status = TrackStatus::kTracking;
   prev_pose = pose;
-  has_prev = true;
+  has_prev = !res.recovered;  // no velocity across a recovery's jump
   pose = fitted;
   running_rms = running_rms < 0 ? st.rms_px : 0.8 * running_rms + 0.2 * st.rms_px;
   return res;

@@ -80,9 +80,18 @@ struct TrackerOptions {
   double lost_jump_factor = 3.0;
   int min_points = 60;               // fewer visible contour points than this: lost
   bool auto_reinitialise = true;     // re-initialise from the silhouettes after a loss
+  // Silhouette-coverage test (coverage.h): after the fit, the fraction of observed foreground that no predicted
+  // part explains (mean over cameras). Above coverage_lost_fraction the track is taken as lost although the
+  // chamfer RMS is low (a limb folded into the torso, a wrong leg); the tracker then re-fits each limb chain
+  // from several starts and its mirror image (Initializer::Recover) and, if that does not bring the fraction
+  // below the threshold, re-initialises the whole body (auto_reinitialise). 0 disables the test.
+  double coverage_lost_fraction = 0.05;
+  bool coverage_recovery = true;     // false: only measure / flag (FrameResult::coverage_lost)
+  double coverage_dilate_px = 2.0;   // tolerance band around the prediction (shape mismatch, jitter)
   // Initialisation (initializer.h).
   int init_heading_samples = 12;     // headings tried for the root
   int init_starts_per_chain = 6;     // starting poses tried per limb chain
+  int init_heading_candidates = 4;   // torso headings completed with limbs (the best, its opposite, others)
 
   bool IsValid(std::string* error) const;
 };
@@ -103,6 +112,14 @@ struct FrameResult {
   double ms_fit = 0;                  // contour prediction + LM
   double ms_total = 0;
   bool initialised = false;           // this frame ran the automatic initialisation
+  int lm_solves = 0;                  // LM runs this frame (the coarse-to-fine fallback adds 2; iterations sums them)
+  // Silhouette coverage at the returned pose (coverage.h; -1 when not computed).
+  double unexplained_fraction = -1;   // observed foreground no predicted part explains, mean over cameras
+  double iou = -1;                    // predicted vs observed silhouette, mean over cameras
+  double unexplained_opened = -1;     // the unexplained fraction after an opening (coverage.h)
+  std::vector<double> unexplained_per_camera;
+  bool coverage_lost = false;         // the coverage test flagged the fit (before any recovery)
+  bool recovered = false;             // a chain re-fit (Initializer::Recover) was accepted this frame
 };
 
 class TrackerImpl;

@@ -50,6 +50,10 @@ TEST(TrackerOptions, Validation) {
   o = TrackerOptions();
   o.samples_per_ruling = 0;
   EXPECT_FALSE(o.IsValid(&err));
+  o = TrackerOptions();
+  o.coverage_lost_fraction = 1.5;
+  EXPECT_FALSE(o.IsValid(&err));
+  EXPECT_NE(err.find("coverage_lost_fraction"), std::string::npos);
   EXPECT_THROW(Tracker(BodyModel::DefaultAdult(), calib::MakeRingRig(), o), std::invalid_argument);
 }
 
@@ -180,6 +184,63 @@ TEST(Tracker, DetectsALostTrack) {
   tracker.SetPose(far);
   const FrameResult r = tracker.Track(Render(model, rig, truth));
   EXPECT_EQ(r.status, TrackStatus::kLost) << r.rms_px;
+}
+
+// The blind spot of the model-to-image chamfer: the right arm folded inside the torso while the silhouettes
+// show it raised sideways. The fit's RMS stays low (the folded arm's points are hidden), but the raised arm is
+// observed foreground no predicted part explains: the coverage test flags it, and the chain re-fit recovers it.
+TEST(Tracker, CoverageTestFlagsAndRecoversAFoldedArm) {
+  const BodyModel model = BodyModel::DefaultAdult();
+  const calib::Rig rig = calib::MakeRingRig();
+  Pose truth = PlausiblePose(model, 0.4);
+  truth.joint_angles_rad[model.DofIndex("r_upperarm.abd")] = -80 * M_PI / 180;
+  truth.joint_angles_rad[model.DofIndex("r_upperarm.flex")] = 0;
+  truth.joint_angles_rad[model.DofIndex("r_forearm.flex")] = 15 * M_PI / 180;
+  Pose folded = truth;
+  folded.joint_angles_rad[model.DofIndex("r_upperarm.abd")] = 10 * M_PI / 180;
+  folded.joint_angles_rad[model.DofIndex("r_upperarm.flex")] = -30 * M_PI / 180;
+  folded.joint_angles_rad[model.DofIndex("r_forearm.flex")] = 140 * M_PI / 180;
+  const auto masks = Render(model, rig, truth);
+  for (const bool recovery : {false, true}) {
+    TrackerOptions o;
+    o.coverage_recovery = recovery;
+    o.auto_reinitialise = false;
+    Tracker tracker(model, rig, o);
+    tracker.SetPose(folded);
+    const FrameResult r = tracker.Track(masks);
+    const double mpjpe = MpjpeMm(model, r.pose, truth);
+    std::printf("recovery=%d: rms %.3f px, unexplained %.4f, iou %.3f, flagged %d, recovered %d, mpjpe %.1f mm, "
+                "%d iterations in %d LM solves\n",
+                recovery, r.rms_px, r.unexplained_fraction, r.iou, r.coverage_lost, r.recovered, mpjpe, r.iterations,
+                r.lm_solves);
+    EXPECT_TRUE(r.coverage_lost);  // flagged in both cases (the test runs on the fit, before any recovery)
+    if (!recovery) {
+      EXPECT_LT(r.rms_px, o.lost_rms_px);  // the residual alone would not have seen it
+      EXPECT_GT(r.unexplained_fraction, o.coverage_lost_fraction);
+      EXPECT_FALSE(r.recovered);
+      EXPECT_GT(mpjpe, 30.0);
+    } else {
+      EXPECT_TRUE(r.recovered);
+      EXPECT_EQ(r.status, TrackStatus::kTracking);
+      EXPECT_LT(r.unexplained_fraction, o.coverage_lost_fraction);
+      EXPECT_LT(mpjpe, 10.0);
+    }
+  }
+}
+
+// A clean, well-tracked frame is not flagged.
+TEST(Tracker, CoverageTestDoesNotFlagAGoodFit) {
+  const BodyModel model = BodyModel::DefaultAdult();
+  const calib::Rig rig = calib::MakeRingRig();
+  const Pose truth = PlausiblePose(model, 1.1);
+  Tracker tracker(model, rig);
+  tracker.SetPose(truth);
+  const FrameResult r = tracker.Track(Render(model, rig, truth));
+  EXPECT_FALSE(r.coverage_lost);
+  EXPECT_GE(r.unexplained_fraction, 0);
+  EXPECT_LT(r.unexplained_fraction, 0.01);
+  EXPECT_EQ(r.lm_solves, 1);
+  ASSERT_EQ(r.unexplained_per_camera.size(), rig.cameras.size());
 }
 
 // A lost track (the subject jumps away between two frames) is detected by the residual jump and the tracker

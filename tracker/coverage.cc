@@ -1,0 +1,80 @@
+#include "tracker/coverage.h"
+
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cmath>
+
+namespace conetrack::tracker {
+
+void SilhouetteCoverage::Compute(const PredictedSilhouettes& sil, const std::vector<cv::Mat>& masks, CoverageStats* out,
+                                 const std::vector<bool>* use) {
+  const int N = static_cast<int>(masks.size());
+  const int step = std::max(1, options_.step);
+  out->unexplained_per_camera.assign(N, 0.0);
+  out->iou_per_camera.assign(N, 0.0);
+  out->observed_px_per_camera.assign(N, 0);
+  out->unexplained_opened_per_camera.assign(N, 0.0);
+  double sum_opened = 0;
+  const int r = static_cast<int>(std::lround(options_.dilate_px / step));
+  if (r > 0 && kernel_.rows != 2 * r + 1)
+    kernel_ = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * r + 1, 2 * r + 1));
+  double sum_unexplained = 0, sum_iou = 0, worst = 0;
+  int cams_observed = 0, cams_any = 0;
+  for (int c = 0; c < N && c < sil.num_cameras(); ++c) {
+    const cv::Mat& mask = masks[c];
+    cv::Rect box = sil.BoundingBox(c, use);
+    if (box.area() > 0) {
+      const int m = std::max(options_.min_margin_px, static_cast<int>(options_.margin_fraction * box.height));
+      box = cv::Rect(box.x - m, box.y - m, box.width + 2 * m, box.height + 2 * m);
+    }
+    box &= cv::Rect(0, 0, mask.cols, mask.rows);
+    if (box.area() == 0) continue;
+    const cv::Size size((box.width + step - 1) / step, (box.height + step - 1) / step);
+    sil.Rasterise(c, use, box.tl(), step, size, &predicted_);
+    const cv::Mat* tolerant = &predicted_;
+    if (r > 0) {
+      cv::dilate(predicted_, dilated_, kernel_);
+      tolerant = &dilated_;
+    }
+    long observed = 0, unexplained = 0, inter = 0, uni = 0;
+    unexplained_.create(size, CV_8UC1);
+    for (int j = 0; j < size.height; ++j) {
+      unsigned char* u = unexplained_.ptr<unsigned char>(j);
+      const unsigned char* o = mask.ptr<unsigned char>(box.y + j * step) + box.x;
+      const unsigned char* p = predicted_.ptr<unsigned char>(j);
+      const unsigned char* t = tolerant->ptr<unsigned char>(j);
+      for (int i = 0; i < size.width; ++i) {
+        const bool ob = o[i * step] != 0, pr = p[i] != 0;
+        observed += ob;
+        u[i] = (ob && !t[i]) ? 255 : 0;
+        unexplained += ob && !t[i];
+        inter += ob && pr;
+        uni += ob || pr;
+      }
+    }
+    out->observed_px_per_camera[c] = static_cast<int>(observed * step * step);
+    if (uni > 0) {
+      out->iou_per_camera[c] = static_cast<double>(inter) / uni;
+      sum_iou += out->iou_per_camera[c];
+      ++cams_any;
+    }
+    if (observed > 0) {
+      const double u = static_cast<double>(unexplained) / observed;
+      out->unexplained_per_camera[c] = u;
+      sum_unexplained += u;
+      cv::morphologyEx(unexplained_, opened_, cv::MORPH_OPEN, cv::Mat());
+      const double uo = static_cast<double>(cv::countNonZero(opened_)) / observed;
+      out->unexplained_opened_per_camera[c] = uo;
+      sum_opened += uo;
+      worst = std::max(worst, u);
+      ++cams_observed;
+    }
+  }
+  out->unexplained = cams_observed ? sum_unexplained / cams_observed : 0.0;
+  out->max_unexplained = worst;
+  out->unexplained_opened = cams_observed ? sum_opened / cams_observed : 0.0;
+  out->iou = cams_any ? sum_iou / cams_any : 0.0;
+}
+
+}  // namespace conetrack::tracker
