@@ -8,6 +8,7 @@
 #include <chrono>
 #include <csignal>
 #include <cstdio>
+#include <functional>
 #include <map>
 #include <mutex>
 #include <thread>
@@ -417,12 +418,41 @@ TEST_F(FakeRigTest, KilledCameraIsDetectedWithinOneSecondAndReconnects) {
     FrameSet set;
     while (!stop) acq.WaitFrameSet(&set, 50'000'000);
   });
+  // Every camera's counters are sampled every 5 ms for the whole test and
+  // must never decrease (a reconnection of one camera must not reset or
+  // mix up another's statistics).
+  struct Sample {
+    int64_t t_ns;
+    uint64_t received, completed, disconnects, reconnects;
+  };
+  std::vector<std::vector<Sample>> samples(3);
+  std::atomic<bool> stop_sampler{false};
+  std::thread sampler([&] {
+    while (!stop_sampler) {
+      const AcquisitionStatistics s = acq.statistics();
+      for (int c = 0; c < 3; ++c)
+        samples[c].push_back({HostNowNs(), s.cameras[c].frames_received, s.cameras[c].driver_completed,
+                              s.cameras[c].disconnects, s.cameras[c].reconnects});
+      std::this_thread::sleep_for(milliseconds(5));
+    }
+  });
+  auto stop_threads = [&] {
+    stop = true;
+    stop_sampler = true;
+    if (consumer.joinable()) consumer.join();
+    if (sampler.joinable()) sampler.join();
+  };
+  struct Joiner {
+    std::function<void()> f;
+    ~Joiner() { f(); }
+  } joiner{stop_threads};  // also on an ASSERT's early return
   std::this_thread::sleep_for(milliseconds(1500));
   ASSERT_EQ(acq.source(1).state(), ConnectionState::kStreaming);
 
   const auto killed_at = std::chrono::steady_clock::now();
   rig.Kill(1);  // silent: no control-lost message reaches us
-  const uint64_t others_before = acq.source(0).statistics().frames_received;
+  const uint64_t before0 = acq.source(0).statistics().frames_received;
+  const uint64_t before2 = acq.source(2).statistics().frames_received;
   double detected_s = -1;
   while (std::chrono::steady_clock::now() - killed_at < std::chrono::seconds(3)) {
     const ConnectionState s = acq.source(1).state();
@@ -437,8 +467,10 @@ TEST_F(FakeRigTest, KilledCameraIsDetectedWithinOneSecondAndReconnects) {
   EXPECT_LT(detected_s, 1.0);
   std::this_thread::sleep_for(milliseconds(1000));
   // The others kept flowing during the outage (~30 fps).
-  EXPECT_GT(acq.source(0).statistics().frames_received, others_before + 25);
-  EXPECT_GT(acq.source(2).statistics().frames_received, others_before + 25);
+  // (each camera against its own count at the kill: camera 2 was once
+  // compared with camera 0's count, which read as a counter going back)
+  EXPECT_GT(acq.source(0).statistics().frames_received, before0 + 25);
+  EXPECT_GT(acq.source(2).statistics().frames_received, before2 + 25);
   EXPECT_EQ(acq.source(1).statistics().disconnects, 1u);
 
   ASSERT_TRUE(rig.Revive(1, &error)) << error;
@@ -458,10 +490,29 @@ TEST_F(FakeRigTest, KilledCameraIsDetectedWithinOneSecondAndReconnects) {
   const uint64_t after = acq.source(1).statistics().frames_received;
   std::this_thread::sleep_for(milliseconds(500));
   EXPECT_GT(acq.source(1).statistics().frames_received, after + 10);
-  stop = true;
-  consumer.join();
+  stop_threads();
   const AcquisitionStatistics st = acq.statistics();
   acq.Stop();
+  for (int c = 0; c < 3; ++c) {
+    SCOPED_TRACE("camera " + std::to_string(c));
+    ASSERT_GT(samples[c].size(), 100u);
+    int decreases = 0;
+    for (size_t k = 1; k < samples[c].size(); ++k) {
+      const Sample &a = samples[c][k - 1], &b = samples[c][k];
+      const bool monotonic = b.received >= a.received && b.completed >= a.completed &&
+                             b.disconnects >= a.disconnects && b.reconnects >= a.reconnects;
+      if (!monotonic && decreases++ < 5)
+        ADD_FAILURE() << "counter went back at t=" << (b.t_ns - samples[c][0].t_ns) * 1e-6 << " ms: received "
+                      << a.received << " -> " << b.received << ", driver completed " << a.completed << " -> "
+                      << b.completed << ", disconnects " << a.disconnects << " -> " << b.disconnects
+                      << ", reconnects " << a.reconnects << " -> " << b.reconnects;
+    }
+    if (c != 1) {
+      EXPECT_EQ(samples[c].back().disconnects, 0u);  // the survivors never noticed anything
+    }
+  }
+  std::printf("camera 0/1/2 received %llu / %llu / %llu frames\n", (unsigned long long)st.cameras[0].frames_received,
+              (unsigned long long)st.cameras[1].frames_received, (unsigned long long)st.cameras[2].frames_received);
   EXPECT_GT(st.synchronizer.cameras[1].missing, 10u);  // the outage shows in the sets
   EXPECT_LE(static_cast<int64_t>(st.synchronizer.cameras[0].missing),
             static_cast<SoftwareTrigger*>(acq.trigger())->fire_errors(0) + 1);
