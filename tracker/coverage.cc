@@ -14,8 +14,6 @@ void SilhouetteCoverage::Compute(const PredictedSilhouettes& sil, const std::vec
   out->unexplained_per_camera.assign(N, 0.0);
   out->iou_per_camera.assign(N, 0.0);
   out->observed_px_per_camera.assign(N, 0);
-  out->unexplained_opened_per_camera.assign(N, 0.0);
-  double sum_opened = 0;
   const int r = static_cast<int>(std::lround(options_.dilate_px / step));
   if (r > 0 && kernel_.rows != 2 * r + 1)
     kernel_ = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * r + 1, 2 * r + 1));
@@ -38,16 +36,13 @@ void SilhouetteCoverage::Compute(const PredictedSilhouettes& sil, const std::vec
       tolerant = &dilated_;
     }
     long observed = 0, unexplained = 0, inter = 0, uni = 0;
-    unexplained_.create(size, CV_8UC1);
     for (int j = 0; j < size.height; ++j) {
-      unsigned char* u = unexplained_.ptr<unsigned char>(j);
       const unsigned char* o = mask.ptr<unsigned char>(box.y + j * step) + box.x;
       const unsigned char* p = predicted_.ptr<unsigned char>(j);
       const unsigned char* t = tolerant->ptr<unsigned char>(j);
       for (int i = 0; i < size.width; ++i) {
         const bool ob = o[i * step] != 0, pr = p[i] != 0;
         observed += ob;
-        u[i] = (ob && !t[i]) ? 255 : 0;
         unexplained += ob && !t[i];
         inter += ob && pr;
         uni += ob || pr;
@@ -63,17 +58,12 @@ void SilhouetteCoverage::Compute(const PredictedSilhouettes& sil, const std::vec
       const double u = static_cast<double>(unexplained) / observed;
       out->unexplained_per_camera[c] = u;
       sum_unexplained += u;
-      cv::morphologyEx(unexplained_, opened_, cv::MORPH_OPEN, cv::Mat());
-      const double uo = static_cast<double>(cv::countNonZero(opened_)) / observed;
-      out->unexplained_opened_per_camera[c] = uo;
-      sum_opened += uo;
       worst = std::max(worst, u);
       ++cams_observed;
     }
   }
   out->unexplained = cams_observed ? sum_unexplained / cams_observed : 0.0;
   out->max_unexplained = worst;
-  out->unexplained_opened = cams_observed ? sum_opened / cams_observed : 0.0;
   out->iou = cams_any ? sum_iou / cams_any : 0.0;
 }
 

@@ -39,10 +39,6 @@ struct CoverageStats {
   double unexplained = 0;                      // mean over cameras with observed foreground
   double max_unexplained = 0;                  // the worst camera
   double iou = 0;                              // mean over cameras with observed or predicted foreground
-  // The same after a morphological opening of the unexplained pixels (3x3 at the grid step): strips narrower
-  // than ~2 grid cells (the boundary band of jitter / shape mismatch) are not counted, limbs and blobs are.
-  std::vector<double> unexplained_opened_per_camera;
-  double unexplained_opened = 0;
 };
 
 class SilhouetteCoverage {
@@ -56,7 +52,7 @@ class SilhouetteCoverage {
 
  private:
   CoverageOptions options_;
-  cv::Mat predicted_, dilated_, kernel_, unexplained_, opened_;
+  cv::Mat predicted_, dilated_, kernel_;
 };
 
 }  // namespace conetrack::tracker

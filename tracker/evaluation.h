@@ -120,7 +120,7 @@ struct EvalFrame {
   int num_points = 0, num_hidden = 0;
   int lm_solves = 0;                // FrameResult::lm_solves
   double unexplained_fraction = -1; // FrameResult::unexplained_fraction (coverage.h), -1 when not computed
-  double iou = -1, unexplained_opened = -1;
+  double iou = -1;
   bool coverage_lost = false, recovered = false;
   Pose truth, estimate;
 };

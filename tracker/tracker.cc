@@ -90,7 +90,6 @@ class TrackerImpl {
     coverage.Compute(coverage_silhouettes, masks, &coverage_stats);
     res->unexplained_fraction = coverage_stats.unexplained;
     res->iou = coverage_stats.iou;
-    res->unexplained_opened = coverage_stats.unexplained_opened;
     res->unexplained_per_camera = coverage_stats.unexplained_per_camera;
     return coverage_stats.unexplained;
   }
@@ -235,7 +234,6 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
         res.recovered = true;
         res.unexplained_fraction = cov.unexplained_fraction;
         res.iou = cov.iou;
-        res.unexplained_opened = cov.unexplained_opened;
         res.unexplained_per_camera = cov.unexplained_per_camera;
         coverage_lost = u > options.coverage_lost_fraction;
         // The tracker's statistics at the recovered pose, with distance images that cover it.
@@ -266,7 +264,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
 
   const bool jump = running_rms > 0 && st.rms_px > options.lost_jump_factor * std::max(running_rms, 0.5);
   const bool lost = st.rms_px > options.lost_rms_px || jump || st.num_points < options.min_points;
-  if (!lost && coverage_lost && options.coverage_recovery && options.auto_reinitialise) {
+  if (!lost && coverage_lost && !res.recovered && options.coverage_recovery && options.auto_reinitialise) {
     // The chain re-fits did not explain the silhouettes: re-initialise the body, kept only if it explains more.
     const Pose keep_pose = pose, keep_prev = prev_pose;
     const bool keep_has_prev = has_prev;

@@ -82,9 +82,11 @@ struct TrackerOptions {
   bool auto_reinitialise = true;     // re-initialise from the silhouettes after a loss
   // Silhouette-coverage test (coverage.h): after the fit, the fraction of observed foreground that no predicted
   // part explains (mean over cameras). Above coverage_lost_fraction the track is taken as lost although the
-  // chamfer RMS is low (a limb folded into the torso, a wrong leg); the tracker then re-fits each limb chain
-  // from several starts and its mirror image (Initializer::Recover) and, if that does not bring the fraction
-  // below the threshold, re-initialises the whole body (auto_reinitialise). 0 disables the test.
+  // chamfer RMS is low (a limb folded into the torso, a wrong leg); the tracker then re-fits the two least
+  // supported limb chains from every start and the mirrored left/right swap (Initializer::Recover, ~50-200 ms),
+  // kept when it explains more; if that does not improve the fit at all, it re-initialises the whole body
+  // (auto_reinitialise), kept only when that explains more. 0 disables the test. Measured on noisy CMU clips
+  // (BENCHMARKS.md): frames within 30 mm MPJPE stay below 0.06 (clean: below 0.02), lost ones are above 0.07.
   double coverage_lost_fraction = 0.05;
   bool coverage_recovery = true;     // false: only measure / flag (FrameResult::coverage_lost)
   double coverage_dilate_px = 2.0;   // tolerance band around the prediction (shape mismatch, jitter)
@@ -116,7 +118,6 @@ struct FrameResult {
   // Silhouette coverage at the returned pose (coverage.h; -1 when not computed).
   double unexplained_fraction = -1;   // observed foreground no predicted part explains, mean over cameras
   double iou = -1;                    // predicted vs observed silhouette, mean over cameras
-  double unexplained_opened = -1;     // the unexplained fraction after an opening (coverage.h)
   std::vector<double> unexplained_per_camera;
   bool coverage_lost = false;         // the coverage test flagged the fit (before any recovery)
   bool recovered = false;             // a chain re-fit (Initializer::Recover) was accepted this frame
