@@ -97,6 +97,7 @@ int main(int argc, char** argv) {
     else if (a == "--samples") options.samples_per_ruling = std::atoi(value().c_str());
     else if (a == "--prior") options.prior_weight = std::atof(value().c_str());
     else if (a == "--rest") options.rest_prior_weight = std::atof(value().c_str());
+    else if (a == "--rest-observed") options.rest_prior_observed_px2 = std::atof(value().c_str());
     else if (a == "--floor") options.lm_diagonal_floor = std::atof(value().c_str());
     else if (a == "--min-lambda") options.lm_min_lambda = std::atof(value().c_str());
     else if (a == "--ftol") options.function_tolerance = std::atof(value().c_str());

@@ -53,6 +53,8 @@ const char* kUsage =
     "                       (TrackerOptions::coverage_lost_fraction, default 0.05; 0: test off)\n"
     "  --no-coverage-recovery  only flag coverage failures, do not re-fit the chains\n"
     "  --rest W / --prior W / --ftol T  tracker rest prior weight, prior to the start pose, LM function tolerance\n"
+    "  --rest-observed S    rest prior scaled by S / (S + J^T J diagonal) per DOF (0: uniform)\n"
+    "  --c2f-relative F     coarse-to-fine fallback skipped when the fit ends below F x the running RMS (0: off)\n"
     "  --seed N             seed of the shape mismatch, noise and calibration error (default 1)\n"
     "  --max-iterations N   LM iterations per frame (default: the tracker's)\n"
     "  --overlay-frames L   comma-separated frames that get overlay images (default: 4 evenly spaced)\n"
@@ -192,12 +194,15 @@ int RunEval(int argc, char** argv) {
       if (a == "--cameras") o.cameras = static_cast<int>(n);
       if (a == "--seed") o.scene.seed = static_cast<std::uint64_t>(n);
       if (a == "--max-iterations") o.tracker.max_iterations = static_cast<int>(n);
-    } else if (a == "--coverage" || a == "--rest" || a == "--prior" || a == "--ftol") {
+    } else if (a == "--coverage" || a == "--rest" || a == "--prior" || a == "--ftol" || a == "--c2f-relative" ||
+               a == "--rest-observed") {
       if (!ParseDouble(v, &d) || !(d >= 0)) return Fail(a + " expects a number >= 0, got '" + v + "'");
       if (a == "--coverage") o.tracker.coverage_lost_fraction = d;
       if (a == "--rest") o.tracker.rest_prior_weight = d;
       if (a == "--prior") o.tracker.prior_weight = d;
       if (a == "--ftol") o.tracker.function_tolerance = d;
+      if (a == "--c2f-relative") o.tracker.coarse_to_fine_relative = d;
+      if (a == "--rest-observed") o.tracker.rest_prior_observed_px2 = d;
     } else if (a == "--fps") {
       if (!ParseDouble(v, &d)) return Fail("--fps expects a number, got '" + v + "'");
       o.fps = d;

@@ -242,7 +242,7 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
     c += 0.5 * w * prior;
     const bool rest = static_cast<int>(opt.rest_prior.size()) == nj;
     if (rest)
-      for (int i = 0; i < nj; ++i) c += 0.5 * opt.rest_prior[i] * q.joint_angles_rad[i] * q.joint_angles_rad[i];
+      for (int i = 0; i < nj; ++i) c += 0.5 * rest_w_[i] * q.joint_angles_rad[i] * q.joint_angles_rad[i];
     if (with_jacobian) {
       jtj_ = problem->jtj();
       g_ = problem->jtr();
@@ -250,8 +250,8 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
         jtj_(6 + i, 6 + i) += w;
         g_[6 + i] += w * (q.joint_angles_rad[i] - start_.joint_angles_rad[i]);
         if (rest) {
-          jtj_(6 + i, 6 + i) += opt.rest_prior[i];
-          g_[6 + i] += opt.rest_prior[i] * q.joint_angles_rad[i];
+          jtj_(6 + i, 6 + i) += rest_w_[i];
+          g_[6 + i] += rest_w_[i] * q.joint_angles_rad[i];
         }
       }
     }
@@ -259,7 +259,22 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
   };
   if (opt.update_visibility_at_start) problem->UpdateVisibility(*pose);
   int visibility_updates = 0;
+  const bool has_rest = static_cast<int>(opt.rest_prior.size()) == nj;
+  if (has_rest) rest_w_.assign(opt.rest_prior.begin(), opt.rest_prior.end());
   double cost = evaluate(*pose, true, &stats_);
+  if (has_rest && opt.rest_prior_observed_px2 > 0) {
+    // Observability-scaled rest prior, fixed for this solve (so that LM compares costs of one function).
+    const double s = opt.rest_prior_observed_px2;
+    const Eigen::MatrixXd& H = problem->jtj();
+    for (int i = 0; i < nj; ++i) {
+      const double w = opt.rest_prior[i] * s / (s + std::max(0.0, H(6 + i, 6 + i)));
+      const double dw = w - rest_w_[i], a = pose->joint_angles_rad[i];
+      cost += 0.5 * dw * a * a;
+      jtj_(6 + i, 6 + i) += dw;
+      g_[6 + i] += dw * a;
+      rest_w_[i] = w;
+    }
+  }
   sum.initial_cost = cost;
   sum.initial_rms_px = stats_.rms_px;
   double lambda = opt.initial_lambda, nu = 2.0;

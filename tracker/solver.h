@@ -130,6 +130,10 @@ struct LmOptions {
   double min_lambda = 0;  // lambda never drops below this
   // Per joint DOF: weight (px^2 / rad^2) of a pull towards 0 (the model's zero pose); empty = none.
   std::vector<double> rest_prior;
+  // > 0: the rest prior of each DOF is scaled by s / (s + H_jj), s this value (px^2 / rad^2) and H_jj the DOF's
+  // data-term J^T J diagonal at the start pose (fixed for the solve): full strength on the DOFs the silhouettes
+  // do not observe (twists of round limbs, redundant clavicle / shoulder DOFs), negligible on well observed ones.
+  double rest_prior_observed_px2 = 0;
 };
 
 struct LmSummary {
@@ -152,6 +156,7 @@ class LmSolver {
   int n_;
   Eigen::MatrixXd A_, jtj_;
   Eigen::VectorXd g_, dx_, rhs_;
+  std::vector<double> rest_w_;  // the rest prior weights of the current solve
   Eigen::LLT<Eigen::MatrixXd> llt_;
   Pose candidate_, start_;
   FitStats stats_, candidate_stats_;

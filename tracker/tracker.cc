@@ -31,6 +31,7 @@ bool TrackerOptions::IsValid(std::string* error) const {
   if (!(coverage_lost_fraction >= 0) || coverage_lost_fraction > 1)
     return fail("coverage_lost_fraction must be in [0, 1], got " + std::to_string(coverage_lost_fraction));
   if (!(coverage_dilate_px >= 0)) return fail("coverage_dilate_px must be >= 0");
+  if (!(coarse_to_fine_relative >= 0)) return fail("coarse_to_fine_relative must be >= 0");
   if (init_heading_samples < 1 || init_starts_per_chain < 1)
     return fail("init_heading_samples and init_starts_per_chain must be >= 1");
   if (error) error->clear();
@@ -195,6 +196,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   lo.diagonal_floor = options.lm_diagonal_floor;
   lo.min_lambda = options.lm_min_lambda;
   lo.rest_prior = rest_prior;
+  lo.rest_prior_observed_px2 = options.rest_prior_observed_px2;
   FitStats st;
   const LmSummary sum = lm.Solve(&problem, lo, {}, &fitted, &st);
   res.initial_rms_px = sum.initial_rms_px;
@@ -202,8 +204,10 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   res.lm_solves = 1;
   // Far from the solution (a large residual at the start that the fit did not remove): coarse to fine from the
   // start pose, the root and torso first (limbs still drawn, as occluders), then everything; keep the better.
+  const double c2f_accept = std::max(options.coarse_to_fine_accept_rms_px,
+                                     running_rms > 0 ? options.coarse_to_fine_relative * running_rms : 0.0);
   if (options.coarse_to_fine_rms_px > 0 && sum.initial_rms_px > options.coarse_to_fine_rms_px &&
-      st.rms_px > options.coarse_to_fine_accept_rms_px) {
+      st.rms_px > c2f_accept) {
     Pose alt = start;
     std::fill(problem.active_parts.begin(), problem.active_parts.end(), false);
     for (int p : torso_parts) problem.active_parts[p] = true;

@@ -70,11 +70,20 @@ struct TrackerOptions {
   // DOF's half range in rad: bounds the drift of DOFs the silhouettes cannot see (a twist of a round limb is
   // invisible) that the frame-to-frame prior_weight alone lets random-walk. 0 disables it.
   double rest_prior_weight = 30.0;
+  // > 0: the rest prior of each DOF is scaled by s / (s + H_jj) at the frame's start pose, s this value
+  // (px^2/rad^2), H_jj the DOF's chamfer J^T J diagonal (LmOptions::rest_prior_observed_px2). 0: uniform.
+  double rest_prior_observed_px2 = 0;
   // Coarse-to-fine fallback: when the RMS at the start pose exceeds coarse_to_fine_rms_px and the fit ends above
   // coarse_to_fine_accept_rms_px, refit from the start pose with the root and torso first; the better fit wins.
   // 0 disables it.
   double coarse_to_fine_rms_px = 2.0;
   double coarse_to_fine_accept_rms_px = 0.5;
+  // ... or below this factor times the running RMS of the previous frames (with noisy silhouettes no fit ends
+  // below 0.5 px, so the fallback runs on every frame with a large start residual: 25 of 36 frames of noisy
+  // 09_01, median 25 iterations). 0 (default): absolute test only. Measured with 1.5 (BENCHMARKS.md): median
+  // 9.5 iterations on noisy 09_01 but worse accuracy on noisy 05_04 (9.22 vs 8.48 deg, 23.8 vs 21.5 mm) and
+  // clean 09_01 (6.27 vs 5.90 deg): the fallback's extra iterations pay.
+  double coarse_to_fine_relative = 0;
   // Lost-track detection (residual jump).
   double lost_rms_px = 4.0;
   double lost_jump_factor = 3.0;

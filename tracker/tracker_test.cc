@@ -228,6 +228,39 @@ TEST(Tracker, CoverageTestFlagsAndRecoversAFoldedArm) {
   }
 }
 
+// The rest prior scaled by observability (rest_prior_observed_px2): a strong uniform rest prior biases an
+// observed DOF (the abdomen's 8 deg flexion, the right elbow's 50 deg) towards 0; scaled by s / (s + H_jj), it
+// leaves them where the silhouettes put them, while an unobserved DOF (a forearm twist) keeps the full pull.
+TEST(Tracker, ObservabilityScaledRestPriorSparesObservedDofs) {
+  const BodyModel model = BodyModel::DefaultAdult();
+  const calib::Rig rig = calib::MakeRingRig();
+  const Pose truth = PlausiblePose(model, 0.9);
+  const auto masks = Render(model, rig, truth);
+  double err[2][2];
+  for (int scaled = 0; scaled < 2; ++scaled) {
+    TrackerOptions o;
+    o.rest_prior_weight = 300;
+    o.rest_prior_observed_px2 = scaled ? 1000 : 0;
+    o.max_iterations = 40;
+    o.function_tolerance = 1e-6;
+    o.auto_reinitialise = false;
+    Tracker tracker(model, rig, o);
+    tracker.SetPose(truth);
+    const FrameResult r = tracker.Track(masks);
+    int k = 0;
+    for (const char* n : {"abdomen.flex", "r_forearm.flex"}) {
+      const int d = model.DofIndex(n);
+      err[scaled][k++] = std::abs(r.pose.joint_angles_rad[d] - truth.joint_angles_rad[d]) * 180 / M_PI;
+    }
+    std::printf("rest prior %s: abdomen.flex off by %.3f deg, r_forearm.flex by %.3f deg, rms %.3f px\n",
+                scaled ? "scaled" : "uniform", err[scaled][0], err[scaled][1], r.rms_px);
+  }
+  for (int k = 0; k < 2; ++k) {
+    EXPECT_LT(err[1][k], 0.5 * err[0][k]) << k;
+    EXPECT_LT(err[1][k], 1.0) << k;  // the abdomen flexion shares its effect with the thorax: 0.6 deg seen
+  }
+}
+
 // A clean, well-tracked frame is not flagged.
 TEST(Tracker, CoverageTestDoesNotFlagAGoodFit) {
   const BodyModel model = BodyModel::DefaultAdult();
