@@ -33,6 +33,30 @@ Acquisition::~Acquisition() { Stop(); }
 
 void Acquisition::SetTrigger(std::unique_ptr<Trigger> trigger) { trigger_ = std::move(trigger); }
 
+void Acquisition::SetHotplugSource(std::unique_ptr<HotplugEventSource> source) { hotplug_ = std::move(source); }
+
+void Acquisition::StartHotplug() {
+  if (!hotplug_) {
+    bool aravis = false;
+    for (const auto& c : options_.cameras) aravis |= c.driver == DriverKind::kAravis;
+    if (!options_.usb_hotplug || !aravis) return;
+    hotplug_ = std::make_unique<UsbHotplugMonitor>();
+  }
+  std::string error;
+  const bool ok = hotplug_->Start(
+      [this](const UsbHotplugEvent& e) {
+        if (!e.arrived) {
+          hotplug_departures_++;
+          return;  // the silent-camera watchdog notices the loss
+        }
+        hotplug_arrivals_++;
+        for (auto& s : sources_) s->RequestRescan();
+      },
+      &error);
+  std::lock_guard<std::mutex> lock(hotplug_mutex_);
+  hotplug_status_ = ok ? hotplug_->kind() : error;
+}
+
 bool Acquisition::Open(std::string* error) {
   if (!options_.IsValid(error)) return false;
   if (!options_.synchronizer.IsValid(error)) return false;
@@ -87,6 +111,7 @@ bool Acquisition::Start(std::string* error) {
       Stop();
       return false;
     }
+  StartHotplug();
   if (options_.trigger == TriggerKind::kSoftware) PrimeSoftwareTriggered();
   stop_ = false;
   collector_ = std::thread(&Acquisition::CollectorLoop, this);
@@ -128,6 +153,7 @@ void Acquisition::PrimeSoftwareTriggered() {
 }
 
 void Acquisition::Stop() {
+  if (hotplug_) hotplug_->Stop();
   if (trigger_) trigger_->Stop();
   stop_ = true;
   {
@@ -197,6 +223,12 @@ AcquisitionStatistics Acquisition::statistics() const {
   }
   s.trigger_pulses = trigger_ ? trigger_->pulses_emitted() : 0;
   s.primed_frames = primed_frames_;
+  s.hotplug_arrivals = hotplug_arrivals_;
+  s.hotplug_departures = hotplug_departures_;
+  {
+    std::lock_guard<std::mutex> lock(hotplug_mutex_);
+    s.hotplug_status = hotplug_status_;
+  }
   return s;
 }
 

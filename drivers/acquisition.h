@@ -32,6 +32,7 @@
 #include "drivers/camera_source.h"
 #include "drivers/synchronizer.h"
 #include "drivers/trigger.h"
+#include "drivers/usb_hotplug.h"
 
 namespace conetrack::drivers {
 
@@ -46,6 +47,10 @@ struct AcquisitionOptions {
   std::string gpio_chip = "gpiochip0";  // TriggerKind::kGpio
   unsigned gpio_line = 0;
   int output_queue_capacity = 4;        // frame sets waiting for the consumer
+  // Watch USB hot-plug (libusb) while any camera uses the aravis driver; an
+  // arrival makes every lost camera re-scan and re-open at once (usb_hotplug.h).
+  // No hot-plug support is not an error: statistics().hotplug_status says why.
+  bool usb_hotplug = true;
   // Software trigger: at most this long is spent priming the cameras (see
   // Acquisition::Start) before the first numbered pulse.
   int64_t trigger_settle_ns = 2'000'000'000;
@@ -59,6 +64,9 @@ struct AcquisitionStatistics {
   uint64_t sets_dropped_output = 0;  // dropped oldest because the consumer was slow
   int64_t trigger_pulses = 0;
   uint64_t primed_frames = 0;  // frames discarded while priming software-triggered cameras
+  uint64_t hotplug_arrivals = 0;   // USB arrivals seen (each made the lost cameras re-scan)
+  uint64_t hotplug_departures = 0;
+  std::string hotplug_status;      // "libusb", "fake", "off", or why the monitor could not start
 };
 
 class Acquisition {
@@ -66,6 +74,8 @@ class Acquisition {
   explicit Acquisition(AcquisitionOptions options);
   // Use this trigger instead of creating one from options.trigger.
   void SetTrigger(std::unique_ptr<Trigger> trigger);
+  // Use this hot-plug event source instead of a UsbHotplugMonitor (tests).
+  void SetHotplugSource(std::unique_ptr<HotplugEventSource> source);
   ~Acquisition();
 
   // Creates and opens every source. On failure nothing is left open and
@@ -86,6 +96,11 @@ class Acquisition {
  private:
   void CollectorLoop();
   void PrimeSoftwareTriggered();
+  void StartHotplug();
+  std::unique_ptr<HotplugEventSource> hotplug_;
+  std::atomic<uint64_t> hotplug_arrivals_{0}, hotplug_departures_{0};
+  mutable std::mutex hotplug_mutex_;
+  std::string hotplug_status_ = "off";
   uint64_t primed_frames_ = 0;
 
   AcquisitionOptions options_;

@@ -15,7 +15,9 @@
 // arrived for the stall timeout while frames are expected (free run, or
 // trigger pulses still being emitted), or when Aravis reports control-lost.
 // It then tears the stream down and re-opens the same device id every
-// reconnect_interval_ms until it answers again.
+// reconnect_interval_ms until it answers again, or at once (after
+// arv_update_device_list) when a USB hot-plug arrival is reported
+// (RequestRescan, wired by Acquisition to usb_hotplug.h).
 #include <arv.h>
 
 #include <algorithm>
@@ -33,6 +35,14 @@
 
 namespace conetrack::drivers::internal {
 namespace {
+
+// arv_update_device_list rebuilds Aravis's global interface lists, which are
+// not meant to be updated by several threads at once (each receive thread may
+// re-scan while reconnecting).
+std::mutex& DeviceListMutex() {
+  static std::mutex m;
+  return m;
+}
 
 std::string Describe(const CameraConfig& c) {
   return "camera '" + c.name + "' (aravis id '" + c.id + "')";
@@ -81,6 +91,7 @@ class AravisSource : public CameraSource {
   ~AravisSource() override {
     Stop();
     CloseDevice();
+    if (reaper_.joinable()) reaper_.join();
     ReleaseArvBuffers();
   }
 
@@ -126,6 +137,7 @@ class AravisSource : public CameraSource {
     s.driver_underruns = underruns_;
     s.driver_missing_packets = missing_packets_;
     s.driver_resent_packets = resent_packets_;
+    s.rescans = rescans_;
     return s;
   }
   ConnectionState state() const override { return counters_.GetState(); }
@@ -134,18 +146,28 @@ class AravisSource : public CameraSource {
     return info_;
   }
 
+  void RequestRescan() override { rescan_requested_ = true; }
+
   bool FireSoftwareTrigger(int64_t sequence) override {
     if (counters_.GetState() != ConnectionState::kStreaming) return false;
     // One numbered fire outstanding at a time (see AwaitOutstandingFrame):
     // hold this one until the previous fire's frame arrived, for at most 3/4
     // period. Unnumbered priming fires (Acquisition::Start) are not held.
     if (sequence >= 0) AwaitOutstandingFrame(trigger_period_ns_.load() * 3 / 4);
-    std::unique_lock<std::mutex> lock(control_mutex_, std::try_to_lock);
-    if (!lock.owns_lock() || !camera_ || counters_.GetState() != ConnectionState::kStreaming)
-      return false;
-    NoteTriggerFired(sequence);
+    // The command is sent on our own reference to the camera, without
+    // holding control_mutex_: to a camera that has just vanished it blocks
+    // for Aravis's GVCP retries (seconds), and the receive thread must be
+    // able to tear the stream down and reconnect meanwhile.
+    ArvCamera* camera = nullptr;
+    {
+      std::unique_lock<std::mutex> lock(control_mutex_, std::try_to_lock);
+      if (!lock.owns_lock() || !camera_ || counters_.GetState() != ConnectionState::kStreaming) return false;
+      camera = ARV_CAMERA(g_object_ref(camera_));
+      NoteTriggerFired(sequence);
+    }
     GError* err = nullptr;
-    arv_camera_software_trigger(camera_, &err);
+    arv_camera_software_trigger(camera, &err);
+    g_object_unref(camera);
     if (err) {
       g_clear_error(&err);
       WithdrawTriggerFired(sequence);
@@ -192,6 +214,7 @@ class AravisSource : public CameraSource {
   }
 
   static std::string DeviceIdForSerial(const std::string& serial) {
+    std::lock_guard<std::mutex> lock(DeviceListMutex());
     arv_update_device_list();
     const unsigned n = arv_get_n_devices();
     for (unsigned i = 0; i < n; ++i) {
@@ -214,6 +237,34 @@ class AravisSource : public CameraSource {
       g_object_unref(camera_);
       camera_ = nullptr;
     }
+  }
+
+  // Stream and device teardown of a camera that does not answer. Destroying
+  // the ArvGvStream and the ArvCamera still talks to it (the stream channel
+  // is closed and control given up with GVCP retries: 4.5 s measured for a
+  // vanished fake camera, blocking the reconnection that long), so both are
+  // destroyed on a reaper thread, together with the pooled buffers the stream
+  // still holds (returned to the pool once the stream thread has stopped),
+  // and the reconnection attempts start at once.
+  void AbandonDevice() {
+    std::lock_guard<std::mutex> lock(control_mutex_);
+    if (stream_) UpdateDriverStats(true);
+    ArvStream* stream = stream_;
+    stream_ = nullptr;
+    auto held = std::make_shared<std::vector<FrameRef>>(std::move(lent_));
+    lent_.assign(held->size(), FrameRef());
+    lent_count_ = 0;
+    ArvCamera* camera = camera_;
+    if (camera_ && control_lost_handler_)
+      g_signal_handler_disconnect(arv_camera_get_device(camera_), control_lost_handler_);
+    control_lost_handler_ = 0;
+    camera_ = nullptr;
+    if (reaper_.joinable()) reaper_.join();  // the previous one (two losses within seconds)
+    reaper_ = std::thread([stream, camera, held] {
+      if (stream) g_object_unref(stream);  // joins the stream thread
+      if (camera) g_object_unref(camera);
+      held->clear();
+    });
   }
 
   static void OnControlLost(ArvDevice*, gpointer user) {
@@ -499,8 +550,7 @@ class AravisSource : public CameraSource {
           counters_.SetError(Describe(config_) + ": " + why);
           counters_.disconnects++;
           counters_.SetState(ConnectionState::kLost);
-          StopStream();
-          CloseDevice();
+          AbandonDevice();
           next_reconnect_ns_ = now;
         }
       } else {
@@ -509,12 +559,22 @@ class AravisSource : public CameraSource {
           continue;
         }
         const int64_t now = HostNowNs();
-        if (now < next_reconnect_ns_) {
+        // A hot-plug arrival (RequestRescan) retries at once; otherwise every
+        // reconnect_interval_ms.
+        const bool rescan = rescan_requested_.exchange(false);
+        if (!rescan && now < next_reconnect_ns_) {
           std::this_thread::sleep_for(std::chrono::milliseconds(10));
           continue;
         }
         next_reconnect_ns_ = now + static_cast<int64_t>(config_.reconnect_interval_ms * 1e6);
         counters_.SetState(ConnectionState::kReconnecting);
+        if (rescan) {
+          // A re-plugged USB3 Vision camera is a new libusb device: Aravis
+          // finds it only after its device list is rebuilt.
+          rescans_++;
+          std::lock_guard<std::mutex> lock(DeviceListMutex());
+          arv_update_device_list();
+        }
         std::string e;
         if (OpenDevice(&e) && StartStream(&e)) {
           counters_.reconnects++;
@@ -588,6 +648,8 @@ class AravisSource : public CameraSource {
   ArvStream* stream_ = nullptr;
   gulong control_lost_handler_ = 0;
   std::atomic<bool> control_lost_{false};
+  std::atomic<bool> rescan_requested_{false};
+  std::atomic<uint64_t> rescans_{0};
   std::mutex control_mutex_;  // camera_/stream_ creation and destruction vs. trigger
   mutable std::mutex info_mutex_;
   CameraInfo info_;
@@ -599,6 +661,7 @@ class AravisSource : public CameraSource {
   std::vector<FrameRef> lent_;  // pooled buffers currently lent to the stream
   int lent_count_ = 0;
   std::thread thread_;
+  std::thread reaper_;  // destroys the stream and camera of a lost camera (AbandonDevice)
   std::atomic<bool> stop_{false};
   int64_t frames_expected_since_ns_ = 0;
   int64_t next_reconnect_ns_ = 0;
@@ -629,6 +692,7 @@ namespace conetrack::drivers {
 
 std::vector<std::string> ListAravisDevices() {
   std::vector<std::string> out;
+  std::lock_guard<std::mutex> lock(internal::DeviceListMutex());
   arv_update_device_list();
   const unsigned n = arv_get_n_devices();
   for (unsigned i = 0; i < n; ++i) {

@@ -119,6 +119,7 @@ struct CameraStatistics {
   uint64_t frames_dropped_no_buffer = 0;  // arrived with no free pooled buffer
   uint64_t disconnects = 0;         // times the camera was declared lost
   uint64_t reconnects = 0;          // successful automatic re-opens
+  uint64_t rescans = 0;             // device-list re-scans on a hot-plug arrival (aravis)
   double fps = 0;                   // received frames per second over the last ~1 s
   int queue_fill = 0;               // frames waiting in the ring
   int queue_capacity = 0;
@@ -160,6 +161,10 @@ class CameraSource {
   const CameraConfig& config() const { return config_; }
   int camera_index() const { return camera_index_; }
 
+  // A device appeared on a bus (USB hot-plug arrival, see usb_hotplug.h): a
+  // source whose camera is lost re-scans and tries to re-open it now rather
+  // than at its next periodic retry. Any thread; returns at once.
+  virtual void RequestRescan() {}
   // Software trigger (GenICam TriggerSoftware) for pulse `sequence`; false
   // when not supported or on a communication error. Safe to call from the
   // trigger thread. A successful fire is remembered so that the frame it

@@ -518,6 +518,79 @@ TEST_F(FakeRigTest, KilledCameraIsDetectedWithinOneSecondAndReconnects) {
             static_cast<SoftwareTrigger*>(acq.trigger())->fire_errors(0) + 1);
 }
 
+// USB hot-plug wiring: an arrival event (injected through the
+// HotplugEventSource interface; no USB3 Vision camera on this machine, the
+// fake GigE camera stands in for the device coming back) makes the lost
+// camera re-scan and reconnect at once, long before its periodic retry.
+TEST_F(FakeRigTest, HotplugArrivalReconnectsTheLostCameraAtOnce) {
+  PREPARE_ADDRESSES(70, 1);
+  FakeRigOptions ro;
+  ro.num_cameras = 1;
+  ro.first_host = 70;
+  FakeGigeRig rig(ro);
+  std::string error;
+  ASSERT_TRUE(rig.Start(&error)) << error;
+  AcquisitionOptions o = SoftwareTriggered(rig, 30.0);
+  o.cameras[0].reconnect_interval_ms = 60'000;  // the periodic retry cannot be what reconnects
+  Acquisition acq(o);
+  auto events = std::make_unique<FakeHotplugEventSource>();
+  FakeHotplugEventSource* inject = events.get();
+  acq.SetHotplugSource(std::move(events));
+  ASSERT_TRUE(acq.Open(&error)) << error;
+  ASSERT_TRUE(acq.Start(&error)) << error;
+  EXPECT_EQ(acq.statistics().hotplug_status, "fake");
+  std::atomic<bool> stop{false};
+  std::thread consumer([&] {
+    FrameSet set;
+    while (!stop) acq.WaitFrameSet(&set, 50'000'000);
+  });
+  auto wait_for = [&](auto pred, double seconds) {
+    const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+    while (std::chrono::steady_clock::now() < until) {
+      if (pred()) return true;
+      std::this_thread::sleep_for(milliseconds(10));
+    }
+    return pred();
+  };
+  std::this_thread::sleep_for(milliseconds(800));
+  EXPECT_EQ(acq.source(0).state(), ConnectionState::kStreaming);
+  rig.Kill(0);  // "unplugged"
+  EXPECT_TRUE(inject->Inject(UsbHotplugEvent{false, 0x2676, 0xba02, 1, 7, HostNowNs()}));
+  EXPECT_TRUE(wait_for([&] { return acq.source(0).statistics().disconnects == 1; }, 2.0));
+  // The immediate retry at the loss fails (the camera is gone; opening a
+  // vanished GigE camera by address takes Aravis ~4.5 s); the next periodic
+  // one is 60 s away.
+  EXPECT_TRUE(wait_for(
+      [&] {
+        const CameraStatistics s = acq.source(0).statistics();
+        return s.state == ConnectionState::kLost && s.last_error.find("no such camera") != std::string::npos;
+      },
+      8.0))
+      << ConnectionStateName(acq.source(0).state()) << ": " << acq.source(0).statistics().last_error;
+  ASSERT_TRUE(rig.Revive(0, &error)) << error;  // "plugged back"
+  std::this_thread::sleep_for(milliseconds(1000));
+  EXPECT_NE(acq.source(0).state(), ConnectionState::kStreaming) << "reconnected without an event";
+  EXPECT_EQ(acq.source(0).statistics().reconnects, 0u);
+  const int64_t t0 = HostNowNs();
+  EXPECT_TRUE(inject->Inject(UsbHotplugEvent{true, 0x2676, 0xba02, 1, 8, HostNowNs()}));
+  const bool back = wait_for(
+      [&] {
+        const CameraStatistics s = acq.source(0).statistics();
+        return s.state == ConnectionState::kStreaming && s.reconnects == 1 && s.last_frame_host_ns > t0;
+      },
+      3.0);
+  std::printf("streaming again %.3f s after the arrival event\n", (HostNowNs() - t0) * 1e-9);
+  EXPECT_TRUE(back) << acq.source(0).statistics().last_error;
+  stop = true;
+  consumer.join();
+  const AcquisitionStatistics st = acq.statistics();
+  acq.Stop();
+  EXPECT_EQ(st.hotplug_arrivals, 1u);
+  EXPECT_EQ(st.hotplug_departures, 1u);
+  EXPECT_EQ(st.cameras[0].rescans, 1u);
+  EXPECT_EQ(st.cameras[0].reconnects, 1u);
+}
+
 TEST_F(FakeRigTest, SlowConsumerDropsOldestAndReceiverNeverStalls) {
   PREPARE_ADDRESSES(40, 1);
   FakeRigOptions ro;

@@ -12,6 +12,14 @@
 // this machine has no USB3 Vision camera, so arrival/departure were not
 // exercised; the monitor's start/stop and the capability check are tested.
 //
+// Wiring: Acquisition starts a UsbHotplugMonitor (AcquisitionOptions::
+// usb_hotplug) and, on every arrival, asks each camera source to re-scan
+// (CameraSource::RequestRescan): an Aravis source that has lost its camera
+// then calls arv_update_device_list and re-opens it at once instead of at its
+// next periodic retry (which stays as the fallback, with the silent-camera
+// watchdog). Events come through the HotplugEventSource interface, so that a
+// test can inject them (FakeHotplugEventSource).
+//
 // Thread-safety: Start/Stop from one thread; events() from any thread.
 #pragma once
 
@@ -32,14 +40,52 @@ struct UsbHotplugEvent {
   int64_t host_ns = 0;
 };
 
-class UsbHotplugMonitor {
+// Where hot-plug events come from. The handler runs on the source's own
+// thread (never inside libusb's callback) and must not block for long.
+class HotplugEventSource {
  public:
   using Handler = std::function<void(const UsbHotplugEvent&)>;
+  virtual ~HotplugEventSource() = default;
+  virtual const char* kind() const = 0;  // "libusb", "fake"
+  // False with a message when events cannot be delivered here.
+  virtual bool Start(Handler handler, std::string* error) = 0;
+  virtual void Stop() = 0;
+};
+
+// Test double: Inject() delivers an event to the handler on the calling thread.
+class FakeHotplugEventSource : public HotplugEventSource {
+ public:
+  const char* kind() const override { return "fake"; }
+  bool Start(Handler handler, std::string*) override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    handler_ = std::move(handler);
+    return true;
+  }
+  void Stop() override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    handler_ = nullptr;
+  }
+  // False when not started.
+  bool Inject(const UsbHotplugEvent& e) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!handler_) return false;
+    handler_(e);
+    return true;
+  }
+
+ private:
+  std::mutex mutex_;
+  Handler handler_;
+};
+
+class UsbHotplugMonitor : public HotplugEventSource {
+ public:
   UsbHotplugMonitor();
-  ~UsbHotplugMonitor();
+  ~UsbHotplugMonitor() override;
+  const char* kind() const override { return "libusb"; }
   // False with a message when libusb has no hotplug support here.
-  bool Start(Handler handler, std::string* error);
-  void Stop();
+  bool Start(Handler handler, std::string* error) override;
+  void Stop() override;
   bool running() const { return running_; }
   std::vector<UsbHotplugEvent> events() const;
   // True when libusb reports LIBUSB_CAP_HAS_HOTPLUG.
