@@ -1,7 +1,7 @@
 // bench_acquisition: throughput, latency and CPU cost of the acquisition layer.
 //
 //   bench_acquisition [--cameras 6] [--width 800] [--height 600] [--seconds 5]
-//                     [--rates 30,60,120,250,500,1000] [--gige] [--gige-rates 30,60,90,120]
+//                     [--rates 30,60,120,250,500,1000] [--gige] [--gige-rates 30,60,90,120] [--poll-hz F]
 //
 // Part 1 (always): N synthetic sources (DriverKind::kSynthetic with a renderer
 // that only writes the frame number, so the figures are the pipeline's own
@@ -175,6 +175,7 @@ int main(int argc, char** argv) {
   double seconds = 5;
   std::string rates = "30,60,120,250,500,1000", gige_rates = "30,60,90,120";
   bool gige = false;
+  double poll_hz = 0;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> const char* {
@@ -191,10 +192,11 @@ int main(int argc, char** argv) {
     else if (a == "--rates") rates = next();
     else if (a == "--gige") gige = true;
     else if (a == "--gige-rates") gige_rates = next();
+    else if (a == "--poll-hz") poll_hz = std::atof(next());
     else {
       std::fprintf(stderr,
                    "usage: bench_acquisition [--cameras N] [--width W] [--height H] [--seconds S] [--rates R1,R2]\n"
-                   "                         [--gige] [--gige-rates R1,R2]\n");
+                   "                         [--gige] [--gige-rates R1,R2] [--poll-hz F]\n");
       return 2;
     }
   }
@@ -205,6 +207,12 @@ int main(int argc, char** argv) {
   fro.first_host = 100;
   fro.width = width;
   fro.height = height;
+  // The fake cameras look for a software trigger every 1/trigger_poll_hz and
+  // busy-poll the last millisecond of each interval (fake_rig.h): fast enough
+  // for the highest rate, no faster.
+  double max_rate = 0;
+  for (double r : ParseList(gige_rates)) max_rate = std::max(max_rate, r);
+  fro.trigger_poll_hz = poll_hz > 0 ? poll_hz : std::max(100.0, 2 * max_rate);
   Child child;
   if (gige) {
     if (geteuid() != 0) {
@@ -250,8 +258,9 @@ int main(int argc, char** argv) {
   }
 
   if (gige) {
-    std::printf("-- %d fake GigE cameras (child process) -> Aravis source -> synchroniser, software trigger\n",
-                cameras);
+    std::printf("-- %d fake GigE cameras (child process, trigger poll %.0f Hz) -> Aravis source -> synchroniser, "
+                "software trigger\n",
+                cameras, fro.trigger_poll_hz);
     FakeGigeRig configs(fro);  // not started: only for CameraConfigs
     for (double rate : ParseList(gige_rates)) {
       AcquisitionOptions o;
