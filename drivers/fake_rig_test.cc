@@ -125,7 +125,6 @@ TEST(FakeRig, PatternRoundTrip) {
   EXPECT_FALSE(DecodeFramePattern(img.data(), 800, 600, 800, &counter, &index));
 }
 
-// 6 cameras, 800x600 Mono8, 30 fps (software trigger), 10 s.
 // Opens one fake camera by IP, by serial and by Aravis device id, and checks
 // on the camera's side what the source configured (ROI, exposure, pixel
 // format, trigger mode), then grabs software-triggered frames of the ROI.
@@ -195,16 +194,19 @@ TEST_F(FakeRigTest, OpensByIpSerialAndIdAndConfiguresRoiExposureTrigger) {
   }
 }
 
+// 6 cameras, 800x600 Mono8, 30 fps (software trigger), 10 s: every frame
+// received, every set complete and correctly grouped, 0 drops, statistics
+// agree (grouping asserted when the camera side was clean, see below).
 TEST_F(FakeRigTest, SixCamerasThirtyFpsTenSecondsLosesNothing) {
   PREPARE_ADDRESSES(2, 6);
   FakeRigOptions ro;
   ro.num_cameras = 6;
   ro.first_host = 2;
-  // 480x360 (124 GVSP packets a frame) rather than 800x600: on this 2-core
-  // host, shared with other jobs, 800x600 fake cameras fall behind and merge
-  // triggers. bench_acquisition measures 800x600.
-  ro.width = 480;
-  ro.height = 360;
+  // 800x600 Mono8 (the size). Before the fake cameras stopped
+  // spinning (FakeRigOptions::trigger_poll_hz) this test used 480x360,
+  // because 800x600 fake cameras fell behind and merged triggers.
+  ro.width = 800;
+  ro.height = 600;
   FakeGigeRig rig(ro);
   std::string error;
   ASSERT_TRUE(rig.Start(&error)) << error;
