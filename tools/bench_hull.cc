@@ -14,6 +14,7 @@
 //             the masks are consistent; a camera whose mask has parts that no
 //             other camera confirms (a calibration error, a segmentation error
 //             seen by one camera only) scores lower;
+//             (also against the mask's blobs that touch the hull only);
 //   rms_in    RMS distance (px) of the hull's outline pixels to the observed
 //             outline (the direction of the tracker's chamfer RMS: prediction ->
 //             observation): the best RMS any 3-D shape can reach;
@@ -187,7 +188,7 @@ int main(int argc, char** argv) {
   }
   std::sort(frames.begin(), frames.end());
   if (!dump.empty()) std::filesystem::create_directories(dump);
-  std::vector<std::vector<double>> iou(n), rin(n), rout(n);
+  std::vector<std::vector<double>> iou(n), iou_t(n), rin(n), rout(n);
   int next = 0;
   std::printf("voxel %.4f m (calibration units); per frame and camera: IoU, rms_in px (p90), rms_out px (p90)\n",
               voxel);
@@ -216,14 +217,21 @@ int main(int argc, char** argv) {
                 lo.z(), hi.x(), hi.y(), hi.z(), occupied, ms);
     for (int c = 0; c < n; ++c) {
       const cv::Mat rep = Reproject(g, rig.cameras[c]);
+      // The mask's blobs that touch the hull (drops objects seen by this camera alone, e.g. a leaning board).
+      cv::Mat labels, stats, cents, touched = cv::Mat::zeros(masks[c].size(), CV_8UC1);
+      const int nl = cv::connectedComponentsWithStats(masks[c], labels, stats, cents, 8, CV_32S);
+      for (int l = 1; l < nl; ++l)
+        if (cv::countNonZero((labels == l) & rep) > 0) touched.setTo(255, labels == l);
       const double i = tracker::MaskIoU(rep, masks[c]);
+      const double it = tracker::MaskIoU(rep, touched);
+      iou_t[c].push_back(it);
       double p_in = 0, p_out = 0;
       const double a = OutlineRms(rep, masks[c], &p_in), b = OutlineRms(masks[c], rep, &p_out);
       iou[c].push_back(i);
       rin[c].push_back(a);
       rout[c].push_back(b);
-      std::printf("  %s: IoU %.3f  rms_in %.2f (%.1f)  rms_out %.2f (%.1f)  mask %d px, hull %d px\n",
-                  rig.cameras[c].name().c_str(), i, a, p_in, b, p_out, cv::countNonZero(masks[c]),
+      std::printf("  %s: IoU %.3f (touching blobs %.3f)  rms_in %.2f (%.1f)  rms_out %.2f (%.1f)  mask %d px, hull %d px\n",
+                  rig.cameras[c].name().c_str(), i, it, a, p_in, b, p_out, cv::countNonZero(masks[c]),
                   cv::countNonZero(rep));
       if (!dump.empty()) {
         cv::Mat vis = img[c].clone();
@@ -244,8 +252,8 @@ int main(int argc, char** argv) {
       for (double x : v) s += x;
       return v.empty() ? 0 : s / v.size();
     };
-    std::printf("  %s: IoU %.3f  rms_in %.2f px  rms_out %.2f px\n", rig.cameras[c].name().c_str(), mean(iou[c]),
-                mean(rin[c]), mean(rout[c]));
+    std::printf("  %s: IoU %.3f (touching blobs %.3f)  rms_in %.2f px  rms_out %.2f px\n",
+                rig.cameras[c].name().c_str(), mean(iou[c]), mean(iou_t[c]), mean(rin[c]), mean(rout[c]));
   }
   return 0;
 }

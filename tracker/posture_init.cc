@@ -39,7 +39,64 @@ Eigen::Vector3d CentroidOffset(const BodyModel& model, const Pose& pose) {
   return sum / std::max(vol, 1e-12) - pose.root_translation_m;
 }
 
+// Vertical extent (z-up world) of the posed model's cones: axis end points +- the largest section radius.
+void VerticalExtent(const BodyModel& model, const Pose& pose, double* zmin, double* zmax) {
+  KinematicsData fk(model);
+  ForwardKinematics(model, pose, &fk, false);
+  *zmin = 1e30, *zmax = -1e30;
+  for (int p = 0; p < model.num_parts(); ++p) {
+    const Cone& c = model.parts()[p].cone;
+    for (double z : {c.z1, c.z2}) {
+      const double r = std::max(c.a, c.b) * std::max(0.0, 1 + c.k * z);
+      const double wz = (fk.world_from_part[p] * (c.part_from_cone * Eigen::Vector3d(0, 0, z))).z();
+      *zmin = std::min(*zmin, wz - r);
+      *zmax = std::max(*zmax, wz + r);
+    }
+  }
+}
+
+bool InAllMasks(const calib::Rig& rig, const std::vector<cv::Mat>& masks, const Eigen::Vector3d& p) {
+  Eigen::Vector2d px;
+  for (size_t c = 0; c < rig.cameras.size(); ++c) {
+    if (!rig.cameras[c].Project(p, &px)) return false;
+    const int x = static_cast<int>(std::lround(px.x())), y = static_cast<int>(std::lround(px.y()));
+    if (x < 0 || y < 0 || x >= masks[c].cols || y >= masks[c].rows || !masks[c].at<uint8_t>(y, x)) return false;
+  }
+  return true;
+}
+
 }  // namespace
+
+bool CoarseVisualHull(const calib::Rig& rig, const std::vector<cv::Mat>& masks, const Eigen::Vector3d& centre,
+                      double half_extent, int voxels, Eigen::Vector3d* lo, Eigen::Vector3d* hi,
+                      Eigen::Vector3d* centroid) {
+  Eigen::Vector3d a = centre - Eigen::Vector3d::Constant(half_extent), b = centre + Eigen::Vector3d::Constant(half_extent);
+  for (int pass = 0; pass < 2; ++pass) {
+    const Eigen::Vector3d size = b - a;
+    const double step = size.maxCoeff() / std::max(4, voxels);
+    const Eigen::Vector3i n = (size / step).array().ceil().cast<int>().max(1);
+    Eigen::Vector3d olo = Eigen::Vector3d::Constant(1e30), ohi = Eigen::Vector3d::Constant(-1e30), sum = Eigen::Vector3d::Zero();
+    int count = 0;
+    for (int k = 0; k < n.z(); ++k)
+      for (int j = 0; j < n.y(); ++j)
+        for (int i = 0; i < n.x(); ++i) {
+          const Eigen::Vector3d p = a + step * Eigen::Vector3d(i + 0.5, j + 0.5, k + 0.5);
+          if (!InAllMasks(rig, masks, p)) continue;
+          olo = olo.cwiseMin(p);
+          ohi = ohi.cwiseMax(p);
+          sum += p;
+          ++count;
+        }
+    if (count == 0) return false;
+    *lo = olo - Eigen::Vector3d::Constant(0.5 * step);
+    *hi = ohi + Eigen::Vector3d::Constant(0.5 * step);
+    *centroid = sum / count;
+    // Second pass: the occupied box with a margin of one coarse voxel.
+    a = *lo - Eigen::Vector3d::Constant(step);
+    b = *hi + Eigen::Vector3d::Constant(step);
+  }
+  return true;
+}
 
 std::vector<std::pair<std::string, Pose>> PostureTemplates(const BodyModel& model, const PostureInitOptions& o) {
   std::vector<std::pair<std::string, Pose>> t;
@@ -67,6 +124,13 @@ std::vector<std::pair<std::string, Pose>> PostureTemplates(const BodyModel& mode
     }
   }
   return t;
+}
+
+BodyModel WithGirth(const BodyModel& model, double girth) {
+  if (girth == 1) return model;
+  BodyModel m = model;
+  for (int p = 0; p < m.num_parts(); ++p) m = m.WithPartScale(p, 1.0, girth);
+  return m;
 }
 
 double MeanIoU(const BodyModel& model, const Pose& pose, const calib::Rig& rig, const std::vector<cv::Mat>& masks) {
@@ -121,12 +185,42 @@ PostureInitResult InitialiseFromPostures(const BodyModel& model, const calib::Ri
     int scale_index;
   };
   std::vector<Cand> cands;
-  std::vector<double> scales = init.scales.empty() ? std::vector<double>{1.0} : init.scales;
+  // Scales and root placement: from the visual hull (hull_scale), else the plain scales and the ray centroid.
+  const std::vector<std::pair<std::string, Pose>> templates = PostureTemplates(model, init);
+  std::vector<double> base_scale(templates.size(), 1.0);  // per template
+  Eigen::Vector3d place = centroid;
+  if (init.hull_scale) {
+    double dist = 0;
+    for (const auto& cam : rig.cameras) dist += (cam.center_in_world() - centroid).norm();
+    dist /= rig.cameras.size();
+    Eigen::Vector3d lo, hi, hc;
+    if (CoarseVisualHull(rig, masks, centroid, 0.5 * dist, init.hull_voxels, &lo, &hi, &hc)) {
+      res.hull_height = hi.z() - lo.z();
+      place = hc;
+      for (size_t t = 0; t < templates.size(); ++t) {
+        double z0, z1;
+        VerticalExtent(model, templates[t].second, &z0, &z1);
+        if (z1 > z0) base_scale[t] = res.hull_height / (z1 - z0);
+        if (std::getenv("CONETRACK_DEBUG_INIT"))
+          std::fprintf(stderr, "posture_init: hull z %.3f..%.3f, template '%s' z %.3f..%.3f -> scale %.3f\n", lo.z(),
+                       hi.z(), templates[t].first.c_str(), z0, z1, base_scale[t]);
+      }
+    }
+  }
+  std::vector<double> mult = init.scales.empty() ? std::vector<double>{1.0} : init.scales;
+  std::vector<double> scales, girths;    // per model
+  std::vector<int> model_template;       // per model: the template it is for (-1: all)
+  if (init.hull_scale && res.hull_height > 0) {
+    const std::vector<double> g = init.girths.empty() ? std::vector<double>{1.0} : init.girths;
+    for (size_t t = 0; t < templates.size(); ++t)
+      for (double gi : g)
+        scales.push_back(base_scale[t]), girths.push_back(gi), model_template.push_back(static_cast<int>(t));
+  } else {
+    for (double s : mult) scales.push_back(s), girths.push_back(1.0), model_template.push_back(-1);
+  }
   std::vector<BodyModel> models;
   std::vector<std::unique_ptr<Tracker>> trackers;
-  for (double s : scales) {
-    models.push_back(model.Scaled(model.height_m() * s));
-  }
+  for (size_t i = 0; i < scales.size(); ++i) models.push_back(WithGirth(model.Scaled(model.height_m() * scales[i]), girths[i]));
   for (const BodyModel& m : models) trackers.push_back(std::make_unique<Tracker>(m, rig, o));
   auto refine = [&](Cand* c, int passes) {
     Tracker& tracker = *trackers[c->scale_index];
@@ -142,7 +236,11 @@ PostureInitResult InitialiseFromPostures(const BodyModel& model, const calib::Ri
   const int H = std::max(1, init.headings);
   for (size_t si = 0; si < models.size(); ++si) {
     const BodyModel& m = models[si];
-    for (const auto& [name, tmpl] : PostureTemplates(m, init)) {
+    const auto scaled_templates = PostureTemplates(m, init);
+    for (size_t t = 0; t < scaled_templates.size(); ++t) {
+      if (model_template[si] >= 0 && model_template[si] != static_cast<int>(t)) continue;
+      const std::string& name = scaled_templates[t].first;
+      const Pose& tmpl = scaled_templates[t].second;
       for (int h = 0; h < H; ++h) {
         Cand c;
         c.name = name;
@@ -150,12 +248,12 @@ PostureInitResult InitialiseFromPostures(const BodyModel& model, const calib::Ri
         c.scale_index = static_cast<int>(si);
         c.pose = tmpl;
         c.pose.root_rotation = RotationFromVector(Eigen::Vector3d(0, 0, c.heading * kDeg));
-        c.pose.root_translation_m = centroid - CentroidOffset(m, c.pose);
+        c.pose.root_translation_m = place - CentroidOffset(m, c.pose);
         const double iou0 = debug ? MeanIoU(m, c.pose, rig, masks) : 0;
         refine(&c, std::max(1, init.refine_passes));
         if (debug)
-          std::fprintf(stderr, "posture_init: scale %.2f %-24s heading %5.1f: IoU %.3f -> %.3f, rms %.2f px, score %.3f\n",
-                       scales[si], name.c_str(), c.heading, iou0, c.iou, c.rms, c.score);
+          std::fprintf(stderr, "posture_init: scale %.2f girth %.2f %-24s heading %5.1f: IoU %.3f -> %.3f, rms %.2f px, score %.3f\n",
+                       scales[si], girths[si], name.c_str(), c.heading, iou0, c.iou, c.rms, c.score);
         cands.push_back(c);
         ++res.candidates;
       }
@@ -171,6 +269,7 @@ PostureInitResult InitialiseFromPostures(const BodyModel& model, const calib::Ri
   res.posture = best.name;
   res.heading_deg = best.heading;
   res.scale = scales[best.scale_index];
+  res.girth = girths[best.scale_index];
   res.score = best.score;
   res.iou = best.iou;
   res.rms_px = best.rms;

@@ -42,13 +42,33 @@ struct PostureInitOptions {
   // Overall model scales tried (BodyModel::Scaled relative to the given model): a calibration whose metric
   // scale is off, or a subject much taller or shorter than the model, is otherwise not initialisable.
   std::vector<double> scales = {1.0, 1.25, 1.5, 1.75};
+  // Visual-hull guess (the recommended mode for an unknown subject / calibration scale): a coarse visual hull
+  // is carved from the masks (voxel centres inside every camera's mask, hull_voxels along its longest side);
+  // each template is scaled so that its vertical extent equals the hull's (the subject's size), and the
+  // root is placed at the hull's voxel centroid; `girths` then multiply the radii of every part (clothes,
+  // build: a physically scaled cone model is often too thin for a real silhouette, and only a girth keeps the
+  // score from preferring a too large, folded body). `scales` are not used then. Falls back to the ray
+  // centroid and the plain scales when the hull is empty.
+  bool hull_scale = false;
+  std::vector<double> girths = {1.5, 1.75, 2.0};
+  int hull_voxels = 48;
 };
+
+// Coarse visual hull of the masks in the rig's world (z up): the voxel centres inside every camera's mask,
+// within a box of half size half_extent around `centre`, refined once in the occupied box. Returns false
+// when no voxel survives. lo/hi: occupied box; centroid: mean of the occupied voxel centres.
+bool CoarseVisualHull(const calib::Rig& rig, const std::vector<cv::Mat>& masks, const Eigen::Vector3d& centre,
+                      double half_extent, int voxels, Eigen::Vector3d* lo, Eigen::Vector3d* hi,
+                      Eigen::Vector3d* centroid);
 
 struct PostureInitResult {
   bool ok = false;
   std::string message;
   Pose pose;
   double scale = 1;          // the winner's scale (the pose is a pose of model.Scaled(height * scale))
+  double hull_height = 0;    // vertical extent of the visual hull (hull_scale; 0 when not computed)
+  double girth = 1;          // the winner's radius multiplier (hull_scale): the model is
+                             // WithGirth(model.Scaled(height * scale), girth)
   std::string posture;       // template name of the winner
   double heading_deg = 0;
   double score = 0, iou = 0, rms_px = 0;
@@ -57,6 +77,9 @@ struct PostureInitResult {
 
 // The named template postures of a default-topology model (joint angles only; root at zero).
 std::vector<std::pair<std::string, Pose>> PostureTemplates(const BodyModel& model, const PostureInitOptions& options);
+
+// The model with the radii of every part multiplied by `girth` (lengths unchanged).
+BodyModel WithGirth(const BodyModel& model, double girth);
 
 // Mean IoU of the rendered model against the masks (all cameras).
 double MeanIoU(const BodyModel& model, const Pose& pose, const calib::Rig& rig, const std::vector<cv::Mat>& masks);

@@ -427,8 +427,10 @@ FitStats EvaluatePose(const BodyModel& model, const calib::Rig& rig, const Track
 
 // Bootstrap on the first frames: initialisation (tracker initializer vs posture templates),
 // static-object mask, subject fit. Sets result->model, *start (pose of frame 0) and *statics.
-void Bootstrap(const TrackSessionOptions& o, const Segmenter& seg, TrackSessionResult* result,
+void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSessionResult* result,
                StaticObjectMask* statics, Pose* start, const ProgressFn& progress) {
+  TrackSessionOptions o = session;  // the bootstrap's tracker options
+  if (!o.bootstrap_coverage) o.tracker.coverage_lost_fraction = 0;
   const calib::Rig& rig = o.rig;
   std::vector<std::vector<cv::Mat>> observed;
   {
@@ -468,13 +470,14 @@ void Bootstrap(const TrackSessionOptions& o, const Segmenter& seg, TrackSessionR
     result->summary.init_method = "initializer";
   }
   if (o.posture_init) {
-    const PostureInitResult pr = InitialiseFromPostures(model, rig, o.tracker, observed[0]);
+    const PostureInitResult pr = InitialiseFromPostures(model, rig, o.tracker, observed[0], o.posture);
     if (pr.ok) {
       double iou = 0;
-      const BodyModel scaled = model.Scaled(model.height_m() * pr.scale);
+      const BodyModel scaled = WithGirth(model.Scaled(model.height_m() * pr.scale), pr.girth);
       const double sc = score_of(scaled, pr.pose, observed[0], &iou);
       log << "posture templates: best '" << pr.posture << "' heading " << pr.heading_deg << " deg, scale "
-          << pr.scale << ", score " << sc << " (IoU " << iou << ", " << pr.candidates << " candidates); ";
+          << pr.scale << " (visual hull height " << pr.hull_height << " m), girth " << pr.girth << ", score " << sc << " (IoU " << iou << ", "
+          << pr.candidates << " candidates); ";
       if (sc < best) {
         best = sc;
         pose = pr.pose;
@@ -647,6 +650,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
   KinematicsData fk(result.model);
   std::vector<cv::Mat> inputs, frames_img, masks, predicted(n), track_masks, person_masks;
   std::vector<Eigen::Vector3d> prev_joints;
+  double rms_ema = -1;  // running RMS of the tracked frames (jump rejection)
   const double t_start = NowMs();
   for (int f = 0; total <= 0 || f < total; ++f) {
     if (!src.Read(&inputs)) break;
@@ -687,7 +691,10 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
         double step = 0;
         for (size_t j = 0; j < fitted_joints.size(); ++j)
           step = std::max(step, 1000 * (fitted_joints[j] - start_joints[j]).norm());
-        if (step > o.jump_reject_mm && fr.initial_rms_px - fr.rms_px < o.jump_min_gain_px) {
+        // Only while the start pose still explains the frame about as well as the recent frames did: when the
+        // observation changed (the start pose's RMS rose), the fit's move is accepted.
+        const bool start_still_fits = rms_ema > 0 && fr.initial_rms_px <= rms_ema + o.jump_min_gain_px;
+        if (step > o.jump_reject_mm && start_still_fits && fr.initial_rms_px - fr.rms_px < o.jump_min_gain_px) {
           const FitStats st = EvaluatePose(result.model, o.rig, track_options, track_masks, start);
           tracker->SetPose(start);
           fr.pose = start;
@@ -711,6 +718,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
       rec.status = fr.status;
       rec.initialised = fr.initialised || f == 0;  // frame 0: initialised by the bootstrap
       rec.jump_rejected = jump_rejected;
+      if (fr.status == TrackStatus::kTracking) rms_ema = rms_ema < 0 ? fr.rms_px : 0.9 * rms_ema + 0.1 * fr.rms_px;
       rec.rms_px = fr.rms_px;
       rec.rms_px_per_camera = fr.rms_px_per_camera;
       rec.iterations = fr.iterations;

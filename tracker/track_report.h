@@ -36,6 +36,7 @@
 #include "calib/camera.h"
 #include "tracker/body_model.h"
 #include "tracker/kinematics.h"
+#include "tracker/posture_init.h"
 #include "tracker/silhouette.h"
 #include "tracker/subject_fit.h"
 #include "tracker/tracker.h"
@@ -90,7 +91,16 @@ struct TrackSessionOptions {
   //  initialisation (the tracker's own initializer and the posture templates, best IoU/RMS score wins),
   //  static-object mask (the chair), subject scale / part groups; then tracking starts at frame 0.
   int bootstrap_frames = 8;
+  // The tracker's silhouette-coverage test and chain re-fits (TrackerOptions::coverage_lost_fraction) during
+  // the bootstrap's many candidate fits; off: ~5x faster bootstrap (tracking keeps o.tracker's setting).
+  bool bootstrap_coverage = false;
   bool posture_init = true;              // also try the whole-body posture templates (seated, standing)
+  PostureInitOptions posture = [] {      // their options: scale and placement from the visual hull
+    PostureInitOptions p;
+    p.hull_scale = true;
+    p.headings = 12;
+    return p;
+  }();
   bool estimate_subject = true;          // overall scale from the first frames
   bool estimate_parts = true;            // and lengths / radii per part group
   bool static_object_model = true;       // chair: foreground that stays and the model does not explain
@@ -103,7 +113,9 @@ struct TrackSessionOptions {
   // Temporal stability (the tracker's LM finds a different local optimum for a limb from one frame to the
   // next although the person barely moves): a fitted pose whose largest joint-centre displacement from the
   // frame's start pose (the previous estimate) exceeds jump_reject_mm is rejected, and the start pose kept,
-  // unless the fit lowered the RMS by more than jump_min_gain_px (a real motion does). 0 disables it.
+  // unless the fit lowered the RMS by more than jump_min_gain_px (a real motion does) or the start pose's RMS
+  // exceeds the running RMS of the recent frames by more than jump_min_gain_px (the observation changed).
+  // 0 disables it.
   double jump_reject_mm = 0;
   double jump_min_gain_px = 0.5;
   std::string report_dir;                // empty: no report files
