@@ -54,6 +54,8 @@ const char* kUsage =
     "  --no-coverage-recovery  only flag coverage failures, do not re-fit the chains\n"
     "  --rest W / --prior W / --ftol T  tracker rest prior weight, prior to the start pose, LM function tolerance\n"
     "  --rest-observed S    rest prior scaled by S / (S + J^T J diagonal) per DOF (0: uniform)\n"
+    "  --init-candidates N  torso headings completed with limbs at initialisation (default 4)\n"
+    "  --no-init-refine     no mirrored-pair swaps / least-supported chain re-fits at initialisation\n"
     "  --c2f-relative F     coarse-to-fine fallback skipped when the fit ends below F x the running RMS (0: off)\n"
     "  --seed N             seed of the shape mismatch, noise and calibration error (default 1)\n"
     "  --max-iterations N   LM iterations per frame (default: the tracker's)\n"
@@ -166,6 +168,8 @@ int RunEval(int argc, char** argv) {
     if (a == "--help" || a == "-h") {
       std::fputs(kUsage, stdout);
       return 0;
+    } else if (a == "--no-init-refine") {
+      o.tracker.init_refine_chains = false;
     } else if (a == "--no-coverage-recovery") {
       o.tracker.coverage_recovery = false;
     } else if (a == "--no-sliding") {
@@ -187,6 +191,9 @@ int RunEval(int argc, char** argv) {
     } else if (a == "--bvh-scale") {
       if (!ParseDouble(v, &d) || !(d > 0)) return Fail("--bvh-scale expects metres per unit > 0, got '" + v + "'");
       o.bvh_scale_m_per_unit = d;
+    } else if (a == "--init-candidates") {
+      if (!ParseInt(v, &n) || n < 1 || n > 64) return Fail("--init-candidates expects an integer in [1, 64], got '" + v + "'");
+      o.tracker.init_heading_candidates = static_cast<int>(n);
     } else if (a == "--frames" || a == "--start" || a == "--cameras" || a == "--seed" || a == "--max-iterations") {
       if (!ParseInt(v, &n) || n < 0 || n > 100000000) return Fail(a + " expects a non-negative integer, got '" + v + "'");
       if (a == "--frames") o.frames = static_cast<int>(n);

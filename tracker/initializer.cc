@@ -437,11 +437,11 @@ InitResult Initializer::Run(const std::vector<cv::Mat>& masks) {
     for (const auto& chain : chains) FitChainFromStarts(chain, &placed, &q, &res.iterations);
     // Legs (and arms) placed one after the other can take each other's silhouettes (a running stride):
     // try each pair swapped and mirrored.
-    TryMirroredPairs(all_active, &q, &res.iterations);
+    if (options_.init_refine_chains) TryMirroredPairs(all_active, &q, &res.iterations);
     res.iterations += Fit(all_active, all_free, 40, &q).iterations;
     // The least supported chains re-fitted from every start, as in Recover(): a leg fitted on the other leg's
     // silhouette, an arm inside the torso.
-    RefitLeastSupported(chains, 2, &q, &res.iterations);
+    if (options_.init_refine_chains) RefitLeastSupported(chains, 2, &q, &res.iterations);
     finals.push_back({Disagreement(q), q});
     if (std::getenv("CONETRACK_INIT_TRACE"))
       std::fprintf(stderr, "init candidate heading %.1f deg torso cost %.1f -> disagreement %.4f\n",

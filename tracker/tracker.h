@@ -103,6 +103,7 @@ struct TrackerOptions {
   int init_heading_samples = 12;     // headings tried for the root
   int init_starts_per_chain = 6;     // starting poses tried per limb chain
   int init_heading_candidates = 4;   // torso headings completed with limbs (the best, its opposite, others)
+  bool init_refine_chains = true;    // mirrored left/right pair swaps and least-supported chain re-fits (init)
 
   bool IsValid(std::string* error) const;
 };
