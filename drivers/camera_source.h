@@ -194,9 +194,12 @@ class CameraSource {
   // trigger_sequence for the next frame, which arrived at host_ns after
   // `skipped` frames the camera sent but we never received (frame-id gap).
   // Software trigger: the sequence of the matching fire (the camera makes one
-  // frame per trigger, in order); fires older than one trigger period at the
-  // frame's arrival produced no frame (the camera missed them) and are
-  // discarded, so a frame must arrive within one period of its trigger. Hardware trigger: the
+  // frame per trigger, in order). With the hand-shake (AwaitOutstandingFrame)
+  // only one fire is queued and it is the match; with several queued (a fire
+  // sent after the hold limit), see the camera-clock match below; without a
+  // camera timestamp, fires older than one trigger period at the frame's
+  // arrival produced no frame (the camera missed them) and are discarded, so
+  // a frame must arrive within one period of its trigger. Hardware trigger: the
   // first frame is matched by time to the trigger log, the following ones by
   // continuity of the camera's frame counter (checked against the log).
   // Free run: -1. Called from the receive thread only.

@@ -267,6 +267,45 @@ TEST(Acquisition, SyntheticRigGivesCompleteNumberedSets) {
   for (const auto& c : st.cameras) EXPECT_GT(c.arrival_to_pop.count, 0u) << c.name;
 }
 
+TEST(Acquisition, HotplugEventsAreDeliveredWhileRunningAndCounted) {
+  AcquisitionOptions o;
+  CameraConfig c;
+  c.name = "syn0";
+  c.driver = DriverKind::kSynthetic;
+  c.frame_rate_hz = 100;
+  o.cameras.push_back(c);
+  o.source_options.render = CounterRender();
+  o.source_options.synthetic_width = 64;
+  o.source_options.synthetic_height = 48;
+  {
+    // No aravis camera: no monitor is started.
+    Acquisition acq(o);
+    std::string e;
+    ASSERT_TRUE(acq.Open(&e)) << e;
+    ASSERT_TRUE(acq.Start(&e)) << e;
+    EXPECT_EQ(acq.statistics().hotplug_status, "off");
+    acq.Stop();
+  }
+  Acquisition acq(o);
+  auto events = std::make_unique<FakeHotplugEventSource>();
+  FakeHotplugEventSource* inject = events.get();
+  acq.SetHotplugSource(std::move(events));
+  std::string e;
+  ASSERT_TRUE(acq.Open(&e)) << e;
+  EXPECT_FALSE(inject->Inject(UsbHotplugEvent{}));  // not started before Start()
+  ASSERT_TRUE(acq.Start(&e)) << e;
+  EXPECT_EQ(acq.statistics().hotplug_status, "fake");
+  EXPECT_TRUE(inject->Inject(UsbHotplugEvent{true, 0x2676, 0xba02, 1, 5, HostNowNs()}));
+  EXPECT_TRUE(inject->Inject(UsbHotplugEvent{false, 0x2676, 0xba02, 1, 5, HostNowNs()}));
+  EXPECT_TRUE(inject->Inject(UsbHotplugEvent{true, 0x2676, 0xba02, 1, 6, HostNowNs()}));
+  const AcquisitionStatistics st = acq.statistics();
+  EXPECT_EQ(st.hotplug_arrivals, 2u);
+  EXPECT_EQ(st.hotplug_departures, 1u);
+  EXPECT_EQ(st.cameras[0].rescans, 0u);  // a synthetic source has nothing to re-scan
+  acq.Stop();
+  EXPECT_FALSE(inject->Inject(UsbHotplugEvent{}));  // stopped with the acquisition
+}
+
 TEST(Acquisition, InvalidConfigurationIsRejectedBeforeOpeningAnything) {
   AcquisitionOptions o;
   std::string e;
