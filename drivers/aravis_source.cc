@@ -151,9 +151,13 @@ class AravisSource : public CameraSource {
   bool FireSoftwareTrigger(int64_t sequence) override {
     if (counters_.GetState() != ConnectionState::kStreaming) return false;
     // One numbered fire outstanding at a time (see AwaitOutstandingFrame):
-    // hold this one until the previous fire's frame arrived, for at most 3/4
-    // period. Unnumbered priming fires (Acquisition::Start) are not held.
-    if (sequence >= 0) AwaitOutstandingFrame(trigger_period_ns_.load() * 3 / 4);
+    // hold this one until the previous fire's frame arrived, for at most
+    // software_trigger_hold_ms (3/4 period by default). Unnumbered priming
+    // fires (Acquisition::Start) are not held.
+    const int64_t hold_ns = config_.software_trigger_hold_ms < 0
+                                ? trigger_period_ns_.load() * 3 / 4
+                                : static_cast<int64_t>(config_.software_trigger_hold_ms * 1e6);
+    if (sequence >= 0 && hold_ns > 0) AwaitOutstandingFrame(hold_ns);
     // The command is sent on our own reference to the camera, without
     // holding control_mutex_: to a camera that has just vanished it blocks
     // for Aravis's GVCP retries (seconds), and the receive thread must be

@@ -83,6 +83,9 @@ bool CameraConfig::IsValid(std::string* error) const {
   if (stream_buffers < 2 || stream_buffers > 256) return fail("stream_buffers must be 2..256");
   if (downstream_buffers < 1 || downstream_buffers > 1024) return fail("downstream_buffers must be 1..1024");
   if (stall_timeout_ms < 0) return fail("stall_timeout_ms must be >= 0");
+  if (!std::isfinite(software_trigger_hold_ms) || software_trigger_hold_ms > 10000)
+    return fail("software_trigger_hold_ms " + std::to_string(software_trigger_hold_ms) +
+                " must be < 0 (automatic), 0 (off) or up to 10000 ms");
   if (trigger_mode == TriggerMode::kHardware && trigger_source.empty())
     return fail("trigger_source: required for trigger 'hardware' (e.g. \"Line0\")");
   if ((driver == DriverKind::kAravis || driver == DriverKind::kVideo) && id.empty())
@@ -108,7 +111,7 @@ bool ParseCameraConfig(const nlohmann::json& j, const std::string& where, Camera
   static const std::set<std::string> known = {
       "name", "driver", "id", "pixel_format", "roi", "exposure_us", "gain_db", "frame_rate_hz",
       "trigger", "trigger_source", "packet_size", "socket_buffer", "ring_capacity", "stream_buffers", "downstream_buffers",
-      "stall_timeout_ms", "auto_reconnect", "realtime_priority", "loop", "paced"};
+      "stall_timeout_ms", "software_trigger_hold_ms", "auto_reconnect", "realtime_priority", "loop", "paced"};
   for (auto it = j.begin(); it != j.end(); ++it)
     if (!known.count(it.key())) return fail("unknown key '" + it.key() + "'");
   CameraConfig c;
@@ -141,6 +144,7 @@ bool ParseCameraConfig(const nlohmann::json& j, const std::string& where, Camera
     c.stream_buffers = j.value("stream_buffers", c.stream_buffers);
     c.downstream_buffers = j.value("downstream_buffers", c.downstream_buffers);
     c.stall_timeout_ms = j.value("stall_timeout_ms", c.stall_timeout_ms);
+    c.software_trigger_hold_ms = j.value("software_trigger_hold_ms", c.software_trigger_hold_ms);
     c.auto_reconnect = j.value("auto_reconnect", c.auto_reconnect);
     c.realtime_priority = j.value("realtime_priority", c.realtime_priority);
     c.loop = j.value("loop", c.loop);

@@ -84,6 +84,13 @@ struct CameraConfig {
   // expected; 0 = automatic: max(500 ms, 6 frame periods) (250 ms gave false
   // alarms on a loaded 2-core host).
   double stall_timeout_ms = 0;
+  // Software trigger hand-shake (CameraSource::AwaitOutstandingFrame): the
+  // fire for pulse k+1 waits at most this long for pulse k's frame; < 0:
+  // automatic, 3/4 of the trigger period; 0: never wait (a camera whose
+  // frames take longer than a period to arrive, e.g. a large sensor on a
+  // slow link). Fires sent with a frame still outstanding are numbered by
+  // the camera-clock match.
+  double software_trigger_hold_ms = -1;
   bool auto_reconnect = true;
   double reconnect_interval_ms = 250;
   bool realtime_priority = true;  // raise the receive/stream thread priority if allowed

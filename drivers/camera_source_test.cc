@@ -21,7 +21,8 @@ TEST(CameraConfig, ParsesAFullEntry) {
   const auto j = nlohmann::json::parse(R"({"name": "cam3", "driver": "aravis", "id": "127.0.0.5",
       "pixel_format": "BayerRG8", "roi": [8, 16, 640, 480], "exposure_us": 5000, "gain_db": 3,
       "frame_rate_hz": 60, "trigger": "hardware", "trigger_source": "Line1", "packet_size": 1500,
-      "socket_buffer": 1048576, "ring_capacity": 12, "stall_timeout_ms": 400})");
+      "socket_buffer": 1048576, "ring_capacity": 12, "stall_timeout_ms": 400,
+      "software_trigger_hold_ms": 0})");
   CameraConfig c;
   std::string e;
   ASSERT_TRUE(ParseCameraConfig(j, "rig.json: cameras[3]", &c, &e)) << e;
@@ -39,6 +40,8 @@ TEST(CameraConfig, ParsesAFullEntry) {
   EXPECT_EQ(c.ring_capacity, 12);
   EXPECT_EQ(c.pool_size(), c.stream_buffers + 12 + c.downstream_buffers);
   EXPECT_DOUBLE_EQ(c.effective_stall_timeout_ms(), 400);
+  EXPECT_DOUBLE_EQ(c.software_trigger_hold_ms, 0);
+  EXPECT_DOUBLE_EQ(CameraConfig().software_trigger_hold_ms, -1);  // automatic by default
 }
 
 TEST(CameraConfig, MalformedEntriesNameTheCameraAndTheSetting) {
@@ -57,6 +60,7 @@ TEST(CameraConfig, MalformedEntriesNameTheCameraAndTheSetting) {
       {R"({"name": "left", "driver": "v4l2", "id": "x"})", {"left", "driver 'v4l2'"}},
       {R"({"name": "left", "id": "x", "ring_capacity": 0})", {"left", "ring_capacity"}},
       {R"({"name": "left", "id": "x", "packet_size": 100})", {"left", "packet_size"}},
+      {R"({"name": "left", "id": "x", "software_trigger_hold_ms": 1e9})", {"left", "software_trigger_hold_ms"}},
       {R"({"name": "left", "driver": "aravis"})", {"left", "id: required"}},
       {R"({"name": "left", "id": "x", "frame_rate_hz": "fast"})", {"rig.json: cameras[0]", "wrong type"}},
       {R"({"id": "x"})", {"'name' is required"}},
