@@ -68,3 +68,4 @@ conetrack_test(NAME tracker_chamfer_test SOURCES chamfer_test.cc LIBS conetrack_
 conetrack_test(NAME tracker_tracker_test SOURCES tracker_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_initializer_test SOURCES initializer_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_coverage_test SOURCES coverage_test.cc LIBS conetrack_tracker)
+conetrack_test(NAME tracker_solver_test SOURCES solver_test.cc LIBS conetrack_tracker)
