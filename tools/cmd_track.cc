@@ -61,6 +61,8 @@ const char* kUsage =
     "                       the previous frame's value (px^2/rad^2; the tracker's default is 100)\n"
     "  --rest-prior W       pull of each joint angle towards the zero pose (TrackerOptions::rest_prior_weight)\n"
     "  --max-iterations N   LM iterations per frame\n"
+    "  --static-remove      cut static objects out of the tracker's masks (default: fill them with the\n"
+    "                       model's own prediction)\n"
     "  --bootstrap-coverage the tracker's coverage test also in the bootstrap's candidate fits (slow)\n"
     "  --no-coarse-to-fine  no torso-first refit of frames with a large start residual\n"
     "  --jump-reject MM     keep the previous pose when the fit moves a joint centre by more than MM (rig units\n"
@@ -86,7 +88,7 @@ int RunTrack(int argc, char** argv) {
   double height = 0, scale_min = 0.8, scale_max = 1.2, lost_rms = defaults.tracker.lost_rms_px;
   int bootstrap = 8;
   bool constant_velocity = defaults.tracker.constant_velocity, coarse_to_fine = true,
-       bootstrap_coverage = defaults.bootstrap_coverage;
+       bootstrap_coverage = defaults.bootstrap_coverage, static_fill = defaults.static_fill;
   double prior_weight = defaults.temporal_prior_weight, rest_prior = -1, jump_reject = defaults.jump_reject_mm,
          jump_gain = defaults.jump_min_gain_px;
   int max_iterations = -1;
@@ -169,6 +171,7 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--max-iterations") { if (!integer(i, "--max-iterations", &max_iterations)) return 2; }
     else if (a == "--no-coarse-to-fine") coarse_to_fine = false;
     else if (a == "--bootstrap-coverage") bootstrap_coverage = true;
+    else if (a == "--static-remove") static_fill = false;
     else if (a == "--jump-reject") { if (!real0(i, "--jump-reject", &jump_reject)) return 2; }
     else if (a == "--jump-gain") { if (!real0(i, "--jump-gain", &jump_gain)) return 2; }
     else if (a == "--quiet") quiet = true;
@@ -219,6 +222,7 @@ int RunTrack(int argc, char** argv) {
   if (!coarse_to_fine) o.tracker.coarse_to_fine_rms_px = 0;
   o.jump_reject_mm = jump_reject;
   o.bootstrap_coverage = bootstrap_coverage;
+  o.static_fill = static_fill;
   o.jump_min_gain_px = jump_gain;
   o.posture_init = posture_init;
   o.bootstrap_frames = std::max(1, bootstrap);

@@ -34,6 +34,8 @@ target_link_libraries(conetrack_tracker PRIVATE nlohmann_json::nlohmann_json)
 conetrack_test(NAME tracker_silhouette_test SOURCES silhouette_test.cc LIBS conetrack_tracker TIMEOUT 120)
 conetrack_test(NAME tracker_track_report_test SOURCES track_report_test.cc
                LIBS conetrack_tracker nlohmann_json::nlohmann_json TIMEOUT 300)
+conetrack_test(NAME tracker_track_report_utrecht_test SOURCES utrecht_accuracy_test.cc LIBS conetrack_tracker
+               TIMEOUT 300)
 
 # Synthetic rig, motions, BVH import, evaluation (synth/eval engineer).
 target_sources(conetrack_tracker PRIVATE

@@ -545,7 +545,7 @@ TrackSessionOptions TrackSessionDefaults() {
   // Utrecht: 8 instead of 53 losses without it (the person barely moves; a prediction overshoots).
   o.tracker.constant_velocity = false;
   o.temporal_prior_weight = 3000;
-  o.jump_reject_mm = 30;
+  o.jump_reject_mm = 15;
   o.jump_min_gain_px = 0.5;
   return o;
 }
@@ -670,10 +670,14 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
     if (tracker) {
       // Static objects: inside them the observation is replaced by the prediction at the start pose.
       if (statics.ready()) {
-        ForwardKinematics(result.model, tracker->pose(), &fk);
-        for (size_t c = 0; c < n; ++c) RenderSilhouette(result.model, fk, o.rig.cameras[c], &predicted[c]);
-        statics.Apply(masks, predicted, &track_masks);
         statics.RemoveFrom(masks, &person_masks);
+        if (o.static_fill) {
+          ForwardKinematics(result.model, tracker->pose(), &fk);
+          for (size_t c = 0; c < n; ++c) RenderSilhouette(result.model, fk, o.rig.cameras[c], &predicted[c]);
+          statics.Apply(masks, predicted, &track_masks);
+        } else {
+          track_masks = person_masks;
+        }
       } else {
         track_masks = masks;
         person_masks = masks;

@@ -105,6 +105,10 @@ struct TrackSessionOptions {
   bool estimate_parts = true;            // and lengths / radii per part group
   bool static_object_model = true;       // chair: foreground that stays and the model does not explain
   StaticObjectOptions static_objects;
+  // Tracker input inside the static-object mask: the model's own prediction at the frame's start pose (true,
+  // StaticObjectMask::Apply), or background (false: the static object is cut out of the mask, so the border
+  // between the person and the object becomes outline).
+  bool static_fill = true;
   SubjectFitOptions subject_fit;
   // Temporal prior of the tracking (not of the bootstrap): when > 0, TrackerOptions::prior_weight of the
   // per-frame tracker (px^2/rad^2, the pull of every joint angle towards its value at the frame's start, i.e.
