@@ -5,7 +5,7 @@
 //
 //   conetrack fake-rig --cameras 6 [--motion FILE.bvh] [--lost-packets PER_MILLE]
 //                      [--lossy-camera I] [--first-host N] [--width W] [--height H]
-//                      [--seconds S] [--test-pattern] [--empty-frames N]
+//                      [--seconds S] [--test-pattern] [--empty-frames N] [--poll-hz F]
 //
 // Needs root (CAP_NET_ADMIN) to add 127.0.0.N/32 to lo unless the addresses
 // exist already; the addresses it added are removed again on exit (Ctrl-C,
@@ -36,7 +36,7 @@ using namespace conetrack;
 const char* kUsage =
     "usage: conetrack fake-rig [--cameras N] [--motion FILE.bvh] [--lost-packets PER_MILLE]\n"
     "                          [--lossy-camera I] [--first-host N] [--width W] [--height H]\n"
-    "                          [--seconds S] [--test-pattern] [--empty-frames N] [--fps F]\n"
+    "                          [--seconds S] [--test-pattern] [--empty-frames N] [--fps F] [--poll-hz F]\n"
     "\n"
     "Starts N fake GigE Vision cameras (libaravis ArvGvFakeCamera, real GVCP/GVSP) on\n"
     "127.0.0.<first-host> ... 127.0.0.<first-host + N - 1> (added to lo; needs root), serials CT0, CT1, ...\n"
@@ -54,6 +54,8 @@ const char* kUsage =
     "  --empty-frames N     the studio is empty for the first N frames (default 30; background models)\n"
     "  --test-pattern       a moving bar instead of the synthetic studio (cheaper)\n"
     "  --seconds S          stop after S seconds (default: run until Ctrl-C)\n"
+    "  --poll-hz F          how often a triggered camera looks for TriggerSoftware (default 100; must\n"
+    "                       exceed the trigger rate; each camera busy-polls ~1 ms per interval)\n"
     "\n"
     "The fake cameras send frames free-running or on TriggerSoftware; with TriggerSource Line0 they send\n"
     "nothing (Aravis's fake camera has no I/O lines).\n";
@@ -134,12 +136,15 @@ int RunFakeRig(int argc, char** argv) {
       double_opt(&seconds);
     } else if (a == "--test-pattern") {
       test_pattern = true;
+    } else if (a == "--poll-hz") {
+      double_opt(&options.trigger_poll_hz);
     } else {
       std::fprintf(stderr, "conetrack fake-rig: unknown option '%s'\n%s", a.c_str(), kUsage);
       return 2;
     }
   }
   if (options.num_cameras < 1 || options.num_cameras > 64) return Fail("--cameras must be 1..64");
+  if (!(options.trigger_poll_hz >= 1 && options.trigger_poll_hz <= 1000)) return Fail("--poll-hz must be 1..1000");
   if (options.first_host < 2 || options.first_host + options.num_cameras > 255)
     return Fail("--first-host must be >= 2 and first-host + cameras <= 255");
   if (lost_per_mille < 0 || lost_per_mille > 1000) return Fail("--lost-packets must be 0..1000 (per mille)");
