@@ -144,7 +144,7 @@ EvalSummary SummariseEval(const std::vector<EvalFrame>& frames, double lost_thre
   EvalSummary s;
   s.frames = static_cast<int>(frames.size());
   std::vector<double> no_twist, bone_dir;
-  std::vector<double> angle, mpjpe, rms, iters, ms, ms_dt, ms_fit, init_ms, angle_b, mpjpe_b, rms0, points, unexplained, ious;
+  std::vector<double> angle, mpjpe, rms, iters, ms, ms_dt, ms_fit, init_ms, angle_b, mpjpe_b, rms0, points, unexplained, ious, solves;
   for (const EvalFrame& f : frames) {
     auto accumulate = [](const std::vector<double>& v, std::vector<double>* sum) {
       if (sum->empty()) sum->assign(v.size(), 0.0);
@@ -179,6 +179,8 @@ EvalSummary SummariseEval(const std::vector<EvalFrame>& frames, double lost_thre
     }
     ++s.tracked_frames;
     iters.push_back(f.iterations);
+    solves.push_back(f.lm_solves);
+    if (f.coarse_to_fine) ++s.coarse_to_fine_frames;
     ms.push_back(f.ms_track);
     ms_dt.push_back(f.ms_distance_transform);
     ms_fit.push_back(f.ms_fit);
@@ -208,6 +210,7 @@ EvalSummary SummariseEval(const std::vector<EvalFrame>& frames, double lost_thre
   s.initial_rms_px = Mean(rms0);
   s.median_iterations = Median(iters);
   s.mean_iterations = Mean(iters);
+  s.mean_lm_solves = Mean(solves);
   s.tracker_ms_per_frame = Mean(ms);
   s.median_tracker_ms = Median(ms);
   s.ms_distance_transform = Mean(ms_dt);
@@ -323,6 +326,7 @@ EvalRun TrackRun(const SyntheticScene& scene, const Motion& motion, const Tracke
     ef.num_points = res.num_points;
     ef.num_hidden = res.num_hidden;
     ef.lm_solves = res.lm_solves;
+    ef.coarse_to_fine = res.coarse_to_fine;
     ef.unexplained_fraction = res.unexplained_fraction;
     ef.iou = res.iou;
     ef.coverage_lost = res.coverage_lost;
@@ -429,6 +433,8 @@ nlohmann::json SummaryObject(const EvalRun& run, const BodyModel& model) {
   j["initial_rms_px"] = s.initial_rms_px;
   j["median_iterations"] = s.median_iterations;
   j["mean_iterations"] = s.mean_iterations;
+  j["mean_lm_solves"] = s.mean_lm_solves;
+  j["coarse_to_fine_frames"] = s.coarse_to_fine_frames;
   j["lost_frames"] = s.lost_frames;
   j["frames_any_joint_over_100mm"] = s.frames_any_joint_over_threshold;
   j["tracker_lost_frames"] = s.tracker_lost_frames;

@@ -119,6 +119,7 @@ struct EvalFrame {
   double ms_distance_transform = 0, ms_fit = 0;
   int num_points = 0, num_hidden = 0;
   int lm_solves = 0;                // FrameResult::lm_solves
+  bool coarse_to_fine = false;      // FrameResult::coarse_to_fine
   double unexplained_fraction = -1; // FrameResult::unexplained_fraction (coverage.h), -1 when not computed
   double iou = -1;
   bool coverage_lost = false, recovered = false;
@@ -135,6 +136,8 @@ struct EvalSummary {
   double mean_angle_error_no_twist_deg = 0, mean_bone_direction_error_deg = 0;
   double rms_px = 0, median_rms_px = 0, initial_rms_px = 0;
   double median_iterations = 0, mean_iterations = 0;
+  double mean_lm_solves = 0;        // LM solves per tracked frame (1; +2 coarse-to-fine fallback; +1 recovery)
+  int coarse_to_fine_frames = 0;    // tracked frames that ran the coarse-to-fine fallback
   int lost_frames = 0;              // MPJPE > lost_threshold_mm
   int frames_any_joint_over_threshold = 0;
   int tracker_lost_frames = 0;      // frames the tracker itself flagged (lost / re-initialising)

@@ -217,6 +217,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
     LmSummary s2 = lm.Solve(&problem, lo, {}, &alt, &alt_st);
     iterations += s1.iterations + s2.iterations;
     res.lm_solves += 2;
+    res.coarse_to_fine = true;
     if (alt_st.rms_px < st.rms_px) {
       fitted = alt;
       st = alt_st;

@@ -125,6 +125,7 @@ struct FrameResult {
   double ms_total = 0;
   bool initialised = false;           // this frame ran the automatic initialisation
   int lm_solves = 0;                  // LM runs this frame (the coarse-to-fine fallback adds 2; iterations sums them)
+  bool coarse_to_fine = false;        // the coarse-to-fine fallback ran this frame
   // Silhouette coverage at the returned pose (coverage.h; -1 when not computed).
   double unexplained_fraction = -1;   // observed foreground no predicted part explains, mean over cameras
   double iou = -1;                    // predicted vs observed silhouette, mean over cameras
