@@ -12,6 +12,10 @@ namespace conetrack::tracker {
 namespace {
 
 constexpr int kStep = 2;  // subsampling of the silhouette-disagreement score
+// A mirrored swap or a chain re-fit must lower the disagreement by this much to be kept: smaller gains are within
+// what the hull-based score cannot resolve (clean 115_06, frame 0: 0.1523 -> 0.1517 with a worse arm, 19 -> 29 mm;
+// the wrong leg of 09_01 frame 0: 0.257 -> 0.118).
+constexpr double kRefineMargin = 0.01;
 
 std::vector<int> Subtree(const BodyModel& model, int root) {
   std::vector<int> out;
@@ -236,7 +240,7 @@ double Initializer::TryMirroredPairs(const std::vector<bool>& active, Pose* pose
           for (int d : model_.parts()[p].dofs) free[BodyModel::kRootParams + d] = true;
       *iterations += Fit(active, free, 15, &q).iterations;
       const double score = Disagreement(q, &active);
-      if (score < best) best = score, *pose = q;
+      if (score < best - kRefineMargin) best = score, *pose = q;
     }
   return best;
 }
@@ -292,7 +296,7 @@ double Initializer::RefitLeastSupported(const std::vector<std::vector<int>>& cha
   if (std::getenv("CONETRACK_INIT_TRACE"))
     std::fprintf(stderr, "init: re-fit of the %d least supported chains: disagreement %.4f -> %.4f\n", count, before,
                  after);
-  if (after < before) {
+  if (after < before - kRefineMargin) {
     *pose = q;
     return after;
   }
