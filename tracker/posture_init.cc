@@ -263,6 +263,11 @@ PostureInitResult InitialiseFromPostures(const BodyModel& model, const calib::Ri
   const int keep = std::min<int>(cands.size(), std::max(1, init.keep_best));
   for (int i = 0; i < keep; ++i) refine(&cands[i], std::max(1, init.refine_passes));
   std::sort(cands.begin(), cands.begin() + keep, [](const Cand& a, const Cand& b) { return a.score < b.score; });
+  for (int i = 0; i < keep; ++i) {
+    const Cand& c = cands[i];
+    res.ranked.push_back({c.pose, scales[c.scale_index], girths[c.scale_index], c.heading, c.score, c.iou, c.rms,
+                          c.name});
+  }
   const Cand& best = cands.front();
   res.ok = true;
   res.pose = best.pose;

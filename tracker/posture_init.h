@@ -73,6 +73,14 @@ struct PostureInitResult {
   double heading_deg = 0;
   double score = 0, iou = 0, rms_px = 0;
   int candidates = 0;
+  // The keep_best best candidates after their final refinement, best first (ranked[0] is the result above):
+  // a caller can carry several through a longer evaluation (e.g. the session's subject fit).
+  struct Ranked {
+    Pose pose;
+    double scale = 1, girth = 1, heading_deg = 0, score = 0, iou = 0, rms_px = 0;
+    std::string posture;
+  };
+  std::vector<Ranked> ranked;
 };
 
 // The named template postures of a default-topology model (joint angles only; root at zero).

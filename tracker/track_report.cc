@@ -456,8 +456,13 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
   };
 
   // 1. Initialisation on frame 0: the tracker's initializer, and the posture templates.
-  Pose pose;
-  double best = 1e30, init_scale = 1;
+  struct Start {
+    BodyModel model;
+    Pose pose;
+    double init_scale = 1;
+    std::string method;
+  };
+  std::vector<Start> starts;  // starts[0]: the best on frame 0; then other posture candidates
   {
     Tracker t(model, rig, o.tracker);
     const FrameResult r = t.Track(observed[0]);
@@ -465,74 +470,103 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
     const double sc = score_of(model, r.pose, observed[0], &iou);
     log << "initializer: status " << TrackStatusName(r.status) << ", rms " << r.rms_px << " px, score " << sc
         << " (IoU " << iou << "); ";
-    best = sc;
-    pose = r.pose;
-    result->summary.init_method = "initializer";
-  }
-  if (o.posture_init) {
-    const PostureInitResult pr = InitialiseFromPostures(model, rig, o.tracker, observed[0], o.posture);
-    if (pr.ok) {
-      double iou = 0;
-      const BodyModel scaled = WithGirth(model.Scaled(model.height_m() * pr.scale), pr.girth);
-      const double sc = score_of(scaled, pr.pose, observed[0], &iou);
-      log << "posture templates: best '" << pr.posture << "' heading " << pr.heading_deg << " deg, scale "
-          << pr.scale << " (visual hull height " << pr.hull_height << " m), girth " << pr.girth << ", score " << sc << " (IoU " << iou << ", "
-          << pr.candidates << " candidates); ";
-      if (sc < best) {
-        best = sc;
-        pose = pr.pose;
-        model = scaled;
-        init_scale = pr.scale;
-        result->summary.init_method = "posture templates (" + pr.posture + ")";
+    starts.push_back({model, r.pose, 1.0, "initializer"});
+    double best = sc;
+    if (o.posture_init) {
+      const PostureInitResult pr = InitialiseFromPostures(model, rig, o.tracker, observed[0], o.posture);
+      if (pr.ok) {
+        for (size_t k = 0; k < pr.ranked.size() && static_cast<int>(k) < std::max(1, o.bootstrap_candidates); ++k) {
+          const auto& c = pr.ranked[k];
+          const BodyModel scaled = WithGirth(model.Scaled(model.height_m() * c.scale), c.girth);
+          const double csc = score_of(scaled, c.pose, observed[0], &iou);
+          log << "posture template #" << k + 1 << ": '" << c.posture << "' heading " << c.heading_deg
+              << " deg, scale " << c.scale << " (visual hull height " << pr.hull_height << " m), girth " << c.girth
+              << ", score " << csc << " (IoU " << iou << "); ";
+          std::ostringstream name;
+          name << "posture templates (" << c.posture << ", heading " << c.heading_deg << ", girth " << c.girth << ")";
+          Start st{scaled, c.pose, c.scale, name.str()};
+          if (k == 0 && csc < best) {  // the posture templates beat the initializer: drop it
+            best = csc;
+            starts.front() = st;
+          } else {
+            starts.push_back(st);
+          }
+        }
+        log << pr.candidates << " posture candidates; ";
+      } else {
+        log << "posture templates failed: " << pr.message << "; ";
       }
-    } else {
-      log << "posture templates failed: " << pr.message << "; ";
     }
+    starts.resize(std::min<size_t>(starts.size(), std::max(1, o.bootstrap_candidates)));
   }
-  progress("initialised: " + result->summary.init_method, true);
+  progress("initialised: " + starts.front().method, true);
 
-  // 2. Static objects (the chair), then the subject, then the static objects again with the fitted model.
-  std::vector<std::vector<cv::Mat>> person = observed, predicted;
-  auto update_statics = [&](const BodyModel& m, const Pose& p0) {
-    const std::vector<Pose> poses = TrackFrames(m, rig, o.tracker, p0, person);
-    RenderAll(m, rig, poses, &predicted);
-    statics->Clear();
-    for (size_t f = 0; f < observed.size(); ++f) statics->Accumulate(observed[f], predicted[f]);
-    statics->Finish();
-    for (size_t f = 0; f < observed.size(); ++f) statics->RemoveFrom(observed[f], &person[f]);
-    return poses;
+  // 2. Per start: static objects (the chair), the subject, the static objects again with the fitted model;
+  //    the start whose end result scores best on the RAW bootstrap masks (the same for every start) wins.
+  struct Fitted {
+    BodyModel model;
+    Pose pose;
+    StaticObjectMask statics;
+    double subject_scale = 1, score = 1e30;
+    std::string subject_log, log;
   };
-  if (o.static_object_model) {
-    for (int it = 0; it < 2; ++it) {
-      update_statics(model, pose);
-      pose = TrackFrames(model, rig, o.tracker, pose, {person[0]}).front();
+  auto fit_start = [&](const Start& s0) {
+    Fitted out{s0.model, s0.pose, *statics, s0.init_scale, 1e30, "", ""};
+    std::ostringstream flog;
+    flog.precision(3);
+    BodyModel& m = out.model;
+    Pose& pose = out.pose;
+    std::vector<std::vector<cv::Mat>> person = observed, predicted;
+    auto update_statics = [&]() {
+      const std::vector<Pose> poses = TrackFrames(m, rig, o.tracker, pose, person);
+      RenderAll(m, rig, poses, &predicted);
+      out.statics.Clear();
+      for (size_t f = 0; f < observed.size(); ++f) out.statics.Accumulate(observed[f], predicted[f]);
+      out.statics.Finish();
+      for (size_t f = 0; f < observed.size(); ++f) out.statics.RemoveFrom(observed[f], &person[f]);
+      pose = TrackFrames(m, rig, o.tracker, pose, {person[0]}).front();
+    };
+    if (o.static_object_model)
+      for (int it = 0; it < 2; ++it) update_statics();
+    if (o.estimate_subject) {
+      SubjectFitOptions so = o.subject_fit;
+      so.fit_parts = so.fit_parts && o.estimate_parts;
+      const SubjectFitResult fr = FitSubject(m, rig, o.tracker, pose, person, so);
+      m = fr.model;
+      pose = fr.pose;
+      out.subject_scale = s0.init_scale * fr.scale;
+      out.subject_log = fr.log;
+      flog << "subject: scale " << fr.scale << ", score " << fr.score_base << " -> " << fr.score_final << " ("
+           << fr.evaluations << " models); ";
+      if (o.static_object_model) update_statics();
     }
-  }
-  if (o.estimate_subject) {
-    SubjectFitOptions so = o.subject_fit;
-    so.fit_parts = so.fit_parts && o.estimate_parts;
-    const SubjectFitResult fr = FitSubject(model, rig, o.tracker, pose, person, so);
-    model = fr.model;
-    pose = fr.pose;
-    result->summary.subject_scale = init_scale * fr.scale;
-    result->summary.subject_log = fr.log;
-    log << "subject: scale " << fr.scale << ", score " << fr.score_base << " -> " << fr.score_final << " ("
-        << fr.evaluations << " models); ";
-    progress("subject fitted: scale " + std::to_string(fr.scale) + ", score " + std::to_string(fr.score_base) +
-                 " -> " + std::to_string(fr.score_final),
+    double iou = 0, rms = 0;
+    out.score = ScoreSubjectModel(m, rig, o.tracker, pose, observed, o.subject_fit.rms_weight, &iou, &rms);
+    flog << "end score on the raw masks " << out.score << " (IoU " << iou << ", RMS " << rms << " px); ";
+    out.log = flog.str();
+    return out;
+  };
+  Fitted best;
+  int best_index = -1;
+  for (size_t k = 0; k < starts.size(); ++k) {
+    Fitted f = fit_start(starts[k]);
+    log << "start " << k + 1 << " [" << starts[k].method << "]: " << f.log;
+    progress("start " + std::to_string(k + 1) + "/" + std::to_string(starts.size()) + " fitted: score " +
+                 std::to_string(f.score),
              true);
-    if (o.static_object_model) {
-      update_statics(model, pose);
-      pose = TrackFrames(model, rig, o.tracker, pose, {person[0]}).front();
-    }
+    if (best_index < 0 || f.score < best.score) best = std::move(f), best_index = static_cast<int>(k);
   }
-  if (!o.estimate_subject) result->summary.subject_scale = init_scale;
+  log << "chosen: start " << best_index + 1 << "; ";
+  result->summary.init_method = starts[best_index].method;
+  result->summary.subject_scale = best.subject_scale;
+  result->summary.subject_log = best.subject_log;
+  *statics = best.statics;
   if (o.static_object_model) {
     result->summary.static_object_area_px.clear();
     for (int c = 0; c < statics->num_cameras(); ++c) result->summary.static_object_area_px.push_back(statics->area_px(c));
   }
-  result->model = model;
-  *start = pose;
+  result->model = best.model;
+  *start = best.pose;
   result->summary.notes += log.str();
 }
 

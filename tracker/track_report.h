@@ -94,6 +94,11 @@ struct TrackSessionOptions {
   // The tracker's silhouette-coverage test and chain re-fits (TrackerOptions::coverage_lost_fraction) during
   // the bootstrap's many candidate fits; off: ~5x faster bootstrap (tracking keeps o.tracker's setting).
   bool bootstrap_coverage = false;
+  // Starting poses carried through the whole bootstrap (static objects, subject fit): the best on frame 0 and
+  // the next posture-template candidates; the one whose end result scores best on the raw bootstrap masks
+  // wins. Each one costs a subject fit (~15-20 s). Default 1: on Utrecht (426 frames) 2 and 3 starts chose the
+  // same start as 1 (end scores 0.387 vs 0.543 / 0.452), at 44 / 56 s instead of ~30 s of bootstrap.
+  int bootstrap_candidates = 1;
   bool posture_init = true;              // also try the whole-body posture templates (seated, standing)
   PostureInitOptions posture = [] {      // their options: scale and placement from the visual hull
     PostureInitOptions p;
