@@ -64,6 +64,7 @@ const char* kUsage =
     "  --static-remove      cut static objects out of the tracker's masks (default: fill them with the\n"
     "                       model's own prediction)\n"
     "  --bootstrap-candidates N  starting poses carried through the whole bootstrap (default 1)\n"
+    "  --posture-keep N     posture-template candidates refined further and ranked (default 3)\n"
     "  --bootstrap-coverage the tracker's coverage test also in the bootstrap's candidate fits (slow)\n"
     "  --no-coarse-to-fine  no torso-first refit of frames with a large start residual\n"
     "  --jump-reject MM     keep the previous pose when the fit moves a joint centre by more than MM (rig units\n"
@@ -87,7 +88,7 @@ int RunTrack(int argc, char** argv) {
   bool subject_fit = true, static_model = true, quiet = false, part_fit = true, posture_init = true;
   const tracker::TrackSessionOptions defaults = tracker::TrackSessionDefaults();
   double height = 0, scale_min = 0.8, scale_max = 1.2, lost_rms = defaults.tracker.lost_rms_px;
-  int bootstrap = 8, bootstrap_candidates = defaults.bootstrap_candidates;
+  int bootstrap = 8, bootstrap_candidates = defaults.bootstrap_candidates, posture_keep = defaults.posture.keep_best;
   bool constant_velocity = defaults.tracker.constant_velocity, coarse_to_fine = true,
        bootstrap_coverage = defaults.bootstrap_coverage, static_fill = defaults.static_fill;
   double prior_weight = defaults.temporal_prior_weight, rest_prior = -1, jump_reject = defaults.jump_reject_mm,
@@ -173,6 +174,7 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--no-coarse-to-fine") coarse_to_fine = false;
     else if (a == "--bootstrap-coverage") bootstrap_coverage = true;
     else if (a == "--static-remove") static_fill = false;
+    else if (a == "--posture-keep") { if (!integer(i, "--posture-keep", &posture_keep)) return 2; }
     else if (a == "--bootstrap-candidates") { if (!integer(i, "--bootstrap-candidates", &bootstrap_candidates)) return 2; }
     else if (a == "--jump-reject") { if (!real0(i, "--jump-reject", &jump_reject)) return 2; }
     else if (a == "--jump-gain") { if (!real0(i, "--jump-gain", &jump_gain)) return 2; }
@@ -226,6 +228,7 @@ int RunTrack(int argc, char** argv) {
   o.bootstrap_coverage = bootstrap_coverage;
   o.static_fill = static_fill;
   o.bootstrap_candidates = std::max(1, bootstrap_candidates);
+  o.posture.keep_best = std::max(1, posture_keep);
   o.jump_min_gain_px = jump_gain;
   o.posture_init = posture_init;
   o.bootstrap_frames = std::max(1, bootstrap);

@@ -22,15 +22,16 @@ namespace {
 namespace fs = std::filesystem;
 
 constexpr int kFrames = 60;
-// Bounds: the level measured on this test (2026-12-17 06:45 UTC: median RMS 2.01 px, max 2.09 px, median IoU
-// 0.892/0.827/0.894/0.845, p99 joint step 11.5, no loss) with a margin for the initialisation's sensitivity
-// (the full 426-frame run picks another template: median RMS 2.45 px, cam2 IoU 0.77). The issue's targets
-// (median RMS <= 2.0 px, max < 3.5 px, IoU >= 0.85 per camera, p99 step < 15) are NOT all asserted: the
-// median RMS and the cam2 / cam4 IoU do not meet them yet.
-constexpr double kMedianRmsBound = 2.6;
-constexpr double kMaxRmsBound = 3.5;
-constexpr double kIouBound = 0.75;
-constexpr double kStepBound = 25;
+// Bounds: the level measured on this test (2026-12-17 07:00 UTC, 43 s on the loaded 2-core host: median RMS
+// 2.01 px, max 2.09 px, median IoU 0.892/0.827/0.894/0.845, p99 joint step 11.5, no loss) with a margin for
+// the initialisation's sensitivity (the full 426-frame run with all 132 background frames picks another
+// template: median RMS 2.45 px, cam2 IoU 0.77; see tracker/README.md). Against the issue's targets: max RMS
+// < 3.5 px is asserted (with margin: 3.0); median RMS <= 2.0 px and IoU >= 0.85 per camera are NOT met yet
+// (2.01 px; cam2 0.83, cam4 0.85), so the bounds below are the measured level + margin, not the targets.
+constexpr double kMedianRmsBound = 2.3;
+constexpr double kMaxRmsBound = 3.0;
+constexpr double kIouBound = 0.80;
+constexpr double kStepBound = 20;  // issue target 15; measured 11.5 here, 9.3 on 426 frames
 
 TEST(UtrechtAccuracy, First60Frames) {
   const char* data = std::getenv("CONETRACK_DATA");
