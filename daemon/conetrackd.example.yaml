@@ -56,6 +56,8 @@ tracker:
   max_iterations: 20      # Levenberg-Marquardt iterations per frame set
   sliding_term: true      # the sliding term of section 5 (switchable for measurements)
   lost_rms_px: 4.0        # a fit with a larger RMS has status "lost" (the tracker then re-initialises)
+  coverage_lost_fraction: 0.05  # a fit leaving more of the observed foreground unexplained is lost too; 0: off
+  coverage_recovery: true # re-fit limbs / re-initialise on such a frame (0.1-1.5 s); false: only flag it
   init: silhouettes       # how a track starts: silhouettes (automatic initialisation) |
                           # ground_truth (simulated rig only: from the true pose; tests, benchmarks)
 

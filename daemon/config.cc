@@ -264,6 +264,8 @@ DaemonConfig ParseConfig(const std::string& yaml_text, const std::string& source
     t.Read("max_iterations", &cfg.tracker.max_iterations, 1, 1000);
     t.Read("sliding_term", &cfg.tracker.sliding_term);
     t.Read("lost_rms_px", &cfg.tracker.lost_rms_px, 0.1, 1000);
+    t.Read("coverage_lost_fraction", &cfg.tracker.coverage_lost_fraction, 0, 1);
+    t.Read("coverage_recovery", &cfg.tracker.coverage_recovery);
     t.ReadChoice("init", &cfg.tracker.init, {"silhouettes", "ground_truth"});
     if (cfg.tracker.init == "ground_truth" && !cfg.rig.simulated)
       t.Fail(t.node()["init"], "tracker.init",
@@ -347,6 +349,7 @@ std::string DaemonConfig::RecordingDirectory() const {
 
 std::string ConfigToYaml(const DaemonConfig& c) {
   YAML::Emitter e;
+  e.SetDoublePrecision(12);  // 12 significant digits: 0.05, not 0.050000000000000003
   e << YAML::BeginMap;
   e << YAML::Key << "rig" << YAML::Value << YAML::BeginMap;
   e << YAML::Key << "calibration" << YAML::Value << c.rig.calibration;
@@ -388,7 +391,9 @@ std::string ConfigToYaml(const DaemonConfig& c) {
     << c.body_model.file << YAML::Key << "height_m" << YAML::Value << c.body_model.height_m << YAML::EndMap;
   e << YAML::Key << "tracker" << YAML::Value << YAML::BeginMap << YAML::Key << "max_iterations" << YAML::Value
     << c.tracker.max_iterations << YAML::Key << "sliding_term" << YAML::Value << c.tracker.sliding_term << YAML::Key
-    << "lost_rms_px" << YAML::Value << c.tracker.lost_rms_px << YAML::Key << "init" << YAML::Value
+    << "lost_rms_px" << YAML::Value << c.tracker.lost_rms_px << YAML::Key << "coverage_lost_fraction" << YAML::Value
+    << c.tracker.coverage_lost_fraction << YAML::Key << "coverage_recovery" << YAML::Value
+    << c.tracker.coverage_recovery << YAML::Key << "init" << YAML::Value
     << c.tracker.init << YAML::EndMap;
   e << YAML::Key << "pipeline" << YAML::Value << YAML::BeginMap << YAML::Key << "queue_depth" << YAML::Value
     << c.pipeline.queue_depth << YAML::Key << "silhouette_threads" << YAML::Value << c.pipeline.silhouette_threads

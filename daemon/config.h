@@ -83,6 +83,12 @@ struct TrackerConfig {
   int max_iterations = 20;
   bool sliding_term = true;
   double lost_rms_px = 4.0;     // above this the frame's status is "lost"
+  // Silhouette-coverage test (tracker/coverage.h): a fit leaving more than this fraction of the observed
+  // foreground unexplained is taken as lost although its RMS is low (a limb folded into the torso); 0 disables.
+  double coverage_lost_fraction = 0.05;
+  // On such a frame: re-fit the least supported limb chains / re-initialise (costs 0.1-1.5 s on that frame,
+  // the pipeline drops the sets that arrive meanwhile), or false: only flag it (status "lost").
+  bool coverage_recovery = true;
   // How a track starts (first frame, after a loss or a reset): "silhouettes"
   // (the tracker's automatic initialisation) or "ground_truth" (simulated rig
   // only: start from the simulation's true pose; for measuring the pipeline

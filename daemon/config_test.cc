@@ -42,12 +42,17 @@ TEST(Config, ShippedExampleParsesAndMatchesDefaultsWhereDocumented) {
 TEST(Config, RoundTripsThroughYaml) {
   DaemonConfig c = LoadDefaultConfig();
   c.tracker.max_iterations = 7;
+  c.tracker.coverage_lost_fraction = 0.08;
+  c.tracker.coverage_recovery = false;
   c.outputs.tcp_port = 9001;
   c.outputs.control_socket_mode = 0600;
   c.rig.cameras.push_back({"left", "aravis", "Basler-123", {{"exposure_us", "4000"}}});
   c.rig.calibration = "rig.yaml";
   DaemonConfig d = ParseConfig(ConfigToYaml(c), "roundtrip");
   EXPECT_EQ(d.tracker.max_iterations, 7);
+  EXPECT_DOUBLE_EQ(d.tracker.coverage_lost_fraction, 0.08);
+  EXPECT_FALSE(d.tracker.coverage_recovery);
+  EXPECT_EQ(ConfigToYaml(c).find("0000000"), std::string::npos) << "doubles printed with noise digits";
   EXPECT_EQ(d.outputs.tcp_port, 9001);
   EXPECT_EQ(d.outputs.control_socket_mode, 0600);
   ASSERT_EQ(d.rig.cameras.size(), 1u);

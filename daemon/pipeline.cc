@@ -393,7 +393,9 @@ nlohmann::json Pipeline::Reload(const DaemonConfig& c) {
     restart.push_back("body_model");
   if (differs(c.tracker.max_iterations, config_.tracker.max_iterations) ||
       differs(c.tracker.sliding_term, config_.tracker.sliding_term) ||
-      differs(c.tracker.lost_rms_px, config_.tracker.lost_rms_px))
+      differs(c.tracker.lost_rms_px, config_.tracker.lost_rms_px) ||
+      differs(c.tracker.coverage_lost_fraction, config_.tracker.coverage_lost_fraction) ||
+      differs(c.tracker.coverage_recovery, config_.tracker.coverage_recovery))
     restart.push_back("tracker");
   if (differs(c.silhouette.method, config_.silhouette.method)) restart.push_back("silhouette.method");
   // Applied now: recording options and pose files (next recording), silhouette thresholds (next relearn).

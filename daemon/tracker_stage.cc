@@ -26,6 +26,8 @@ TrackerStage::TrackerStage(tracker::BodyModel model, calib::Rig rig, const Track
   options_.max_iterations = config.max_iterations;
   options_.use_sliding = config.sliding_term;
   options_.lost_rms_px = config.lost_rms_px;
+  options_.coverage_lost_fraction = config.coverage_lost_fraction;
+  options_.coverage_recovery = config.coverage_recovery;
   init_from_truth_ = config.init == "ground_truth";
   options_.auto_reinitialise = !init_from_truth_;
   options_.roi_margin_px = roi_margin_px;

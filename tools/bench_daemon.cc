@@ -4,7 +4,7 @@
 //
 //   bench_daemon [--width W] [--height H] [--cameras N] [--fps F] [--seconds S]
 //                [--max-fps F2] [--init ground_truth|silhouettes] [--mode paced|max|both]
-//                [--open-px R] [--close-px R]
+//                [--open-px R] [--close-px R] [--coverage-lost F] [--no-coverage-recovery]
 //
 // paced: the rig triggers at F fps (default 30) for S seconds, live queues
 //        (drop-oldest): published poses/s, frame sets dropped, latency from
@@ -18,7 +18,9 @@
 // The tracker starts from the simulation's true pose (tracker.init
 // ground_truth) unless --init silhouettes: this measures frame-to-frame
 // tracking, not the automatic initialisation. --open-px / --close-px override
-// silhouette.open_px / close_px (the masks' morphology) for measurements.
+// silhouette.open_px / close_px (the masks' morphology) for measurements;
+// --coverage-lost / --no-coverage-recovery override tracker.coverage_lost_fraction
+// (0: no coverage test) and tracker.coverage_recovery.
 // Printed per run: mean LM iterations per published pose.
 #include <unistd.h>
 
@@ -39,6 +41,8 @@ namespace {
 struct Args {
   int width = 800, height = 600, cameras = 6;
   int open_px = -1, close_px = -1;  // -1: the configuration's default
+  double coverage_lost = -1;        // -1: the configuration's default
+  bool coverage_recovery = true;
   double fps = 30, max_fps = 200, seconds = 20;
   std::string init = "ground_truth", mode = "both";
 };
@@ -55,6 +59,8 @@ void RunOnce(const Args& a, double fps, const char* label) {
   c.tracker.init = a.init;
   if (a.open_px >= 0) c.silhouette.open_px = a.open_px;
   if (a.close_px >= 0) c.silhouette.close_px = a.close_px;
+  if (a.coverage_lost >= 0) c.tracker.coverage_lost_fraction = a.coverage_lost;
+  if (!a.coverage_recovery) c.tracker.coverage_recovery = false;
   c.outputs.tcp_enabled = false;
   c.outputs.control_socket = "/tmp/bench_daemon-" + std::to_string(getpid()) + ".sock";
   PipelineOptions o;
@@ -117,8 +123,11 @@ int main(int argc, char** argv) {
     else if (k == "--mode") a.mode = next();
     else if (k == "--open-px") a.open_px = std::atoi(next().c_str());
     else if (k == "--close-px") a.close_px = std::atoi(next().c_str());
+    else if (k == "--coverage-lost") a.coverage_lost = std::atof(next().c_str());
+    else if (k == "--no-coverage-recovery") a.coverage_recovery = false;
     else { std::fprintf(stderr, "usage: bench_daemon [--width W] [--height H] [--cameras N] [--fps F] [--seconds S] "
-                                "[--max-fps F2] [--init ground_truth|silhouettes] [--mode paced|max|both] [--open-px R] [--close-px R]\n"); return 2; }
+                                "[--max-fps F2] [--init ground_truth|silhouettes] [--mode paced|max|both] [--open-px R] [--close-px R] "
+                                "[--coverage-lost F] [--no-coverage-recovery]\n"); return 2; }
   }
   std::printf("bench_daemon: simulated rig, %d cameras %dx%d, triggers %.0f and %.0f fps, %.0f s per run, tracker.init %s, "
               "%u hardware threads\n", a.cameras, a.width, a.height, a.fps, a.max_fps, a.seconds, a.init.c_str(),
