@@ -64,6 +64,7 @@ const char* kUsage =
     "  --static-remove      cut static objects out of the tracker's masks (default: fill them with the\n"
     "                       model's own prediction)\n"
     "  --bootstrap-candidates N  starting poses carried through the whole bootstrap (default 1)\n"
+    "  --bootstrap-screen N re-rank the N best posture candidates by their score over all bootstrap frames\n"
     "  --posture-headings N headings tried per posture template (default 12)\n"
     "  --posture-keep N     posture-template candidates refined further and ranked (default 3)\n"
     "  --bootstrap-coverage the tracker's coverage test also in the bootstrap's candidate fits (slow)\n"
@@ -90,7 +91,7 @@ int RunTrack(int argc, char** argv) {
   const tracker::TrackSessionOptions defaults = tracker::TrackSessionDefaults();
   double height = 0, scale_min = 0.8, scale_max = 1.2, lost_rms = defaults.tracker.lost_rms_px;
   int bootstrap = 8, bootstrap_candidates = defaults.bootstrap_candidates, posture_keep = defaults.posture.keep_best,
-      posture_headings = defaults.posture.headings;
+      posture_headings = defaults.posture.headings, bootstrap_screen = defaults.bootstrap_screen;
   bool constant_velocity = defaults.tracker.constant_velocity, coarse_to_fine = true,
        bootstrap_coverage = defaults.bootstrap_coverage, static_fill = defaults.static_fill;
   double prior_weight = defaults.temporal_prior_weight, rest_prior = -1, jump_reject = defaults.jump_reject_mm,
@@ -176,6 +177,7 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--no-coarse-to-fine") coarse_to_fine = false;
     else if (a == "--bootstrap-coverage") bootstrap_coverage = true;
     else if (a == "--static-remove") static_fill = false;
+    else if (a == "--bootstrap-screen") { if (!integer(i, "--bootstrap-screen", &bootstrap_screen)) return 2; }
     else if (a == "--posture-headings") { if (!integer(i, "--posture-headings", &posture_headings)) return 2; }
     else if (a == "--posture-keep") { if (!integer(i, "--posture-keep", &posture_keep)) return 2; }
     else if (a == "--bootstrap-candidates") { if (!integer(i, "--bootstrap-candidates", &bootstrap_candidates)) return 2; }
@@ -233,6 +235,7 @@ int RunTrack(int argc, char** argv) {
   o.bootstrap_candidates = std::max(1, bootstrap_candidates);
   o.posture.keep_best = std::max(1, posture_keep);
   o.posture.headings = std::max(1, posture_headings);
+  o.bootstrap_screen = bootstrap_screen;
   o.jump_min_gain_px = jump_gain;
   o.posture_init = posture_init;
   o.bootstrap_frames = std::max(1, bootstrap);

@@ -473,7 +473,25 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
     starts.push_back({model, r.pose, 1.0, "initializer"});
     double best = sc;
     if (o.posture_init) {
-      const PostureInitResult pr = InitialiseFromPostures(model, rig, o.tracker, observed[0], o.posture);
+      PostureInitOptions po = o.posture;
+      if (o.bootstrap_screen > 1) po.keep_best = std::max(po.keep_best, o.bootstrap_screen);
+      PostureInitResult pr = InitialiseFromPostures(model, rig, o.tracker, observed[0], po);
+      if (pr.ok && o.bootstrap_screen > 1) {
+        // Screening: the frame-0 score ranks the candidates poorly; re-rank the best bootstrap_screen by the
+        // same score over all bootstrap frames (tracked from the candidate, raw masks).
+        std::vector<std::pair<double, size_t>> order;
+        for (size_t k = 0; k < pr.ranked.size() && static_cast<int>(k) < o.bootstrap_screen; ++k) {
+          const auto& c = pr.ranked[k];
+          const BodyModel scaled = WithGirth(model.Scaled(model.height_m() * c.scale), c.girth);
+          order.push_back({ScoreSubjectModel(scaled, rig, o.tracker, c.pose, observed, o.subject_fit.rms_weight), k});
+        }
+        std::stable_sort(order.begin(), order.end());
+        std::vector<PostureInitResult::Ranked> reranked;
+        for (const auto& [sc, k] : order) reranked.push_back(pr.ranked[k]);
+        log << "screened " << order.size() << " candidates on " << observed.size() << " frames (best "
+            << order.front().first << ", was #" << order.front().second + 1 << "); ";
+        pr.ranked = reranked;
+      }
       if (pr.ok) {
         for (size_t k = 0; k < pr.ranked.size() && static_cast<int>(k) < std::max(1, o.bootstrap_candidates); ++k) {
           const auto& c = pr.ranked[k];

@@ -99,6 +99,9 @@ struct TrackSessionOptions {
   // wins. Each one costs a subject fit (~15-20 s). Default 1: on Utrecht (426 frames) 2 and 3 starts chose the
   // same start as 1 (end scores 0.387 vs 0.543 / 0.452), at 44 / 56 s instead of ~30 s of bootstrap.
   int bootstrap_candidates = 1;
+  // Screening before that: the best bootstrap_screen posture candidates of frame 0 are re-ranked by the score
+  // over all bootstrap frames (tracked from each candidate, raw masks). 0/1: off.
+  int bootstrap_screen = 0;
   bool posture_init = true;              // also try the whole-body posture templates (seated, standing)
   PostureInitOptions posture = [] {      // their options: scale and placement from the visual hull
     PostureInitOptions p;
