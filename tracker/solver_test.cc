@@ -61,7 +61,9 @@ TEST(ContourFitProblem, ScrewSpaceNormalEquationsMatchTheDenseJacobian) {
     EXPECT_EQ(n, st.num_points);
     EXPECT_LT((H - H2).norm(), 1e-9 * H2.norm());
     EXPECT_LT((g - g2).norm(), 1e-9 * g2.norm());
-    if (cap < 3) EXPECT_GT(capped, 0);
+    if (cap < 3) {
+      EXPECT_GT(capped, 0);
+    }
   }
 }
 

@@ -409,15 +409,8 @@ FitStats EvaluatePose(const BodyModel& model, const calib::Rig& rig, const Track
   ForwardKinematics(model, pose, &fk, false);
   PredictedSilhouettes sil;
   sil.Compute(model, fk, rig);
-  std::vector<DistanceImage> images(rig.cameras.size());
-  for (size_t c = 0; c < rig.cameras.size(); ++c) {
-    cv::Rect box = sil.BoundingBox(static_cast<int>(c));
-    const int m = to.roi_margin_px;
-    if (box.area() > 0) box = cv::Rect(box.x - m, box.y - m, box.width + 2 * m, box.height + 2 * m);
-    box &= cv::Rect(0, 0, masks[c].cols, masks[c].rows);
-    if (box.area() == 0) box = cv::Rect(0, 0, 2, 2);
-    images[c].Compute(masks[c], box, to.signed_distance);
-  }
+  std::vector<DistanceImage> images;
+  ComputeDistanceImagesAroundBody(sil, masks, to.roi_margin_px, to.signed_distance, &images);
   problem.SetDistanceImages(&images);
   problem.UpdateVisibility(pose);
   FitStats st;

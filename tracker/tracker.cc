@@ -172,14 +172,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   // Distance transforms inside the predicted body's box + margin.
   ForwardKinematics(model, start, &fk, false);
   roi_silhouettes.Compute(model, fk, rig);
-  for (size_t c = 0; c < rig.cameras.size(); ++c) {
-    cv::Rect box = roi_silhouettes.BoundingBox(static_cast<int>(c));
-    const int m = options.roi_margin_px;
-    if (box.area() > 0) box = cv::Rect(box.x - m, box.y - m, box.width + 2 * m, box.height + 2 * m);
-    box &= cv::Rect(0, 0, masks[c].cols, masks[c].rows);
-    if (box.area() == 0) box = cv::Rect(0, 0, 2, 2);
-    images[c].Compute(masks[c], box, options.signed_distance);
-  }
+  ComputeDistanceImagesAroundBody(roi_silhouettes, masks, options.roi_margin_px, options.signed_distance, &images);
   const auto t1 = Clock::now();
   res.ms_distance_transform = Ms(t0, t1);
 
@@ -244,14 +237,8 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
         // The tracker's statistics at the recovered pose, with distance images that cover it.
         ForwardKinematics(model, fitted, &fk, false);
         roi_silhouettes.Compute(model, fk, rig);
-        for (size_t c = 0; c < rig.cameras.size(); ++c) {
-          cv::Rect box = roi_silhouettes.BoundingBox(static_cast<int>(c));
-          const int m = options.roi_margin_px;
-          if (box.area() > 0) box = cv::Rect(box.x - m, box.y - m, box.width + 2 * m, box.height + 2 * m);
-          box &= cv::Rect(0, 0, masks[c].cols, masks[c].rows);
-          if (box.area() == 0) box = cv::Rect(0, 0, 2, 2);
-          images[c].Compute(masks[c], box, options.signed_distance);
-        }
+        ComputeDistanceImagesAroundBody(roi_silhouettes, masks, options.roi_margin_px, options.signed_distance,
+                                        &images);
         problem.UpdateVisibility(fitted);
         problem.Evaluate(fitted, false, &st);
       }

@@ -169,4 +169,17 @@ void PredictedSilhouettes::Rasterise(int cam, const std::vector<bool>* use, cv::
   }
 }
 
+void ComputeDistanceImagesAroundBody(const PredictedSilhouettes& silhouettes, const std::vector<cv::Mat>& masks,
+                                     int margin_px, bool signed_distance, std::vector<DistanceImage>* images) {
+  images->resize(masks.size());
+  for (size_t c = 0; c < masks.size(); ++c) {
+    cv::Rect box = silhouettes.BoundingBox(static_cast<int>(c));
+    const int m = margin_px;
+    if (box.area() > 0) box = cv::Rect(box.x - m, box.y - m, box.width + 2 * m, box.height + 2 * m);
+    box &= cv::Rect(0, 0, masks[c].cols, masks[c].rows);
+    if (box.area() == 0) box = cv::Rect(0, 0, 2, 2);
+    (*images)[c].Compute(masks[c], box, signed_distance);
+  }
+}
+
 }  // namespace conetrack::tracker

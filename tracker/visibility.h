@@ -22,6 +22,7 @@
 
 #include "calib/camera.h"
 #include "tracker/body_model.h"
+#include "tracker/chamfer.h"
 #include "tracker/kinematics.h"
 
 namespace conetrack::tracker {
@@ -72,5 +73,11 @@ class PredictedSilhouettes {
 void ConvexHull(std::vector<Eigen::Vector2d>* points, int n, std::vector<Eigen::Vector2d>* hull, int* hull_size);
 // Builds the half-planes of a convex polygon given by its hull vertices.
 void MakeConvexPolygon(const std::vector<Eigen::Vector2d>& hull, int n, ConvexPolygon* polygon);
+
+// The distance images of the observed masks (chamfer.h) inside each camera's predicted body box grown by
+// margin_px on every side (the region a fit from this pose can reach), clipped to the image; a camera
+// where the body is not seen gets a 2x2 region. images is resized to masks.size().
+void ComputeDistanceImagesAroundBody(const PredictedSilhouettes& silhouettes, const std::vector<cv::Mat>& masks,
+                                     int margin_px, bool signed_distance, std::vector<DistanceImage>* images);
 
 }  // namespace conetrack::tracker
