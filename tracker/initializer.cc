@@ -64,11 +64,7 @@ std::vector<std::vector<int>> LimbChains(const BodyModel& model) {
 
 Initializer::Initializer(const BodyModel& model, const calib::Rig& rig, const TrackerOptions& options)
     : model_(model), rig_(rig), options_(options), problem_(model, rig), lm_(model.num_params()), fk_(model) {
-  problem_.options.use_sliding = options.use_sliding;
-  problem_.options.visibility = options.visibility;
-  problem_.options.visibility_margin_px = options.visibility_margin_px;
-  problem_.options.samples_per_ruling = options.samples_per_ruling;
-  problem_.options.robust_loss = options.robust_loss;
+  problem_.options = ContourFitOptionsFrom(options);
   // Far from the solution: a wider basin than when tracking.
   problem_.options.robust_cap_px = std::max(options.robust_cap_px, 15.0);
 }

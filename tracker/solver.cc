@@ -10,6 +10,17 @@
 
 namespace conetrack::tracker {
 
+ContourFitOptions ContourFitOptionsFrom(const TrackerOptions& options) {
+  ContourFitOptions o;
+  o.use_sliding = options.use_sliding;
+  o.visibility = options.visibility;
+  o.visibility_margin_px = options.visibility_margin_px;
+  o.samples_per_ruling = options.samples_per_ruling;
+  o.robust_loss = options.robust_loss;
+  o.robust_cap_px = options.robust_cap_px;
+  return o;
+}
+
 double RobustRho(RobustLoss loss, double c, double r, double* w) {
   const double a = std::abs(r);
   switch (loss) {

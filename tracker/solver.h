@@ -50,6 +50,9 @@ struct ContourFitOptions {
   double robust_cap_px = 8.0;
 };
 
+// The contour-fit settings of a tracker's options (sliding term, visibility test, sampling, robust loss).
+ContourFitOptions ContourFitOptionsFrom(const TrackerOptions& options);
+
 // Robust loss rho(r) (so that the cost is 1/2 sum rho) and its IRLS weight rho'(r) / (2 r).
 double RobustRho(RobustLoss loss, double cap, double r, double* weight);
 

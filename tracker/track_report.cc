@@ -399,12 +399,7 @@ std::vector<Pose> TrackFrames(const BodyModel& model, const calib::Rig& rig, con
 FitStats EvaluatePose(const BodyModel& model, const calib::Rig& rig, const TrackerOptions& to,
                       const std::vector<cv::Mat>& masks, const Pose& pose) {
   ContourFitProblem problem(model, rig);
-  problem.options.use_sliding = to.use_sliding;
-  problem.options.visibility = to.visibility;
-  problem.options.visibility_margin_px = to.visibility_margin_px;
-  problem.options.samples_per_ruling = to.samples_per_ruling;
-  problem.options.robust_loss = to.robust_loss;
-  problem.options.robust_cap_px = to.robust_cap_px;
+  problem.options = ContourFitOptionsFrom(to);
   KinematicsData fk(model);
   ForwardKinematics(model, pose, &fk, false);
   PredictedSilhouettes sil;

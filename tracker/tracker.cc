@@ -56,12 +56,7 @@ class TrackerImpl {
     std::string err;
     if (!options.IsValid(&err)) throw std::invalid_argument(err);
     if (rig.cameras.empty()) throw std::invalid_argument("Tracker: the rig has no camera");
-    problem.options.use_sliding = options.use_sliding;
-    problem.options.visibility = options.visibility;
-    problem.options.visibility_margin_px = options.visibility_margin_px;
-    problem.options.samples_per_ruling = options.samples_per_ruling;
-    problem.options.robust_loss = options.robust_loss;
-    problem.options.robust_cap_px = options.robust_cap_px;
+    problem.options = ContourFitOptionsFrom(options);
     images.resize(rig.cameras.size());
     problem.SetDistanceImages(&images);
     pose = Pose::Zero(model);
