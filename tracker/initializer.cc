@@ -225,16 +225,11 @@ bool Initializer::SwapMirrored(const std::vector<int>& a, const std::vector<int>
 double Initializer::TryMirroredPairs(const std::vector<bool>& active, Pose* pose, int* iterations) {
   double best = Disagreement(*pose, &active);
   const std::vector<std::vector<int>> chains = LimbChains(model_);
-  const int n = model_.num_params();
   for (size_t i = 0; i < chains.size(); ++i)
     for (size_t j = i + 1; j < chains.size(); ++j) {
       Pose q = *pose;
       if (!SwapMirrored(chains[i], chains[j], &q)) continue;
-      std::vector<bool> free(n, false);
-      for (const auto* ch : {&chains[i], &chains[j]})
-        for (int p : *ch)
-          for (int d : model_.parts()[p].dofs) free[BodyModel::kRootParams + d] = true;
-      *iterations += Fit(active, free, 15, &q).iterations;
+      *iterations += Fit(active, ChainPairDofs(chains[i], chains[j]), 15, &q).iterations;
       const double score = Disagreement(q, &active);
       if (score < best - kRefineMargin) best = score, *pose = q;
     }
@@ -272,16 +267,29 @@ std::vector<double> Initializer::ChainSupport(const Pose& pose, const std::vecto
   return support;
 }
 
+std::vector<int> Initializer::ChainsBySupport(const Pose& pose, const std::vector<std::vector<int>>& chains) {
+  const std::vector<double> support = ChainSupport(pose, chains);
+  std::vector<int> order(chains.size());
+  for (size_t k = 0; k < order.size(); ++k) order[k] = static_cast<int>(k);
+  std::sort(order.begin(), order.end(), [&](int a, int b) { return support[a] < support[b]; });
+  return order;
+}
+
+std::vector<bool> Initializer::ChainPairDofs(const std::vector<int>& a, const std::vector<int>& b) const {
+  std::vector<bool> free(model_.num_params(), false);
+  for (const auto* ch : {&a, &b})
+    for (int p : *ch)
+      for (int d : model_.parts()[p].dofs) free[BodyModel::kRootParams + d] = true;
+  return free;
+}
+
 double Initializer::RefitLeastSupported(const std::vector<std::vector<int>>& chains, int count, Pose* pose,
                                         int* iterations) {
   const std::vector<bool> all_active(model_.num_parts(), true), all_free(model_.num_params(), true);
   const double before = Disagreement(*pose);
   Pose q = *pose;
   recovering_ = true;
-  const std::vector<double> support = ChainSupport(q, chains);
-  std::vector<int> order(chains.size());
-  for (size_t k = 0; k < order.size(); ++k) order[k] = static_cast<int>(k);
-  std::sort(order.begin(), order.end(), [&](int a, int b) { return support[a] < support[b]; });
+  const std::vector<int> order = ChainsBySupport(q, chains);
   for (int t = 0; t < std::min<int>(count, static_cast<int>(order.size())); ++t) {
     std::vector<bool> placed = all_active;
     FitChainFromStarts(chains[order[t]], &placed, &q, iterations, /*keep_current=*/true);
@@ -309,10 +317,7 @@ InitResult Initializer::Recover(const std::vector<cv::Mat>& masks, const Pose& p
   const std::vector<std::vector<int>> chains = LimbChains(model_);
   // The chains least supported by the observation first: a limb folded into the torso, or lying on the other
   // leg, explains (almost) no observed pixel that the rest of the body does not explain already.
-  const std::vector<double> support = ChainSupport(pose, chains);
-  std::vector<int> order(chains.size());
-  for (size_t k = 0; k < order.size(); ++k) order[k] = static_cast<int>(k);
-  std::sort(order.begin(), order.end(), [&](int a, int b) { return support[a] < support[b]; });
+  const std::vector<int> order = ChainsBySupport(pose, chains);
   Pose q = pose;
   const int tries = std::min<int>(2, static_cast<int>(order.size()));
   for (int t = 0; t < tries; ++t) {
@@ -327,11 +332,7 @@ InitResult Initializer::Recover(const std::vector<cv::Mat>& masks, const Pose& p
       continue;
     Pose sw = q;
     if (!SwapMirrored(chains[order[0]], chains[k], &sw)) continue;
-    std::vector<bool> free(model_.num_params(), false);
-    for (const auto* ch : {&chains[order[0]], &chains[k]})
-      for (int p : *ch)
-        for (int d : model_.parts()[p].dofs) free[BodyModel::kRootParams + d] = true;
-    res.iterations += Fit(all_active, free, 15, &sw).iterations;
+    res.iterations += Fit(all_active, ChainPairDofs(chains[order[0]], chains[k]), 15, &sw).iterations;
     if (Disagreement(sw) < Disagreement(q)) q = sw;
   }
   recovering_ = false;

@@ -90,6 +90,10 @@ class Initializer {
   // one), then all 54 parameters; keeps the result when the disagreement drops. Returns the disagreement.
   double RefitLeastSupported(const std::vector<std::vector<int>>& chains, int count, Pose* pose, int* iterations);
   LmSummary Fit(const std::vector<bool>& active, const std::vector<bool>& free, int max_iterations, Pose* pose);
+  // Indices into `chains`, least supported (ChainSupport at `pose`) first.
+  std::vector<int> ChainsBySupport(const Pose& pose, const std::vector<std::vector<int>>& chains);
+  // Free parameters: the joint DOFs of the parts of chains a and b.
+  std::vector<bool> ChainPairDofs(const std::vector<int>& a, const std::vector<int>& b) const;
 
  public:
   // Per chain of `chains`: the fraction of its predicted pixels (all cameras) that are observed foreground and
