@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "calib/rig_io.h"
+#include "tracker/utrecht_test_data.h"
 #include "tracker/silhouette.h"
 #include "tracker/subject_fit.h"
 
@@ -123,20 +124,12 @@ TEST(TrackReport, DetectsUtrechtUpAxis) {
 
 // The `track` code path on the first 10 frames of the Utrecht sequence: the report files and keys exist.
 TEST(TrackReport, UtrechtShortSession) {
-  const char* data = std::getenv("CONETRACK_DATA");
-  const std::string dir = data ? std::string(data) + "/utrecht" : "";
-  if (dir.empty() || !fs::exists(dir + "/cam1/video.avi"))
-    GTEST_SKIP() << "no Utrecht data at '" << dir << "' (CONETRACK_DATA): skipping the real-footage session";
+  const std::string dir = testing::UtrechtDir();
+  if (dir.empty())
+    GTEST_SKIP() << "no utrecht/ folder with cam1/video.avi under CONETRACK_DATA ('"
+                 << (std::getenv("CONETRACK_DATA") ? std::getenv("CONETRACK_DATA") : "") << "'): skipping the real-footage session";
   TrackSessionOptions o;
-  std::vector<std::string> calibs;
-  for (int c = 1; c <= 4; ++c) {
-    const std::string cam = dir + "/cam" + std::to_string(c);
-    o.videos.push_back(cam + "/video.avi");
-    o.backgrounds.push_back(cam + "/background.avi");
-    calibs.push_back(cam + "/config.xml");
-  }
-  const calib::Rig rig = calib::LoadRig(calibs);
-  o.rig = RigInZUpWorld(rig, ZUpFromWorld(DetectWorldUp(rig)));
+  testing::AddUtrechtInputs(dir, &o);
   o.max_frames = 10;
   o.max_background_frames = 40;
   o.bootstrap_frames = 3;

@@ -14,6 +14,7 @@
 #include <filesystem>
 
 #include "calib/rig_io.h"
+#include "tracker/utrecht_test_data.h"
 #include "tracker/track_report.h"
 
 namespace conetrack::tracker {
@@ -34,20 +35,12 @@ constexpr double kIouBound = 0.80;
 constexpr double kStepBound = 20;  // issue target 15; measured 11.5 here, 9.3 on 426 frames
 
 TEST(UtrechtAccuracy, First60Frames) {
-  const char* data = std::getenv("CONETRACK_DATA");
-  const std::string dir = data ? std::string(data) + "/utrecht" : "";
-  if (dir.empty() || !fs::exists(dir + "/cam1/video.avi"))
-    GTEST_SKIP() << "no Utrecht data at '" << dir << "' (CONETRACK_DATA): skipping the real-footage accuracy test";
+  const std::string dir = testing::UtrechtDir();
+  if (dir.empty())
+    GTEST_SKIP() << "no utrecht/ folder with cam1/video.avi under CONETRACK_DATA ('"
+                 << (std::getenv("CONETRACK_DATA") ? std::getenv("CONETRACK_DATA") : "") << "'): skipping the real-footage accuracy test";
   TrackSessionOptions o = TrackSessionDefaults();
-  std::vector<std::string> calibs;
-  for (int c = 1; c <= 4; ++c) {
-    const std::string cam = dir + "/cam" + std::to_string(c);
-    o.videos.push_back(cam + "/video.avi");
-    o.backgrounds.push_back(cam + "/background.avi");
-    calibs.push_back(cam + "/config.xml");
-  }
-  const calib::Rig rig = calib::LoadRig(calibs);
-  o.rig = RigInZUpWorld(rig, ZUpFromWorld(DetectWorldUp(rig)));
+  testing::AddUtrechtInputs(dir, &o);
   o.max_frames = kFrames;
   o.max_background_frames = 40;
   // The bootstrap of `conetrack track` (8 frames, overall scale and part groups): with 3 frames and the overall
