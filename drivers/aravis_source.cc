@@ -65,17 +65,6 @@ ArvPixelFormat ToArv(PixelFormat f) {
   return ARV_PIXEL_FORMAT_MONO_8;
 }
 
-int BayerToGreyCode(PixelFormat f) {
-  // OpenCV's Bayer naming refers to the second row; GenICam's to the first.
-  switch (f) {
-    case PixelFormat::kBayerRG8: return cv::COLOR_BayerBG2GRAY;
-    case PixelFormat::kBayerGR8: return cv::COLOR_BayerGB2GRAY;
-    case PixelFormat::kBayerGB8: return cv::COLOR_BayerGR2GRAY;
-    case PixelFormat::kBayerBG8: return cv::COLOR_BayerRG2GRAY;
-    default: return -1;
-  }
-}
-
 FrameStatus ToStatus(ArvBufferStatus s) {
   switch (s) {
     case ARV_BUFFER_STATUS_SUCCESS: return FrameStatus::kComplete;
@@ -624,7 +613,7 @@ class AravisSource : public CameraSource {
       if (status == ARV_BUFFER_STATUS_SUCCESS && size >= static_cast<size_t>(width_) * height_) {
         cv::Mat bayer(height_, width_, CV_8UC1, const_cast<void*>(data));
         cv::Mat grey(height_, width_, CV_8UC1, frame.mutable_data());
-        cv::cvtColor(bayer, grey, BayerToGreyCode(config_.pixel_format));
+        cv::cvtColor(bayer, grey, internal::BayerToGreyCode(config_.pixel_format));
       }
     }
     FrameInfo* info = frame.mutable_info();

@@ -9,6 +9,7 @@
 #include <thread>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "drivers/sources_internal.h"
 
@@ -287,6 +288,16 @@ std::unique_ptr<CameraSource> CreateCameraSource(const CameraConfig& config, int
 }
 
 namespace internal {
+
+int BayerToGreyCode(PixelFormat f) {
+  switch (f) {
+    case PixelFormat::kBayerRG8: return cv::COLOR_BayerBG2GRAY;
+    case PixelFormat::kBayerGR8: return cv::COLOR_BayerGB2GRAY;
+    case PixelFormat::kBayerGB8: return cv::COLOR_BayerGR2GRAY;
+    case PixelFormat::kBayerBG8: return cv::COLOR_BayerRG2GRAY;
+    default: return -1;
+  }
+}
 
 void FpsMeter::Add(int64_t host_ns) {
   std::lock_guard<std::mutex> lock(mutex_);

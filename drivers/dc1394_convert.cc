@@ -8,18 +8,6 @@
 
 namespace conetrack::drivers {
 
-namespace {
-int BayerGreyCode(PixelFormat f) {
-  switch (f) {
-    case PixelFormat::kBayerRG8: return cv::COLOR_BayerBG2GRAY;
-    case PixelFormat::kBayerGR8: return cv::COLOR_BayerGB2GRAY;
-    case PixelFormat::kBayerGB8: return cv::COLOR_BayerGR2GRAY;
-    case PixelFormat::kBayerBG8: return cv::COLOR_BayerRG2GRAY;
-    default: return -1;
-  }
-}
-}  // namespace
-
 bool ConvertDc1394Frame(const Dc1394FrameView& f, uint8_t* out, int out_stride, std::string* error) {
   auto fail = [&](const std::string& m) {
     if (error) *error = "dc1394 frame (slot " + std::to_string(f.id) + "): " + m;
@@ -50,7 +38,7 @@ bool ConvertDc1394Frame(const Dc1394FrameView& f, uint8_t* out, int out_stride, 
       for (int y = 0; y < f.height; ++y) std::memcpy(out + y * out_stride, f.image + y * f.stride, f.width);
       return true;
     case Dc1394FrameView::Coding::kRaw8: {
-      const int code = BayerGreyCode(f.bayer);
+      const int code = internal::BayerToGreyCode(f.bayer);
       if (code < 0) return fail("RAW8 needs a Bayer filter");
       cv::Mat src(f.height, f.width, CV_8UC1, const_cast<uint8_t*>(f.image), f.stride);
       cv::Mat dst(f.height, f.width, CV_8UC1, out, out_stride);
@@ -78,7 +66,7 @@ bool ConvertDc1394Frame(const Dc1394FrameView& f, uint8_t* out, int out_stride, 
         }
       }
       if (f.coding == Dc1394FrameView::Coding::kRaw16) {
-        const int code = BayerGreyCode(f.bayer);
+        const int code = internal::BayerToGreyCode(f.bayer);
         if (code < 0) return fail("RAW16 needs a Bayer filter");
         cv::Mat dst(f.height, f.width, CV_8UC1, out, out_stride);
         cv::cvtColor(tmp, dst, code);

@@ -21,6 +21,11 @@ std::unique_ptr<CameraSource> CreateSyntheticSource(const CameraConfig& config, 
 std::unique_ptr<CameraSource> CreateDc1394Source(const CameraConfig& config, int camera_index,
                                                  std::string* error);
 
+// OpenCV colour-conversion code (cv::COLOR_Bayer*2GRAY) for a GenICam / IIDC
+// Bayer format, or -1 for a non-Bayer format. OpenCV names a Bayer pattern by
+// its second row, GenICam and IIDC by the first, hence the swapped names.
+int BayerToGreyCode(PixelFormat f);
+
 // Frames per second over a sliding ~1 s window of arrival times. Add() on the
 // receive thread, Fps() from anywhere.
 class FpsMeter {
