@@ -136,7 +136,13 @@ int main(int argc, char** argv) {
               config.silhouette.background_frames);
   std::fflush(stdout);
   notifier.Ready("learning the background");
-  const long background_frames = config.silhouette.background_frames;
+  // --frames counts from the moment the background is learnt (state
+  // "running") and a --record session has started: on a loaded machine the
+  // silhouette stage finishes learning many sets after the
+  // background_frames-th was acquired and starting a recording takes a few
+  // hundred ms, and counting from start-up recorded fewer sets than asked for
+  // (272 of --frames 300 at load average 12).
+  int64_t frames_from = -1;
   const uint64_t watchdog_us = Notifier::WatchdogIntervalUs();
   const auto t0 = std::chrono::steady_clock::now();
   auto last_line = t0, last_ping = t0;
@@ -162,7 +168,8 @@ int main(int argc, char** argv) {
       catch (const ConfigError& e) { std::fprintf(stderr, "conetrackd: reload refused: %s\n", e.what()); }
     }
     const auto now = std::chrono::steady_clock::now();
-    if (!recording_started && pipeline.state() == "running") {
+    const bool running_now = pipeline.state() == "running";
+    if (!recording_started && running_now) {
       recording_started = true;
       if (pipeline.StartRecording(record_name, &error, raw))
         std::printf("conetrackd: recording session '%s'%s in %s\n", record_name.c_str(), raw ? "" : " (poses only)",
@@ -170,6 +177,9 @@ int main(int argc, char** argv) {
       else
         std::fprintf(stderr, "conetrackd: cannot record: %s\n", error.c_str());
     }
+    // Read after the recording started: every set counted from here on is
+    // recorded, so `--frames N --record NAME` records at least N sets.
+    if (frames_from < 0 && running_now) frames_from = static_cast<int64_t>(pipeline.frame_sets_acquired());
     if (watchdog_us > 0 && now - last_ping >= std::chrono::microseconds(watchdog_us)) {
       notifier.Watchdog();
       last_ping = now;
@@ -192,7 +202,8 @@ int main(int argc, char** argv) {
       if (!quiet) { std::printf("%s\n", line.c_str()); std::fflush(stdout); }
       notifier.Status(line.substr(0, 200));
     }
-    if (frames > 0 && pipeline.frame_sets_acquired() >= static_cast<uint64_t>(frames + background_frames)) break;
+    if (frames > 0 && frames_from >= 0 && pipeline.frame_sets_acquired() >= static_cast<uint64_t>(frames_from + frames))
+      break;
     if (duration > 0 && std::chrono::duration<double>(now - t0).count() >= duration) break;
     if (pipeline.finished()) break;
   }

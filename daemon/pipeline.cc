@@ -149,7 +149,11 @@ void Pipeline::AcquisitionLoop() {
     w->set = frozen;
     if (recorder_.recording()) {
       if (recording_first_pending_.exchange(false)) reset_at_frame_.store(static_cast<int64_t>(frozen->number));
-      recorder_.AddFrameSet(frozen);
+      // A set the writer could not take is still tracked live (and its pose
+      // recorded); the event tells a replay that it cannot reproduce the
+      // poses from there on (the live tracker saw a set the session lacks).
+      if (!recorder_.AddFrameSet(frozen))
+        recorder_.AddEvent({{"event", "recording_drop"}, {"frame", frozen->number}});
       w->recorded = true;
     }
     // Background learning: the first background_frames sets after start-up
@@ -255,7 +259,11 @@ void Pipeline::TrackerLoop() {
     cost_tracker_.Add(Ms(drivers::HostNowNs() - t0));
     tracked_.fetch_add(1);
     w->masks.clear();
-    if (!PushQueue(&q_output_, std::move(w))) break;
+    // A recorded set that reached the tracker is kept in the output queue:
+    // the tracker's state now depends on it, so a replay must track it too,
+    // and the replay tracks exactly the sets whose pose was recorded.
+    const bool keep = w->recorded;
+    if (!PushQueue(&q_output_, std::move(w), keep)) break;
   }
   q_output_.Close();
 }
@@ -365,9 +373,17 @@ bool Pipeline::StartRecording(const std::string& name, std::string* error, bool 
   }
   RecorderOptions ro = MakeRecorderOptions();
   ro.raw_frames = raw_frames;
-  if (!recorder_.Start(name, ro, SessionInfo(), skeleton_, config_.trigger.fps, bg, error))
-    return false;
+  // Armed BEFORE the recorder starts: the acquisition thread records a set as
+  // soon as recorder_.recording() is true, and the first recorded set must
+  // carry the tracker reset (a replay starts from a fresh tracker). Armed
+  // after Start(), a set acquired in between was recorded without the reset
+  // and its live pose differed from the replay's (a rare flake of
+  // integration_daemon_recording_test on a loaded machine).
   recording_first_pending_ = true;
+  if (!recorder_.Start(name, ro, SessionInfo(), skeleton_, config_.trigger.fps, bg, error)) {
+    recording_first_pending_ = false;
+    return false;
+  }
   return true;
 }
 

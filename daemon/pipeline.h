@@ -68,6 +68,7 @@ struct ReplayScript {
   std::set<uint64_t> tracked;                   // sets that reached the tracker live
   std::set<uint64_t> learn, learn_first, learn_last;  // sets learnt as background live
   std::set<uint64_t> resets;                    // tracker resets before these sets
+  std::set<uint64_t> recording_drops;           // sets tracked live but missing from frames.ctrk (writer behind)
 };
 
 // Running percentile window (milliseconds).

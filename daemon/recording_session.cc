@@ -55,13 +55,20 @@ SessionRecorder::~SessionRecorder() { Stop("daemon shutting down"); }
 bool SessionRecorder::Start(const std::string& name, const RecorderOptions& options,
                             const nlohmann::json& session_info, const SkeletonInfo& skeleton, double fps,
                             const std::vector<FrameSetPtr>& background_sets, std::string* error) {
+  // One Start()/Stop() at a time (a control client's record.start may meet
+  // the daemon's own --record start or its shutdown).
+  std::lock_guard<std::mutex> control(control_mutex_);
   if (recording_) {
     *error = "a recording is already running ('" + status().name + "'); stop it first";
     return false;
   }
   if (thread_.joinable()) thread_.join();
   if (!IsValidSessionName(name, error)) return false;
-  options_ = options;
+  {
+    // AddFrameSet() reads options_ from the acquisition thread.
+    std::lock_guard<std::mutex> lock(mutex_);
+    options_ = options;
+  }
   std::error_code ec;
   std::filesystem::create_directories(options.base_directory, ec);
   if (ec) {
@@ -116,9 +123,9 @@ bool SessionRecorder::Start(const std::string& name, const RecorderOptions& opti
     queue_.clear();
     queued_sets_ = 0;
     files_.clear();
+    start_ns_ = drivers::HostNowNs();  // status() reads it under the lock once state is "recording"
   }
   frames_in_chunk_ = poses_in_chunk_ = 0;
-  start_ns_ = drivers::HostNowNs();
   first_frame_ = last_frame_ = 0;
   stop_requested_ = false;
   recording_ = true;
@@ -126,19 +133,21 @@ bool SessionRecorder::Start(const std::string& name, const RecorderOptions& opti
   return true;
 }
 
-void SessionRecorder::AddFrameSet(const FrameSetPtr& set) {
-  if (!recording_ || !options_.raw_frames) return;
+bool SessionRecorder::AddFrameSet(const FrameSetPtr& set) {
+  if (!recording_) return true;
   {
     std::lock_guard<std::mutex> lock(mutex_);
+    if (!options_.raw_frames) return true;
     if (queued_sets_ >= options_.queue_depth) {
       ++status_.frame_sets_dropped;
-      return;
+      return false;
     }
     Item it{Item::kFrameSet, set, {}, {}};
     queue_.push_back(std::move(it));
     ++queued_sets_;
   }
   cv_.notify_one();
+  return true;
 }
 
 void SessionRecorder::AddPose(const PoseSample& pose) {
@@ -272,6 +281,7 @@ void SessionRecorder::Finish(const std::string& state, const std::string& messag
 }
 
 RecorderStatus SessionRecorder::Stop(const std::string& reason) {
+  std::lock_guard<std::mutex> control(control_mutex_);
   if (thread_.joinable()) {
     {
       std::lock_guard<std::mutex> lock(mutex_);

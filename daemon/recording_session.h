@@ -19,7 +19,8 @@
 // clear message (tracking goes on). An I/O error (ENOSPC, EIO) stops it too.
 //
 // Thread-safety: every public method of SessionRecorder may be called from any
-// thread. SessionReader is single-threaded.
+// thread (Start() and Stop() are serialised; checked with ThreadSanitizer on a
+// stress of the pipeline's call pattern). SessionReader is single-threaded.
 #pragma once
 
 #include <atomic>
@@ -84,8 +85,9 @@ class SessionRecorder {
              const SkeletonInfo& skeleton, double fps, const std::vector<FrameSetPtr>& background_sets,
              std::string* error);
   bool recording() const { return recording_.load(); }
-  // Non-blocking; drops (counted) when the writer is behind.
-  void AddFrameSet(const FrameSetPtr& set);
+  // Non-blocking; drops (counted) when the writer is behind: returns false
+  // then (true when queued, or when this session keeps no raw frames).
+  bool AddFrameSet(const FrameSetPtr& set);
   void AddPose(const PoseSample& pose);
   // A pipeline event for replay: {"event": "tracker_reset", "frame": N} ...
   void AddEvent(const nlohmann::json& event);
@@ -106,7 +108,8 @@ class SessionRecorder {
   bool FlushChunks(bool force);  // false when the recording had to stop
   void Finish(const std::string& state, const std::string& message);
 
-  RecorderOptions options_;
+  RecorderOptions options_;     // written by Start() under mutex_; the writer thread reads it unlocked
+  std::mutex control_mutex_;    // serialises Start() and Stop()
   std::atomic<bool> recording_{false};
   std::atomic<bool> stop_requested_{false};
   std::thread thread_;

@@ -292,6 +292,8 @@ ReplayScript MakeReplayScript(const SessionReader& reader) {
       if (e.value("last", false)) s.learn_last.insert(f);
     } else if (ev == "tracker_reset") {
       s.resets.insert(f);
+    } else if (ev == "recording_drop") {
+      s.recording_drops.insert(f);
     }
   }
   return s;

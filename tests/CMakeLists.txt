@@ -5,7 +5,8 @@ if(TARGET conetrackd AND TARGET conetrack)
   add_library(conetrack_daemon_harness STATIC daemon_harness.cc)
   target_link_libraries(conetrack_daemon_harness PUBLIC conetrack_daemon)
   target_compile_definitions(conetrack_daemon_harness PRIVATE
-    CONETRACKD_PATH="$<TARGET_FILE:conetrackd>" CONETRACK_PATH="$<TARGET_FILE:conetrack>")
+    CONETRACKD_PATH="$<TARGET_FILE:conetrackd>" CONETRACK_PATH="$<TARGET_FILE:conetrack>"
+    CONETRACK_LIBS="$<TARGET_FILE:conetrack_tracker>:$<TARGET_FILE:conetrack_daemon>")
   foreach(t stream control recording pipeline)
     conetrack_test(NAME integration_daemon_${t}_test SOURCES daemon_${t}_test.cc
                    LIBS conetrack_daemon_harness TIMEOUT 240 RUN_SERIAL LABELS integration)

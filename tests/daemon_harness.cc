@@ -5,11 +5,13 @@
 #include <poll.h>
 #include <signal.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
 #include <sys/un.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <cerrno>
+#include <algorithm>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -20,8 +22,64 @@
 
 namespace conetrack::tests {
 
-std::string ConetrackdPath() { return CONETRACKD_PATH; }
-std::string ConetrackPath() { return CONETRACK_PATH; }
+namespace {
+std::string PathFromEnv(const char* var, const char* compiled) {
+  const char* v = std::getenv(var);
+  return v && *v ? v : compiled;
+}
+struct stat StatOf(const std::string& path) {
+  struct stat st{};
+  if (stat(path.c_str(), &st) != 0) st = {};
+  return st;
+}
+// Written by a forked child whose execv failed (the parent sees exit code 127).
+void ExecFailed(const char* path) {
+  const std::string msg = std::string("daemon test harness: cannot execute ") + path + ": " + std::strerror(errno) +
+                          " (was the binary being relinked by a build in the same build directory?)\n";
+  if (write(2, msg.data(), msg.size()) < 0) {}
+}
+}  // namespace
+
+std::string ConetrackdPath() { return PathFromEnv("CONETRACK_TEST_CONETRACKD", CONETRACKD_PATH); }
+std::string ConetrackPath() { return PathFromEnv("CONETRACK_TEST_CONETRACK", CONETRACK_PATH); }
+
+BinaryStamp::BinaryStamp() {
+  for (const std::string& p : {ConetrackdPath(), ConetrackPath()}) {
+    const struct stat st = StatOf(p);
+    paths_.push_back(p);
+    stamps_.push_back(std::to_string(st.st_ino) + ":" + std::to_string(st.st_size) + ":" +
+                      std::to_string(st.st_mtim.tv_sec) + "." + std::to_string(st.st_mtim.tv_nsec));
+  }
+}
+
+std::string BinaryStamp::Changes() const {
+  std::string out;
+  const BinaryStamp now;
+  // A binary older than a library it links was not relinked after a change
+  // (a build of only the other binary): conetrackd and conetrack then run
+  // different tracker code and a replay need not reproduce the live poses.
+  const bool overridden = std::getenv("CONETRACK_TEST_CONETRACKD") || std::getenv("CONETRACK_TEST_CONETRACK");
+  std::string libs = overridden ? "" : CONETRACK_LIBS;
+  for (std::size_t b = 0; b <= libs.size();) {
+    const std::size_t e = std::min(libs.find(':', b), libs.size());
+    const std::string lib = libs.substr(b, e - b);
+    b = e + 1;
+    const struct stat ls = StatOf(lib);
+    for (const std::string& p : paths_) {
+      const struct stat ps = StatOf(p);
+      if (lib.empty() || ls.st_mtime == 0 || ps.st_mtime == 0) continue;
+      if (ls.st_mtim.tv_sec > ps.st_mtim.tv_sec ||
+          (ls.st_mtim.tv_sec == ps.st_mtim.tv_sec && ls.st_mtim.tv_nsec > ps.st_mtim.tv_nsec))
+        out += "NOTE: " + lib + " is newer than " + p + " (a stale binary: rebuild both conetrackd and conetrack). ";
+    }
+  }
+  for (std::size_t i = 0; i < paths_.size(); ++i) {
+    if (now.stamps_[i] != stamps_[i])
+      out += "NOTE: " + paths_[i] + " was rebuilt or replaced while the test ran (inode:size:mtime " + stamps_[i] +
+             " -> " + now.stamps_[i] + "); the recording and the replay may come from different builds. ";
+  }
+  return out;
+}
 
 double NowS() {
   timespec ts;
@@ -94,6 +152,7 @@ bool DaemonProcess::Start(const std::string& dir, const std::vector<std::string>
     for (auto& s : a) argv.push_back(s.data());
     argv.push_back(nullptr);
     execv(argv[0], argv.data());
+    ExecFailed(argv[0]);
     _exit(127);
   }
   exit_code_ = -1;
@@ -232,6 +291,7 @@ int RunProgram(const std::vector<std::string>& argv_in, std::string* output, dou
     for (auto& s : a) argv.push_back(s.data());
     argv.push_back(nullptr);
     execvp(argv[0], argv.data());
+    ExecFailed(argv[0]);
     _exit(127);
   }
   close(pipefd[1]);

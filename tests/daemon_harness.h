@@ -10,6 +10,7 @@
 //   LineClient     a TCP client reading newline-delimited messages
 //   NotifyListener an AF_UNIX datagram socket standing in for systemd
 //   RunProgram     runs a program to completion, captures its output
+//   BinaryStamp    notices binaries relinked while a test runs
 //
 // Units: seconds for timeouts unless the name says _ms.
 // Thread-safety: none; one test thread.
@@ -25,9 +26,25 @@
 
 namespace conetrack::tests {
 
-// Paths of the binaries under test (compile definitions from tests/CMakeLists.txt).
+// Paths of the binaries under test: the compile definitions from
+// tests/CMakeLists.txt, unless CONETRACK_TEST_CONETRACKD / CONETRACK_TEST_CONETRACK
+// name other files (e.g. copies that a concurrent build cannot relink mid-test).
 std::string ConetrackdPath();
 std::string ConetrackPath();
+
+// Identity (inode, size, mtime) of both binaries when constructed. Changes()
+// names the binaries that differ now ("" when none): a failure message can say
+// that the build directory relinked them during the test (a live session and
+// its replay from different builds need not agree; a relink in progress makes
+// exec fail with exit code 127).
+class BinaryStamp {
+ public:
+  BinaryStamp();
+  std::string Changes() const;
+
+ private:
+  std::vector<std::string> paths_, stamps_;
+};
 
 class TempDir {
  public:

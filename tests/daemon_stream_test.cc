@@ -23,11 +23,6 @@ namespace {
 // tracker's tests' business); a pose from the wrong body or frame is metres off.
 constexpr double kMaxMeanErrorMm = 200.0;
 
-uint64_t Published(DaemonProcess& d) {
-  const auto s = d.Status();
-  return s.value("ok", false) ? s["frame_sets"]["published"].get<uint64_t>() : 0;
-}
-
 TEST(DaemonStream, ThreeHundredWellFormedPosesAndSlowClientsNeverStall) {
   TempDir dir("stream");
   WriteFile(dir / "c.yaml", TestRigYaml(dir.path()));
@@ -89,7 +84,15 @@ TEST(DaemonStream, ThreeHundredWellFormedPosesAndSlowClientsNeverStall) {
   LineClient dead, slow;
   ASSERT_TRUE(dead.Connect(port, 2048));
   ASSERT_TRUE(slow.Connect(port, 2048));
-  const uint64_t published0 = Published(d);
+  // The count is taken between two frame numbers the daemon reported
+  // (status.frame_sets.last_frame, the last pose published) with the number of
+  // poses published then, so the poses queued or in flight to the fast client
+  // when a status is taken do not count as lost (on a loaded machine a status
+  // round trip takes long enough for several poses to be published).
+  const nlohmann::json st0 = d.Status();
+  ASSERT_TRUE(st0.value("ok", false)) << st0.dump();
+  const uint64_t published0 = st0["frame_sets"]["published"].get<uint64_t>();
+  const int64_t from_frame = st0["frame_sets"]["last_frame"].get<int64_t>();
   int received = 0;
   int64_t prev = last_frame;
   bool gap = false;
@@ -109,12 +112,27 @@ TEST(DaemonStream, ThreeHundredWellFormedPosesAndSlowClientsNeverStall) {
     const int64_t f = j["frame"].get<int64_t>();
     EXPECT_GT(f, prev);
     prev = f;
-    ++received;
+    if (f > from_frame) ++received;
   }
   const double elapsed = NowS() - t0;
   nlohmann::json st = d.Status();
   ASSERT_TRUE(st.value("ok", false));
   const uint64_t published1 = st["frame_sets"]["published"].get<uint64_t>();
+  const int64_t to_frame = st["frame_sets"]["last_frame"].get<int64_t>();
+  // Read what was published up to to_frame and is still on its way.
+  int backlog = 0;
+  while (prev < to_frame) {
+    ASSERT_TRUE(fast.ReadLine(&line, 10000)) << "the fast client got nothing within 10 s; last frame " << prev
+                                             << ", the daemon published up to " << to_frame;
+    nlohmann::json j = nlohmann::json::parse(line, nullptr, false);
+    ASSERT_FALSE(j.is_discarded());
+    ASSERT_NE(j["type"], "dropped") << "the fast client must lose nothing: " << line;
+    if (j["type"] != "pose") continue;
+    const int64_t f = j["frame"].get<int64_t>();
+    EXPECT_GT(f, prev);
+    prev = f;
+    if (f > from_frame && f <= to_frame) ++received, ++backlog;
+  }
   const double rate_with = (published1 - published0) / elapsed;
   uint64_t bad_drops = 0, fast_drops = 0;
   ASSERT_EQ(st["stream"]["clients"].size(), 3u) << st["stream"].dump();
@@ -122,13 +140,17 @@ TEST(DaemonStream, ThreeHundredWellFormedPosesAndSlowClientsNeverStall) {
     if (c["sent"].get<uint64_t>() > 300) fast_drops += c["dropped"].get<uint64_t>();
     else bad_drops += c["dropped"].get<uint64_t>();
   }
-  std::printf("phase 2 (slow + dead clients): %.1f poses/s published (%.1f alone), fast client got %d, "
-              "slow/dead clients' drops %llu\n",
-              rate_with, rate_alone, received, static_cast<unsigned long long>(bad_drops));
+  std::printf("phase 2 (slow + dead clients): %.1f poses/s published (%.1f alone), %llu published after frame %lld up "
+              "to frame %lld, fast client got %d of them (%d read after the status), slow/dead clients' drops %llu\n",
+              rate_with, rate_alone, static_cast<unsigned long long>(published1 - published0),
+              static_cast<long long>(from_frame), static_cast<long long>(to_frame), received, backlog,
+              static_cast<unsigned long long>(bad_drops));
   (void)gap;
   EXPECT_EQ(fast_drops, 0u);
   EXPECT_GT(bad_drops, 0u) << "the slow and dead clients' messages must be dropped and counted: " << st["stream"].dump();
-  EXPECT_GE(received + 2, static_cast<int>(published1 - published0) - 2) << "the fast client must receive every pose";
+  // +-2: a status reads last_frame and the published count a moment apart.
+  EXPECT_GE(received + 2, static_cast<int>(published1 - published0))
+      << "the fast client must receive every pose published between frames " << from_frame << " and " << to_frame;
   // Same-run ratio, loose: the machine is shared, but a pipeline stalled by a
   // client would publish nothing at all.
   EXPECT_GT(rate_with, 0.5 * rate_alone);

@@ -1,5 +1,6 @@
 // `conetrack replay SESSION_DIR`: runs the daemon's pipeline on a recorded
 // session and checks that it reproduces the live poses.
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -99,6 +100,19 @@ int RunReplay(int argc, char** argv) {
   if (compared != identical) std::printf(", largest parameter difference %.3g (first at frame %llu)", worst,
                                          static_cast<unsigned long long>(first_diff));
   std::printf("\n");
+  // Sets the live recorder could not keep (its writer was behind): the live
+  // tracker saw them, the replay cannot, so poses after the first need not match.
+  const ReplayScript script = MakeReplayScript(source->reader());
+  const uint64_t rec_dropped = source->reader().info().value("frame_sets_dropped", uint64_t{0});
+  if (!script.recording_drops.empty() || rec_dropped > 0)
+    std::printf("replay: %llu frame sets were dropped from the recording live (recording writer behind)%s%s: the live "
+                "tracker saw them and this replay cannot, so poses after the first one need not be identical\n",
+                static_cast<unsigned long long>(std::max<uint64_t>(rec_dropped, script.recording_drops.size())),
+                script.recording_drops.empty() ? "" : ", the first at frame ",
+                script.recording_drops.empty() ? "" : std::to_string(*script.recording_drops.begin()).c_str());
+  if (missing > 0)
+    std::printf("replay: %llu replayed poses have no live pose to compare with\n",
+                static_cast<unsigned long long>(missing));
   if (compared == 0) { std::fprintf(stderr, "conetrack replay: no pose to compare\n"); return 1; }
   return compared == identical ? 0 : 3;
 }
