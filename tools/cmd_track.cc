@@ -65,6 +65,15 @@ const char* kUsage =
     "                       model's own prediction)\n"
     "  --bootstrap-candidates N  starting poses carried through the whole bootstrap (default 1)\n"
     "  --bootstrap-screen N re-rank the N best posture candidates by their score over all bootstrap frames\n"
+    "  --select-parts       the selection's short fit also fits the part groups (one step size)\n"
+    "  --select-frames N    bootstrap frames used by the selection (evenly spaced; default all)\n"
+    "  --select-scale-steps N  overall scale samples of the selection's short fit (default 5)\n"
+    "  --extend-moves       subject fit: repeat an accepted step while the score keeps falling\n"
+    "  --axis-change F      subject fit: a, b scales within 1 +- F (default 0.35)\n"
+    "  --fit-axes / --no-fit-axes  subject fit: pelvis, abdomen, thorax apart and the half-axes a, b of head,\n"
+    "                       neck, trunk and thighs separately\n"
+    "  --bootstrap-select N choose the start among the N best posture candidates by a short bootstrap each\n"
+    "                       (static objects, overall scale) scored on the raw masks (0/1: off)\n"
     "  --posture-headings N headings tried per posture template (default 12)\n"
     "  --posture-keep N     posture-template candidates refined further and ranked (default 3)\n"
     "  --bootstrap-coverage the tracker's coverage test also in the bootstrap's candidate fits (slow)\n"
@@ -91,7 +100,12 @@ int RunTrack(int argc, char** argv) {
   const tracker::TrackSessionOptions defaults = tracker::TrackSessionDefaults();
   double height = 0, scale_min = 0.8, scale_max = 1.2, lost_rms = defaults.tracker.lost_rms_px;
   int bootstrap = 8, bootstrap_candidates = defaults.bootstrap_candidates, posture_keep = defaults.posture.keep_best,
-      posture_headings = defaults.posture.headings, bootstrap_screen = defaults.bootstrap_screen;
+      posture_headings = defaults.posture.headings, bootstrap_screen = defaults.bootstrap_screen,
+      bootstrap_select = defaults.bootstrap_select;
+  bool fit_axes = defaults.subject_fit.fit_axes, select_parts = defaults.select_parts,
+       extend_moves = defaults.subject_fit.extend_moves;
+  double axis_change = defaults.subject_fit.max_axis_change;
+  int select_frames = defaults.select_frames, select_scale_steps = defaults.select_scale_steps;
   bool constant_velocity = defaults.tracker.constant_velocity, coarse_to_fine = true,
        bootstrap_coverage = defaults.bootstrap_coverage, static_fill = defaults.static_fill;
   double prior_weight = defaults.temporal_prior_weight, rest_prior = -1, jump_reject = defaults.jump_reject_mm,
@@ -177,6 +191,14 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--no-coarse-to-fine") coarse_to_fine = false;
     else if (a == "--bootstrap-coverage") bootstrap_coverage = true;
     else if (a == "--static-remove") static_fill = false;
+    else if (a == "--fit-axes") fit_axes = true;
+    else if (a == "--extend-moves") extend_moves = true;
+    else if (a == "--axis-change") { if (!real(i, "--axis-change", &axis_change)) return 2; }
+    else if (a == "--no-fit-axes") fit_axes = false;
+    else if (a == "--select-parts") select_parts = true;
+    else if (a == "--select-frames") { if (!integer(i, "--select-frames", &select_frames)) return 2; }
+    else if (a == "--select-scale-steps") { if (!integer(i, "--select-scale-steps", &select_scale_steps)) return 2; }
+    else if (a == "--bootstrap-select") { if (!integer(i, "--bootstrap-select", &bootstrap_select)) return 2; }
     else if (a == "--bootstrap-screen") { if (!integer(i, "--bootstrap-screen", &bootstrap_screen)) return 2; }
     else if (a == "--posture-headings") { if (!integer(i, "--posture-headings", &posture_headings)) return 2; }
     else if (a == "--posture-keep") { if (!integer(i, "--posture-keep", &posture_keep)) return 2; }
@@ -236,6 +258,13 @@ int RunTrack(int argc, char** argv) {
   o.posture.keep_best = std::max(1, posture_keep);
   o.posture.headings = std::max(1, posture_headings);
   o.bootstrap_screen = bootstrap_screen;
+  o.bootstrap_select = bootstrap_select;
+  o.subject_fit.fit_axes = fit_axes;
+  o.subject_fit.extend_moves = extend_moves;
+  o.subject_fit.max_axis_change = axis_change;
+  o.select_parts = select_parts;
+  o.select_frames = select_frames;
+  o.select_scale_steps = std::max(1, select_scale_steps);
   o.jump_min_gain_px = jump_gain;
   o.posture_init = posture_init;
   o.bootstrap_frames = std::max(1, bootstrap);

@@ -233,6 +233,10 @@ BodyModel BodyModel::Scaled(double height_m) const {
 }
 
 BodyModel BodyModel::WithPartScale(int part, double length_scale, double radius_scale) const {
+  return WithPartScale(part, length_scale, radius_scale, radius_scale);
+}
+
+BodyModel BodyModel::WithPartScale(int part, double length_scale, double a_scale, double b_scale) const {
   BodyModel m = *this;
   Part& p = m.parts_.at(part);
   // Children's joints move away from this part's joint by length_scale; the
@@ -245,8 +249,8 @@ BodyModel BodyModel::WithPartScale(int part, double length_scale, double radius_
     m.parts_[c].joint_in_world_zero += shift;
   }
   Cone& c = p.cone;
-  c.a *= radius_scale;
-  c.b *= radius_scale;
+  c.a *= a_scale;
+  c.b *= b_scale;
   c.z1 *= length_scale;
   c.z2 *= length_scale;
   c.k /= length_scale;

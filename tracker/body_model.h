@@ -103,6 +103,8 @@ class BodyModel {
   // The same model with one part's length (its children's joints and its cone
   // along the axis) and radii scaled. Used for shape mismatch and subject fitting.
   BodyModel WithPartScale(int part, double length_scale, double radius_scale) const;
+  // The same with the two half-axes of the part's cone scaled separately (a: along cone x, b: along cone y).
+  BodyModel WithPartScale(int part, double length_scale, double a_scale, double b_scale) const;
 
   const std::string& name() const { return name_; }
   double height_m() const { return height_m_; }

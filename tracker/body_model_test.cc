@@ -84,6 +84,21 @@ TEST(BodyModel, PartScaleMovesTheSubtree) {
       m.parts()[m.PartIndex("r_shin")].joint_in_world_zero));
 }
 
+TEST(BodyModel, PartScaleOfEachHalfAxis) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  const int head = m.PartIndex("head"), neck = m.PartIndex("neck");
+  const BodyModel s = m.WithPartScale(head, 1.0, 0.6, 1.3);
+  EXPECT_NEAR(s.parts()[head].cone.a, 0.6 * m.parts()[head].cone.a, 1e-12);
+  EXPECT_NEAR(s.parts()[head].cone.b, 1.3 * m.parts()[head].cone.b, 1e-12);
+  EXPECT_NEAR(s.parts()[head].cone.z2, m.parts()[head].cone.z2, 1e-12);
+  EXPECT_NEAR(s.parts()[neck].cone.a, m.parts()[neck].cone.a, 1e-12);
+  // The 3-argument form is the equal-axes case.
+  const BodyModel e = m.WithPartScale(head, 1.1, 0.8), f = m.WithPartScale(head, 1.1, 0.8, 0.8);
+  EXPECT_EQ(e.parts()[head].cone.a, f.parts()[head].cone.a);
+  EXPECT_EQ(e.parts()[head].cone.b, f.parts()[head].cone.b);
+  EXPECT_EQ(e.parts()[head].cone.z2, f.parts()[head].cone.z2);
+}
+
 void ExpectError(const std::string& text, const std::string& fragment) {
   try {
     BodyModel::Parse(text, "bad.body");

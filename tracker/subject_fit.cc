@@ -108,6 +108,7 @@ bool SubjectFitOptions::IsValid(std::string* error) const {
   else if (!(part_step > 0 && min_part_step > 0 && min_part_step <= part_step))
     e = "need 0 < min_part_step <= part_step";
   else if (!(max_part_change > 0 && max_part_change < 1)) e = "max_part_change must be in (0, 1)";
+  else if (!(max_axis_change > 0 && max_axis_change < 1)) e = "max_axis_change must be in (0, 1)";
   else if (!(rms_weight >= 0)) e = "rms_weight must be >= 0";
   if (error) *error = e.empty() ? "" : "SubjectFitOptions: " + e;
   return e.empty();
@@ -150,18 +151,18 @@ double ScoreSubjectModel(const BodyModel& model, const calib::Rig& rig, const Tr
   return (1 - iou) + rms_weight * rms;
 }
 
-std::vector<SubjectFitResult::Group> SubjectPartGroups(const BodyModel& model) {
+std::vector<SubjectFitResult::Group> SubjectPartGroups(const BodyModel& model, bool split_torso) {
   std::map<std::string, std::vector<int>> by_name;
   std::vector<std::string> order;
   for (int p = 0; p < model.num_parts(); ++p) {
     std::string name = model.parts()[p].name;
     if (name.rfind("l_", 0) == 0 || name.rfind("r_", 0) == 0) name = name.substr(2);
-    if (name == "pelvis" || name == "abdomen" || name == "thorax") name = "torso";
+    if (!split_torso && (name == "pelvis" || name == "abdomen" || name == "thorax")) name = "torso";
     if (!by_name.count(name)) order.push_back(name);
     by_name[name].push_back(p);
   }
   std::vector<SubjectFitResult::Group> groups;
-  for (const auto& n : order) groups.push_back({n, by_name[n], 1.0, 1.0});
+  for (const auto& n : order) groups.push_back({n, by_name[n], 1.0, 1.0, 1.0, 1.0});
   return groups;
 }
 
@@ -170,8 +171,9 @@ namespace {
 BodyModel ApplyGroups(const BodyModel& scaled, const std::vector<SubjectFitResult::Group>& groups) {
   BodyModel m = scaled;
   for (const auto& g : groups)
-    if (g.length_scale != 1 || g.radius_scale != 1)
-      for (int p : g.parts) m = m.WithPartScale(p, g.length_scale, g.radius_scale);
+    if (g.length_scale != 1 || g.radius_scale != 1 || g.a_scale != 1 || g.b_scale != 1)
+      for (int p : g.parts)
+        m = m.WithPartScale(p, g.length_scale, g.radius_scale * g.a_scale, g.radius_scale * g.b_scale);
   return m;
 }
 
@@ -183,7 +185,7 @@ SubjectFitResult FitSubject(const BodyModel& base, const calib::Rig& rig, const 
   std::string error;
   if (!fo.IsValid(&error)) throw std::invalid_argument(error);
   if (masks.empty()) throw std::invalid_argument("FitSubject: no frame to fit");
-  SubjectFitResult res{base, 1.0, SubjectPartGroups(base), 0, 0, 0, 0, 0, start, 0, ""};
+  SubjectFitResult res{base, 1.0, SubjectPartGroups(base, fo.fit_axes), 0, 0, 0, 0, 0, start, 0, ""};
   std::ostringstream log;
   log.precision(4);
   auto score = [&](const BodyModel& m, double* iou = nullptr, double* rms = nullptr, Pose* first = nullptr) {
@@ -226,21 +228,34 @@ SubjectFitResult FitSubject(const BodyModel& base, const calib::Rig& rig, const 
       for (int round = 0; improved && round < 2; ++round) {
         improved = false;
         for (auto& g : res.groups) {
-          for (int which = 0; which < 2; ++which) {
-            double& value = which == 0 ? g.length_scale : g.radius_scale;
+          const bool axes = fo.fit_axes && std::find(fo.axes_groups.begin(), fo.axes_groups.end(), g.name) !=
+                                               fo.axes_groups.end();
+          for (int which = 0; which < (axes ? 4 : 2); ++which) {
+            double& value = which == 0 ? g.length_scale
+                            : which == 1 ? g.radius_scale
+                            : which == 2 ? g.a_scale
+                                         : g.b_scale;
+            const double limit = which >= 2 ? fo.max_axis_change : fo.max_part_change;
             for (double dir : {+1.0, -1.0}) {
-              const double old = value;
-              const double cand = old * (1 + dir * step);
-              if (std::abs(cand - 1) > fo.max_part_change) continue;
-              value = cand;
-              const double sc = score(ApplyGroups(scaled, res.groups));
-              if (sc < current - 1e-4) {
-                current = sc;
-                improved = true;
-                log << g.name << (which == 0 ? " length " : " radius ") << cand << ": score " << sc << "\n";
-                break;  // keep it; next parameter
+              bool moved = false;
+              // One step, or (extend_moves) steps in the same direction while the score keeps falling.
+              for (int k = 0; k < (fo.extend_moves ? 8 : 1); ++k) {
+                const double old = value;
+                const double cand = old * (1 + dir * step);
+                if (std::abs(cand - 1) > limit) break;
+                value = cand;
+                const double sc = score(ApplyGroups(scaled, res.groups));
+                if (sc < current - 1e-4) {
+                  current = sc;
+                  improved = moved = true;
+                  static const char* const kWhat[] = {" length ", " radius ", " a ", " b "};
+                  log << g.name << kWhat[which] << cand << ": score " << sc << "\n";
+                  continue;
+                }
+                value = old;
+                break;
               }
-              value = old;
+              if (moved) break;  // keep it; next parameter
             }
           }
         }

@@ -98,6 +98,13 @@ struct SubjectFitOptions {
   double min_part_step = 0.03;                // the descent halves the step down to this
   double max_part_change = 0.35;              // part scales stay within 1 +- this
   double rms_weight = 0.05;                   // score = (1 - IoU) + rms_weight * RMS_px
+  // Per-part shape: the torso split into pelvis, abdomen and thorax, and for the groups in axes_groups the two
+  // half-axes a (cone x: left-right for the trunk and head) and b (cone y: front-back) scaled separately, after
+  // the length and the radius, in the same descent (a real subject's head / torso is not the model's ellipse).
+  bool fit_axes = false;
+  double max_axis_change = 0.35;              // a and b scales stay within 1 +- this (on top of the radius)
+  bool extend_moves = false;                  // an accepted step is repeated while the score keeps falling
+  std::vector<std::string> axes_groups = {"head", "neck", "thorax", "abdomen", "pelvis", "thigh"};
   bool IsValid(std::string* error) const;
 };
 
@@ -109,6 +116,7 @@ struct SubjectFitResult {
     std::string name;
     std::vector<int> parts;
     double length_scale = 1, radius_scale = 1;
+    double a_scale = 1, b_scale = 1;  // on top of radius_scale (SubjectFitOptions::fit_axes)
   };
   std::vector<Group> groups;
   double score_base = 0;           // score of the base model
@@ -129,8 +137,8 @@ double ScoreSubjectModel(const BodyModel& model, const calib::Rig& rig, const Tr
                          double* mean_iou = nullptr, double* mean_rms_px = nullptr, Pose* first_pose = nullptr);
 
 // The symmetric part groups of a model whose parts are named like the default
-// adult ("l_thigh"/"r_thigh" -> "thigh"; pelvis, abdomen and thorax -> "torso").
-std::vector<SubjectFitResult::Group> SubjectPartGroups(const BodyModel& model);
+// adult ("l_thigh"/"r_thigh" -> "thigh"; pelvis, abdomen and thorax -> "torso" unless split_torso).
+std::vector<SubjectFitResult::Group> SubjectPartGroups(const BodyModel& model, bool split_torso = false);
 
 // Fits the overall scale (and the part groups) of `base` to the frames `masks`, starting at `start` (a pose
 // of the base model that explains the first frame, e.g. from the automatic initialisation).

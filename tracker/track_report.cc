@@ -420,7 +420,8 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
   TrackSessionOptions o = session;  // the bootstrap's tracker options
   if (!o.bootstrap_coverage) o.tracker.coverage_lost_fraction = 0;
   const calib::Rig& rig = o.rig;
-  std::vector<std::vector<cv::Mat>> observed;
+  std::vector<std::vector<cv::Mat>> observed_all;
+  auto& observed = observed_all;
   {
     FrameSources src(o.masks.empty() ? o.videos : o.masks);
     std::vector<cv::Mat> inputs;
@@ -451,6 +452,7 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
     std::string method;
   };
   std::vector<Start> starts;  // starts[0]: the best on frame 0; then other posture candidates
+  const int num_starts = std::max({1, o.bootstrap_candidates, o.bootstrap_select});
   {
     Tracker t(model, rig, o.tracker);
     const FrameResult r = t.Track(observed[0]);
@@ -463,6 +465,7 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
     if (o.posture_init) {
       PostureInitOptions po = o.posture;
       if (o.bootstrap_screen > 1) po.keep_best = std::max(po.keep_best, o.bootstrap_screen);
+      po.keep_best = std::max(po.keep_best, std::max(o.bootstrap_select, o.bootstrap_candidates));
       PostureInitResult pr = InitialiseFromPostures(model, rig, o.tracker, observed[0], po);
       if (pr.ok && o.bootstrap_screen > 1) {
         // Screening: the frame-0 score ranks the candidates poorly; re-rank the best bootstrap_screen by the
@@ -481,7 +484,7 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
         pr.ranked = reranked;
       }
       if (pr.ok) {
-        for (size_t k = 0; k < pr.ranked.size() && static_cast<int>(k) < std::max(1, o.bootstrap_candidates); ++k) {
+        for (size_t k = 0; k < pr.ranked.size() && static_cast<int>(k) < num_starts; ++k) {
           const auto& c = pr.ranked[k];
           const BodyModel scaled = WithGirth(model.Scaled(model.height_m() * c.scale), c.girth);
           const double csc = score_of(scaled, c.pose, observed[0], &iou);
@@ -503,9 +506,8 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
         log << "posture templates failed: " << pr.message << "; ";
       }
     }
-    starts.resize(std::min<size_t>(starts.size(), std::max(1, o.bootstrap_candidates)));
+    starts.resize(std::min<size_t>(starts.size(), num_starts));
   }
-  progress("initialised: " + starts.front().method, true);
 
   // 2. Per start: static objects (the chair), the subject, the static objects again with the fitted model;
   //    the start whose end result scores best on the RAW bootstrap masks (the same for every start) wins.
@@ -516,7 +518,16 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
     double subject_scale = 1, score = 1e30;
     std::string subject_log, log;
   };
-  auto fit_start = [&](const Start& s0) {
+  // quick: one static-object pass and the overall scale only (select_scale_steps samples), for the selection.
+  // The selection's frames: select_frames of the bootstrap frames, evenly spaced (all when 0).
+  std::vector<std::vector<cv::Mat>> observed_quick;
+  {
+    const int nq = o.select_frames > 0 ? std::min<int>(o.select_frames, observed.size()) : observed.size();
+    for (int i = 0; i < nq; ++i)
+      observed_quick.push_back(observed[nq > 1 ? i * (observed.size() - 1) / (nq - 1) : 0]);
+  }
+  auto fit_start = [&](const Start& s0, bool quick) {
+    const std::vector<std::vector<cv::Mat>>& observed = quick ? observed_quick : observed_all;
     Fitted out{s0.model, s0.pose, *statics, s0.init_scale, 1e30, "", ""};
     std::ostringstream flog;
     flog.precision(3);
@@ -533,10 +544,14 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
       pose = TrackFrames(m, rig, o.tracker, pose, {person[0]}).front();
     };
     if (o.static_object_model)
-      for (int it = 0; it < 2; ++it) update_statics();
+      for (int it = 0; it < (quick ? 1 : 2); ++it) update_statics();
     if (o.estimate_subject) {
       SubjectFitOptions so = o.subject_fit;
-      so.fit_parts = so.fit_parts && o.estimate_parts;
+      so.fit_parts = so.fit_parts && o.estimate_parts && (!quick || o.select_parts);
+      if (quick) {
+        so.scale_steps = std::max(1, o.select_scale_steps);
+        so.min_part_step = so.part_step;  // one step size of the descent
+      }
       const SubjectFitResult fr = FitSubject(m, rig, o.tracker, pose, person, so);
       m = fr.model;
       pose = fr.pose;
@@ -544,7 +559,7 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
       out.subject_log = fr.log;
       flog << "subject: scale " << fr.scale << ", score " << fr.score_base << " -> " << fr.score_final << " ("
            << fr.evaluations << " models); ";
-      if (o.static_object_model) update_statics();
+      if (o.static_object_model && !quick) update_statics();
     }
     double iou = 0, rms = 0;
     out.score = ScoreSubjectModel(m, rig, o.tracker, pose, observed, o.subject_fit.rms_weight, &iou, &rms);
@@ -552,10 +567,28 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
     out.log = flog.str();
     return out;
   };
+  if (o.bootstrap_select > 1 && starts.size() > 1) {
+    // Selection: short bootstrap per candidate, ranked by its end score on the raw masks.
+    const size_t m = std::min<size_t>(starts.size(), o.bootstrap_select);
+    std::vector<std::pair<double, size_t>> order;
+    for (size_t k = 0; k < m; ++k) {
+      const Fitted f = fit_start(starts[k], true);
+      order.push_back({f.score, k});
+      log << "select #" << k + 1 << " [" << starts[k].method << "]: quick end score " << f.score << "; ";
+    }
+    std::stable_sort(order.begin(), order.end());
+    std::vector<Start> sorted;
+    for (const auto& [sc, k] : order) sorted.push_back(starts[k]);
+    log << "selected #" << order.front().second + 1 << "; ";
+    starts = sorted;
+  }
+  starts.resize(std::min<size_t>(starts.size(), std::max(1, o.bootstrap_candidates)));
+  progress("initialised: " + starts.front().method, true);
+
   Fitted best;
   int best_index = -1;
   for (size_t k = 0; k < starts.size(); ++k) {
-    Fitted f = fit_start(starts[k]);
+    Fitted f = fit_start(starts[k], false);
     log << "start " << k + 1 << " [" << starts[k].method << "]: " << f.log;
     progress("start " + std::to_string(k + 1) + "/" + std::to_string(starts.size()) + " fitted: score " +
                  std::to_string(f.score),

@@ -102,6 +102,16 @@ struct TrackSessionOptions {
   // Screening before that: the best bootstrap_screen posture candidates of frame 0 are re-ranked by the score
   // over all bootstrap frames (tracked from each candidate, raw masks). 0/1: off.
   int bootstrap_screen = 0;
+  // Start selection by a short bootstrap (the frame-0 score ranks the posture candidates poorly; the end score
+  // after static objects and subject fit on the raw masks is the reliable selector, but a full subject fit per
+  // candidate is costly): the best bootstrap_select frame-0 candidates each get one static-object pass and the
+  // overall scale only (select_scale_steps samples, no part groups), then the score over the bootstrap frames
+  // on the RAW masks (the same for every candidate) ranks them; the full bootstrap then runs for the best
+  // bootstrap_candidates of that ranking. 0/1: off.
+  int bootstrap_select = 0;
+  int select_scale_steps = 5;
+  bool select_parts = false;  // the selection's short fit also runs one step size of the part-group descent
+  int select_frames = 0;      // bootstrap frames used by the selection (evenly spaced; 0: all)
   bool posture_init = true;              // also try the whole-body posture templates (seated, standing)
   PostureInitOptions posture = [] {      // their options: scale and placement from the visual hull
     PostureInitOptions p;

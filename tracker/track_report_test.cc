@@ -113,6 +113,21 @@ TEST(TrackReport, SubjectPartGroupsPairSides) {
   EXPECT_EQ(total, m.num_parts());
 }
 
+TEST(TrackReport, SubjectPartGroupsSplitTorso) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  int torso_groups = 0, total = 0;
+  for (const auto& g : SubjectPartGroups(m, true)) {
+    total += static_cast<int>(g.parts.size());
+    EXPECT_NE(g.name, "torso");
+    if (g.name == "pelvis" || g.name == "abdomen" || g.name == "thorax") {
+      ++torso_groups;
+      EXPECT_EQ(g.parts.size(), 1u);
+    }
+  }
+  EXPECT_EQ(torso_groups, 3);
+  EXPECT_EQ(total, m.num_parts());
+}
+
 TEST(TrackReport, DetectsUtrechtUpAxis) {
   const char* data = std::getenv("CONETRACK_DATA");
   const std::string dir = data ? std::string(data) + "/utrecht" : "";
