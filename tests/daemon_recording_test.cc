@@ -1,7 +1,11 @@
 // Integration: recording sessions of conetrackd and `conetrack replay`.
-//  - record 10 s (300 frame sets at 30 fps) live, then replay the session:
+//  - record 300 frame sets (10 s at 30 fps) live, then replay the session:
 //    every pose identical to the live one; the replay runs as fast as it can
-//    (its speed against real time is printed, not asserted);
+//    (its speed against real time is printed, not asserted). Nothing here
+//    depends on the machine's load: counts are compared with the session's own
+//    summary, deadlines are 10-30x the slowest step measured at load 8-13
+//    (daemon/README.md), and a failure message carries the exit code, the
+//    duration, the session summary and any binary relinked during the test;
 //  - kill -9 during a recording: the session is readable up to its last
 //    complete chunk and replays identically that far;
 //  - the disk-space guard stops the recording with a clear status while
