@@ -19,6 +19,9 @@
 //                      [--floor F] [--min-lambda L] [--ftol T] [--max-iterations N] [--margin PX]
 //                      [--visibility-updates N] [--no-jacobian-check] [--coverage F]
 //                      [--no-coverage-recovery] [--csv FILE] [--verbose]
+//                      LM / prediction experiments: [--extrapolate A] [--extrapolate-rho R] [--extrapolate-extra-deg D]
+//                      [--stop-px P] [--stop-joint-deg D] [--track-min-lambda L] [--initial-lambda L]
+//                      [--acceleration W] [--no-constant-velocity] [--model FILE.body]
 // Benchmarks print figures; nothing here is a timed test.
 #include <opencv2/core.hpp>
 #include <time.h>
@@ -78,7 +81,7 @@ double Median(std::vector<double> v) {
 
 int main(int argc, char** argv) {
   int frames = 300;
-  std::string bvh_path, csv_path;
+  std::string bvh_path, csv_path, model_path;
   TrackerOptions options;
   bool auto_init = false, verbose = false, jacobian_check = true;
   for (int i = 1; i < argc; ++i) {
@@ -101,6 +104,16 @@ int main(int argc, char** argv) {
     else if (a == "--floor") options.lm_diagonal_floor = std::atof(value().c_str());
     else if (a == "--min-lambda") options.lm_min_lambda = std::atof(value().c_str());
     else if (a == "--ftol") options.function_tolerance = std::atof(value().c_str());
+    else if (a == "--extrapolate") options.lm_extrapolation_max = std::atof(value().c_str());
+    else if (a == "--extrapolate-rho") options.lm_extrapolation_min_rho = std::atof(value().c_str());
+    else if (a == "--track-min-lambda") options.lm_tracking_min_lambda = std::atof(value().c_str());
+    else if (a == "--extrapolate-extra-deg") options.lm_extrapolation_max_extra_rad = std::atof(value().c_str()) * M_PI / 180;
+    else if (a == "--model") model_path = value();
+    else if (a == "--acceleration") options.acceleration_prediction = std::atof(value().c_str());
+    else if (a == "--initial-lambda") options.initial_lambda = std::atof(value().c_str());
+    else if (a == "--stop-px") options.lm_stop_displacement_px = std::atof(value().c_str());
+    else if (a == "--stop-joint-deg") options.lm_stop_joint_step_rad = std::atof(value().c_str()) * M_PI / 180;
+    else if (a == "--no-constant-velocity") options.constant_velocity = false;
     else if (a == "--max-iterations") options.max_iterations = std::atoi(value().c_str());
     else if (a == "--visibility-updates") options.max_visibility_updates = std::atoi(value().c_str());
     else if (a == "--margin") options.visibility_margin_px = std::atof(value().c_str());
@@ -115,7 +128,7 @@ int main(int argc, char** argv) {
   if (!options.IsValid(&err)) Usage(err.c_str());
   cv::setNumThreads(1);  // one core
 
-  BodyModel model = BodyModel::DefaultAdult();
+  BodyModel model = model_path.empty() ? BodyModel::DefaultAdult() : BodyModel::Load(model_path);
   Motion motion;
   if (bvh_path.empty()) {
     motion = BuiltinMotion(model, 30, frames);

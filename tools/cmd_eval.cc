@@ -54,6 +54,17 @@ const char* kUsage =
     "  --no-coverage-recovery  only flag coverage failures, do not re-fit the chains\n"
     "  --rest W / --prior W / --ftol T  tracker rest prior weight, prior to the start pose, LM function tolerance\n"
     "  --rest-observed S    rest prior scaled by S / (S + J^T J diagonal) per DOF (0: uniform)\n"
+    "  --extrapolate A      LM: after a step with gain ratio > 1, try the parabola's minimiser along it, up to\n"
+    "                       A times the step (TrackerOptions::lm_extrapolation_max; <= 1: off)\n"
+    "  --extrapolate-extra-deg D  ... adding at most D deg (or D/57.3 m) to any parameter (default: no limit)\n"
+    "  --stop-px P          LM: stop when a step's predicted RMS effect on the residuals is below P px and no\n"
+    "                       joint moved more than --stop-joint-deg (default 0.115) (replaces --ftol; 0: off)\n"
+    "  --min-lambda L       LM damping floor (TrackerOptions::lm_min_lambda; initialisation and tracking)\n"
+    "  --track-min-lambda L LM damping floor of the tracking frames only (lm_tracking_min_lambda)\n"
+    "  --no-constant-velocity  start each frame from the previous solution without the velocity prediction\n"
+    "  --acceleration W     add W x the change of velocity to the prediction (1: constant acceleration; 0)\n"
+    "  --model FILE         body model file (conetrack-body 1, as tracker/models/default_adult.body) used to\n"
+    "                       render and track (default: the built-in default adult model)\n"
     "  --init-candidates N  torso headings completed with limbs at initialisation (default 4)\n"
     "  --no-init-refine     no mirrored-pair swaps / least-supported chain re-fits at initialisation\n"
     "  --c2f-relative F     coarse-to-fine fallback skipped when the fit ends below F x the running RMS (0: off)\n"
@@ -172,6 +183,8 @@ int RunEval(int argc, char** argv) {
       o.tracker.init_refine_chains = false;
     } else if (a == "--no-coverage-recovery") {
       o.tracker.coverage_recovery = false;
+    } else if (a == "--no-constant-velocity") {
+      o.tracker.constant_velocity = false;
     } else if (a == "--no-sliding") {
       o.tracker.use_sliding = false;
     } else if (a == "--compare-sliding") {
@@ -201,9 +214,20 @@ int RunEval(int argc, char** argv) {
       if (a == "--cameras") o.cameras = static_cast<int>(n);
       if (a == "--seed") o.scene.seed = static_cast<std::uint64_t>(n);
       if (a == "--max-iterations") o.tracker.max_iterations = static_cast<int>(n);
+    } else if (a == "--model") {
+      o.model_file = v;
     } else if (a == "--coverage" || a == "--rest" || a == "--prior" || a == "--ftol" || a == "--c2f-relative" ||
-               a == "--rest-observed") {
+               a == "--rest-observed" || a == "--extrapolate" || a == "--stop-px" || a == "--stop-joint-deg" ||
+               a == "--min-lambda" || a == "--track-min-lambda" || a == "--acceleration" ||
+               a == "--extrapolate-extra-deg") {
       if (!ParseDouble(v, &d) || !(d >= 0)) return Fail(a + " expects a number >= 0, got '" + v + "'");
+      if (a == "--extrapolate") o.tracker.lm_extrapolation_max = d;
+      if (a == "--stop-px") o.tracker.lm_stop_displacement_px = d;
+      if (a == "--stop-joint-deg") o.tracker.lm_stop_joint_step_rad = d * M_PI / 180;
+      if (a == "--min-lambda") o.tracker.lm_min_lambda = d;
+      if (a == "--track-min-lambda") o.tracker.lm_tracking_min_lambda = d;
+      if (a == "--acceleration") o.tracker.acceleration_prediction = d;
+      if (a == "--extrapolate-extra-deg") o.tracker.lm_extrapolation_max_extra_rad = d * M_PI / 180;
       if (a == "--coverage") o.tracker.coverage_lost_fraction = d;
       if (a == "--rest") o.tracker.rest_prior_weight = d;
       if (a == "--prior") o.tracker.prior_weight = d;

@@ -230,6 +230,11 @@ struct LoadedMotion {
 
 LoadedMotion LoadMotion(const EvalOptions& o) {
   LoadedMotion lm;
+  if (!o.model_file.empty()) {
+    if (!std::filesystem::exists(o.model_file))
+      throw std::invalid_argument("--model: no such file '" + o.model_file + "'");
+    lm.model = BodyModel::Load(o.model_file);
+  }
   if (o.motion == "builtin") {
     const int n = o.frames > 0 ? o.frames : static_cast<int>(std::lround(BuiltinMotionCycleSeconds() * o.fps)) + 1;
     lm.motion = BuiltinMotion(lm.model, o.fps, o.start_frame + n);

@@ -83,6 +83,7 @@ double WrapAngle(double radians);
 struct EvalOptions {
   std::string motion = "builtin";   // "builtin" or a BVH file
   std::string mapping_file;         // BVH joint mapping (retarget.h); empty: CMU / common naming
+  std::string model_file;           // body model file (BodyModel::Load); empty: BodyModel::DefaultAdult()
   double bvh_scale_m_per_unit = 0;  // 0: auto
   int frames = 0;                   // 0: builtin: one cycle; BVH: the whole clip
   int start_frame = 0;              // first frame of the motion used

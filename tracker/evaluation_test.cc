@@ -170,6 +170,47 @@ TEST(EvaluationTest, OptionsAreCheckedWithClearMessages) {
   }
 }
 
+// --model FILE: the file's model renders and tracks; a missing or malformed file is an error naming it (and the
+// line).
+TEST(EvaluationTest, ModelFileIsUsedAndCheckedWithClearMessages) {
+  const auto tmp = std::filesystem::temp_directory_path();
+  const std::string good = (tmp / "conetrack_eval_test_model.body").string();
+  const std::string bad = (tmp / "conetrack_eval_test_bad.body").string();
+  std::string text = BodyModel::DefaultAdultText();
+  const std::string from = "radii 0.042 0.038", to = "radii 0.047 0.031";  // l/r forearm: elliptical sections
+  ASSERT_NE(text.find(from), std::string::npos);
+  for (size_t at; (at = text.find(from)) != std::string::npos;) text.replace(at, from.size(), to);
+  std::ofstream(good) << text;
+  std::ofstream(bad) << "conetrack-body 1\nname broken\npart pelvis - joint 0 0\n";
+  EvalOptions o;
+  o.frames = 3;
+  o.model_file = good;
+  const EvalResult r = RunEvaluation(o);
+  const int p = r.tracking_model.PartIndex("l_forearm");
+  ASSERT_GE(p, 0);
+  EXPECT_NEAR(r.tracking_model.parts()[p].cone.a, 0.047, 1e-12);
+  EXPECT_NEAR(r.tracking_model.parts()[p].cone.b, 0.031, 1e-12);
+  EXPECT_NEAR(r.render_model.parts()[p].cone.b, 0.031, 1e-12);
+  EXPECT_EQ(r.run.frames.size(), 3u);
+  o.model_file = bad;
+  try {
+    RunEvaluation(o);
+    FAIL() << "a malformed model was accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find(bad + ":3"), std::string::npos) << e.what();
+  }
+  o.model_file = (tmp / "conetrack_no_such_model.body").string();
+  try {
+    RunEvaluation(o);
+    FAIL() << "a missing model was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("--model"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(o.model_file), std::string::npos) << e.what();
+  }
+  std::filesystem::remove(good);
+  std::filesystem::remove(bad);
+}
+
 TEST(EvaluationTest, NiceTicks) {
   EXPECT_EQ(NiceTicks(0, 10, 5), (std::vector<double>{0, 2, 4, 6, 8, 10}));
   const auto t = NiceTicks(-0.3, 0.72, 10);  // step 0.2

@@ -324,13 +324,48 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
       std::fprintf(stderr, "lm it %d cost %.3f new %.3f rho %.2f lambda %.1e |dx| %.4f max %.4f (param %d)\n", it, cost,
                    new_cost, rho, lambda, dx_.norm(), biggest, big_index);
     if (new_cost < cost && rho > 0) {
-      const double rel = (cost - new_cost) / std::max(cost, 1e-12);
+      double accepted_cost = new_cost;
+      if (opt.extrapolation_max > 1 && rho > opt.extrapolation_min_rho) {
+        // Parabola f(a) = f0 + s a + c a^2 through f(0) = cost, f'(0) = s, f(1) = new_cost.
+        const double s = dx_.dot(g_), c = new_cost - cost - s;
+        double alpha = c > 0 ? -s / (2 * c) : opt.extrapolation_max;
+        alpha = std::min({alpha, opt.extrapolation_max, opt.max_step_rad / std::max(biggest, 1e-12),
+                          1.0 + opt.extrapolation_max_extra_rad / std::max(biggest, 1e-12)});
+        if (alpha > 1.05) {
+          extrapolated_ = *pose;
+          Eigen::VectorXd& dx2 = rhs_;  // rhs_ is free until the next iteration
+          dx2 = alpha * dx_;
+          extrapolated_.Plus(dx2);
+          extrapolated_.ClampToLimits(model);
+          const double ext_cost = evaluate(extrapolated_, false, &stats_);
+          if (std::getenv("CONETRACK_LM_TRACE"))
+            std::fprintf(stderr, "lm    extrapolate alpha %.2f cost %.3f (unit step %.3f)\n", alpha, ext_cost, new_cost);
+          if (ext_cost < new_cost) {
+            std::swap(candidate_, extrapolated_);
+            std::swap(candidate_stats_, stats_);
+            accepted_cost = ext_cost;
+            dx_ = dx2;
+            ++sum.extrapolations;
+          }
+        }
+      }
+      const double rel = (cost - accepted_cost) / std::max(cost, 1e-12);
       *pose = candidate_;
-      cost = new_cost;
+      cost = accepted_cost;
       std::swap(stats_, candidate_stats_);
       lambda = std::max(opt.min_lambda, lambda * std::max(1.0 / 3.0, 1.0 - std::pow(2 * rho - 1, 3)));
       nu = 2;
-      const bool done = rel < opt.function_tolerance || dx_.norm() < opt.step_tolerance;
+      bool small_effect = rel < opt.function_tolerance;
+      if (opt.stop_displacement_px > 0) {
+        // Predicted RMS change of the residuals, data term only (problem->jtj() is still the linearisation's).
+        const double q = dx_.dot(problem->jtj() * dx_);
+        const double rms_change = std::sqrt(std::max(0.0, q) / std::max(1, stats_.num_points));
+        const double joint_step = dx_.tail(n_ - BodyModel::kRootParams).cwiseAbs().maxCoeff();
+        small_effect = rms_change < opt.stop_displacement_px && joint_step < opt.stop_joint_step_rad;
+        if (std::getenv("CONETRACK_LM_TRACE"))
+          std::fprintf(stderr, "lm    effect rms %.4f px, joint step %.5f rad\n", rms_change, joint_step);
+      }
+      const bool done = small_effect || dx_.norm() < opt.step_tolerance;
       if (done) {
         sum.converged = true;
         break;

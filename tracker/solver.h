@@ -137,6 +137,20 @@ struct LmOptions {
   // data-term J^T J diagonal at the start pose (fixed for the solve): full strength on the DOFs the silhouettes
   // do not observe (twists of round limbs, redundant clavicle / shoulder DOFs), negligible on well observed ones.
   double rest_prior_observed_px2 = 0;
+  // Extrapolating line search: after an accepted step dx whose gain ratio rho exceeds 1 (the true cost fell more
+  // than the Gauss-Newton model predicted, i.e. the step was too short), the parabola through cost(0), the
+  // slope g.dx at 0 and cost(1) along dx is minimised, alpha* = -s / (2 (f1 - f0 - s)), s = g.dx (= 1 / (2 - rho)
+  // for an undamped step), clamped to [1, extrapolation_max] and to max_step_rad; pose + alpha* dx is evaluated
+  // (one cost evaluation, no Jacobian, same hidden points) and kept when it is lower. <= 1 disables it.
+  double extrapolation_max = 0;
+  double extrapolation_min_rho = 1.0;  // extrapolate only after steps with a gain ratio above this
+  double extrapolation_max_extra_rad = 1e9;  // (alpha - 1) max|dx| <= this (rad, m): no long jumps on big steps
+  // > 0: stop after an accepted step whose predicted effect on the residuals is below this RMS (px):
+  // sqrt(dx^T H dx / N), H the data term's J^T W J at the linearisation point, N the visible points, AND whose
+  // largest joint-angle change is below stop_joint_step_rad. This replaces the relative-cost test
+  // (function_tolerance) after accepted steps; 0: relative-cost test only.
+  double stop_displacement_px = 0;
+  double stop_joint_step_rad = 0.002;
 };
 
 struct LmSummary {
@@ -144,6 +158,7 @@ struct LmSummary {
   int evaluations = 0;   // cost evaluations
   double initial_cost = 0, final_cost = 0;
   double initial_rms_px = 0;  // FitStats::rms_px at the start pose
+  int extrapolations = 0;     // accepted extrapolated steps (LmOptions::extrapolation_max)
   bool converged = false;
 };
 
@@ -161,7 +176,7 @@ class LmSolver {
   Eigen::VectorXd g_, dx_, rhs_;
   std::vector<double> rest_w_;  // the rest prior weights of the current solve
   Eigen::LLT<Eigen::MatrixXd> llt_;
-  Pose candidate_, start_;
+  Pose candidate_, start_, extrapolated_;
   FitStats stats_, candidate_stats_;
 };
 

@@ -67,5 +67,105 @@ TEST(ContourFitProblem, ScrewSpaceNormalEquationsMatchTheDenseJacobian) {
   }
 }
 
+// A clean frame and a start pose a few degrees off it, with the distance images and the visibility set up.
+struct PerturbedFrame {
+  BodyModel model = BodyModel::DefaultAdult();
+  calib::Rig rig = calib::MakeRingRig();
+  std::vector<DistanceImage> images;
+  Pose truth, start;
+  PerturbedFrame() {
+    truth = Pose::Zero(model);
+    truth.joint_angles_rad[model.DofIndex("r_upperarm.abd")] = -0.6;
+    truth.joint_angles_rad[model.DofIndex("l_forearm.flex")] = 0.8;
+    truth.joint_angles_rad[model.DofIndex("r_thigh.flex")] = 0.4;
+    truth.joint_angles_rad[model.DofIndex("abdomen.flex")] = 0.2;
+    KinematicsData fk(model);
+    ForwardKinematics(model, truth, &fk, false);
+    images.resize(rig.cameras.size());
+    for (size_t c = 0; c < rig.cameras.size(); ++c) {
+      cv::Mat mask;
+      RenderSilhouette(model, fk, rig.cameras[c], &mask);
+      images[c].Compute(mask, cv::Rect(), true);
+    }
+    start = truth;
+    Eigen::VectorXd delta = Eigen::VectorXd::Zero(model.num_params());
+    for (int j = 0; j < model.num_params(); ++j) delta[j] = 0.04 * std::sin(2.3 * j + 0.7);
+    delta.segment<3>(3) *= 0.5;  // 2 cm
+    start.Plus(delta);
+    start.ClampToLimits(model);
+  }
+};
+
+LmOptions TrackingLm() {  // the tracker's settings (TrackerOptions defaults)
+  LmOptions o;
+  o.function_tolerance = 3e-3;
+  o.initial_lambda = 1e-2;
+  o.min_lambda = 1e-2;
+  o.diagonal_floor = 1e4;
+  o.max_visibility_updates = 2;
+  return o;
+}
+
+// The extrapolating line search (LmOptions::extrapolation_max) is taken only when it lowers that step's cost: with
+// a short iteration budget it ends lower than the plain solve; with a longer one both reach the same optimum
+// (within 1 %: the trajectories differ, and with them the visibility updates).
+TEST(LmSolver, ExtrapolationLowersTheCostForTheSameIterations) {
+  PerturbedFrame f;
+  ContourFitProblem problem(f.model, f.rig);
+  problem.SetDistanceImages(&f.images);
+  LmSolver lm(f.model.num_params());
+  for (const int budget : {2, 3, 8}) {
+    LmOptions o = TrackingLm();
+    o.max_iterations = budget;
+    o.function_tolerance = 1e-12;  // run the whole budget
+    Pose plain = f.start, extrapolated = f.start;
+    const LmSummary a = lm.Solve(&problem, o, {}, &plain);
+    o.extrapolation_max = 2.0;
+    const LmSummary b = lm.Solve(&problem, o, {}, &extrapolated);
+    std::printf("%d iterations: cost %.3f -> %.3f plain, %.3f extrapolated (%d extrapolations, %d vs %d evaluations)\n",
+                budget, a.initial_cost, a.final_cost, b.final_cost, b.extrapolations, a.evaluations, b.evaluations);
+    EXPECT_EQ(a.initial_cost, b.initial_cost);
+    EXPECT_EQ(a.extrapolations, 0);
+    EXPECT_GT(b.extrapolations, 0);
+    if (budget < 8) {
+      EXPECT_LT(b.final_cost, a.final_cost);
+    } else {
+      EXPECT_LT(std::abs(b.final_cost - a.final_cost), 0.01 * a.final_cost);
+    }
+    EXPECT_GT(b.evaluations, a.evaluations);  // the line search costs evaluations, not iterations
+  }
+}
+
+// The step-effect stopping rule (LmOptions::stop_displacement_px): a threshold above any step's effect stops
+// after the first accepted step; a tiny one runs until the relative-cost or step tests would not matter.
+TEST(LmSolver, StepEffectStoppingRule) {
+  PerturbedFrame f;
+  ContourFitProblem problem(f.model, f.rig);
+  problem.SetDistanceImages(&f.images);
+  LmSolver lm(f.model.num_params());
+  LmOptions o = TrackingLm();
+  o.max_iterations = 20;
+  o.stop_displacement_px = 1e3;
+  o.stop_joint_step_rad = 10;
+  Pose p1 = f.start;
+  const LmSummary s1 = lm.Solve(&problem, o, {}, &p1);
+  EXPECT_TRUE(s1.converged);
+  EXPECT_EQ(s1.iterations, 1);
+  EXPECT_LT(s1.final_cost, s1.initial_cost);
+  o.stop_displacement_px = 1e-9;  // never small enough: only the budget ends it
+  o.max_iterations = 8;
+  o.step_tolerance = 1e-12;
+  o.function_tolerance = 1e-12;  // (still used after a rejected step)
+  Pose p2 = f.start;
+  const LmSummary s2 = lm.Solve(&problem, o, {}, &p2);
+  EXPECT_EQ(s2.iterations, 8);
+  EXPECT_LT(s2.final_cost, s1.final_cost);
+  // The joint-step condition alone also holds the solve: effect threshold large, joint threshold tiny.
+  o.stop_displacement_px = 1e3;
+  o.stop_joint_step_rad = 1e-9;
+  Pose p3 = f.start;
+  EXPECT_EQ(lm.Solve(&problem, o, {}, &p3).iterations, 8);
+}
+
 }  // namespace
 }  // namespace conetrack::tracker

@@ -31,6 +31,10 @@ bool TrackerOptions::IsValid(std::string* error) const {
   if (!(coverage_lost_fraction >= 0) || coverage_lost_fraction > 1)
     return fail("coverage_lost_fraction must be in [0, 1], got " + std::to_string(coverage_lost_fraction));
   if (!(coverage_dilate_px >= 0)) return fail("coverage_dilate_px must be >= 0");
+  if (!(lm_extrapolation_max >= 0) || !(lm_stop_displacement_px >= 0) || !(lm_stop_joint_step_rad > 0))
+    return fail("lm_extrapolation_max and lm_stop_displacement_px must be >= 0, lm_stop_joint_step_rad > 0");
+  if (!(acceleration_prediction >= 0) || acceleration_prediction > 2)
+    return fail("acceleration_prediction must be in [0, 2], got " + std::to_string(acceleration_prediction));
   if (!(coarse_to_fine_relative >= 0)) return fail("coarse_to_fine_relative must be >= 0");
   if (init_heading_samples < 1 || init_starts_per_chain < 1)
     return fail("init_heading_samples and init_starts_per_chain must be >= 1");
@@ -103,8 +107,8 @@ class TrackerImpl {
   PredictedSilhouettes coverage_silhouettes;
   CoverageStats coverage_stats;
   std::vector<DistanceImage> images;
-  Pose pose, prev_pose, start;
-  bool has_pose = false, has_prev = false;
+  Pose pose, prev_pose, prev2_pose, start;
+  bool has_pose = false, has_prev = false, has_prev2 = false;  // prev2: the frame before prev (acceleration)
   double running_rms = -1;
   std::vector<double> rest_prior;  // per joint DOF (px^2/rad^2)
   std::vector<int> torso_parts;    // coarse-to-fine fallback: parts and parameters of its first stage
@@ -132,7 +136,7 @@ FrameResult TrackerImpl::Initialise(const std::vector<cv::Mat>& masks, TrackStat
   }
   pose = init.pose;
   has_pose = true;
-  has_prev = false;
+  has_prev = has_prev2 = false;
   running_rms = -1;
   res.pose = pose;
   res.rms_px = res.initial_rms_px = init.rms_px;
@@ -161,7 +165,10 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   // Start pose: the previous solution, optionally with a constant-velocity prediction.
   start = pose;
   if (options.constant_velocity && has_prev) {
-    start.Plus(pose.Minus(prev_pose));
+    Eigen::VectorXd v = pose.Minus(prev_pose);
+    if (options.acceleration_prediction > 0 && has_prev2)
+      v += options.acceleration_prediction * (v - prev_pose.Minus(prev2_pose));
+    start.Plus(v);
     start.ClampToLimits(model);
   }
   // Distance transforms inside the predicted body's box + margin.
@@ -182,7 +189,12 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   lo.prior_weight = options.prior_weight;
   lo.max_step_rad = options.max_step_rad;
   lo.diagonal_floor = options.lm_diagonal_floor;
-  lo.min_lambda = options.lm_min_lambda;
+  lo.min_lambda = options.lm_tracking_min_lambda >= 0 ? options.lm_tracking_min_lambda : options.lm_min_lambda;
+  lo.extrapolation_max = options.lm_extrapolation_max;
+  lo.extrapolation_min_rho = options.lm_extrapolation_min_rho;
+  lo.extrapolation_max_extra_rad = options.lm_extrapolation_max_extra_rad;
+  lo.stop_displacement_px = options.lm_stop_displacement_px;
+  lo.stop_joint_step_rad = options.lm_stop_joint_step_rad;
   lo.rest_prior = rest_prior;
   lo.rest_prior_observed_px2 = options.rest_prior_observed_px2;
   FitStats st;
@@ -254,7 +266,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   if (!lost && coverage_lost && !res.recovered && options.coverage_recovery && options.auto_reinitialise) {
     // The chain re-fits did not explain the silhouettes: re-initialise the body, kept only if it explains more.
     const Pose keep_pose = pose, keep_prev = prev_pose;
-    const bool keep_has_prev = has_prev;
+    const bool keep_has_prev = has_prev, keep_has_prev2 = has_prev2;
     const double keep_running = running_rms;
     FrameResult re = Initialise(masks, TrackStatus::kReinitialising);
     if (re.status == TrackStatus::kTracking && re.unexplained_fraction >= 0 &&
@@ -268,6 +280,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
       return re;
     }
     pose = keep_pose, prev_pose = keep_prev, has_prev = keep_has_prev, running_rms = keep_running;
+    has_prev2 = keep_has_prev2;
     has_pose = true;
     res.ms_fit += re.ms_fit;
     res.ms_total += re.ms_fit;
@@ -291,6 +304,8 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
     return res;
   }
   res.status = TrackStatus::kTracking;
+  prev2_pose = prev_pose;
+  has_prev2 = has_prev && !res.recovered;
   prev_pose = pose;
   has_prev = !res.recovered;  // no velocity across a recovery's jump
   pose = fitted;

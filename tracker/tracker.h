@@ -48,6 +48,9 @@ struct TrackerOptions {
   double robust_cap_px = 8.0;        // far-away points are capped (scale of robust_loss)
   RobustLoss robust_loss = RobustLoss::kHuber;
   bool constant_velocity = true;     // predict the next frame's start pose
+  // With constant_velocity: weight of the change of velocity added to the prediction, start = x + v + w (v - v')
+  // (v, v': the last two frame-to-frame changes of the estimate; 1: constant acceleration). 0: constant velocity.
+  double acceleration_prediction = 0;
   int samples_per_ruling = 8;        // contour points per ruling (eq. 12, z uniform in [z1, z2])
   // Residual: signed distance to the silhouette boundary (sub-pixel, smooth
   // across the edge) when true; the paper's unsigned chamfer distance to the
@@ -64,6 +67,19 @@ struct TrackerOptions {
   // region for the weakly observed DOFs (twists of round limbs, neck/head) whose own diagonal is tiny.
   double lm_diagonal_floor = 1e4;
   double lm_min_lambda = 1e-2;
+  // The damping floor of the per-frame tracking solves (and their coarse-to-fine fallback) when >= 0; < 0: the
+  // same as lm_min_lambda (which the initialisation and recovery always use).
+  double lm_tracking_min_lambda = -1;
+  // Extrapolating line search after an accepted LM step with gain ratio > 1 (LmOptions::extrapolation_max):
+  // the parabola's minimiser along the step, up to this many times the step; <= 1 disables it.
+  double lm_extrapolation_max = 0;
+  double lm_extrapolation_min_rho = 1.0;
+  double lm_extrapolation_max_extra_rad = 1e9;  // the extrapolation adds at most this to any parameter (rad, m)
+  // > 0: an accepted step ends the solve when its predicted RMS effect on the residuals is below this (px) and
+  // no joint angle moved more than lm_stop_joint_step_rad (LmOptions::stop_displacement_px); replaces the
+  // relative-cost test function_tolerance. 0: function_tolerance.
+  double lm_stop_displacement_px = 0;
+  double lm_stop_joint_step_rad = 0.002;
   // The visibility test is re-run after each accepted LM step, at most this many times per frame (-1: always).
   int max_visibility_updates = 2;
   // Weak pull of every joint angle towards the model's zero pose, rest_prior_weight / h^2 (px^2/rad^2) with h the
