@@ -109,6 +109,7 @@ int main(int argc, char** argv) {
     else if (a == "--track-min-lambda") options.lm_tracking_min_lambda = std::atof(value().c_str());
     else if (a == "--extrapolate-extra-deg") options.lm_extrapolation_max_extra_rad = std::atof(value().c_str()) * M_PI / 180;
     else if (a == "--model") model_path = value();
+    else if (a == "--track-ftol") options.lm_tracking_function_tolerance = std::atof(value().c_str());
     else if (a == "--acceleration") options.acceleration_prediction = std::atof(value().c_str());
     else if (a == "--initial-lambda") options.initial_lambda = std::atof(value().c_str());
     else if (a == "--stop-px") options.lm_stop_displacement_px = std::atof(value().c_str());

@@ -61,6 +61,7 @@ const char* kUsage =
     "                       joint moved more than --stop-joint-deg (default 0.115) (replaces --ftol; 0: off)\n"
     "  --min-lambda L       LM damping floor (TrackerOptions::lm_min_lambda; initialisation and tracking)\n"
     "  --track-min-lambda L LM damping floor of the tracking frames only (lm_tracking_min_lambda)\n"
+    "  --track-ftol T       LM function tolerance of the tracking frames only (lm_tracking_function_tolerance)\n"
     "  --no-constant-velocity  start each frame from the previous solution without the velocity prediction\n"
     "  --acceleration W     add W x the change of velocity to the prediction (1: constant acceleration; 0)\n"
     "  --model FILE         body model file (conetrack-body 1, as tracker/models/default_adult.body) used to\n"
@@ -219,7 +220,7 @@ int RunEval(int argc, char** argv) {
     } else if (a == "--coverage" || a == "--rest" || a == "--prior" || a == "--ftol" || a == "--c2f-relative" ||
                a == "--rest-observed" || a == "--extrapolate" || a == "--stop-px" || a == "--stop-joint-deg" ||
                a == "--min-lambda" || a == "--track-min-lambda" || a == "--acceleration" ||
-               a == "--extrapolate-extra-deg") {
+               a == "--extrapolate-extra-deg" || a == "--track-ftol") {
       if (!ParseDouble(v, &d) || !(d >= 0)) return Fail(a + " expects a number >= 0, got '" + v + "'");
       if (a == "--extrapolate") o.tracker.lm_extrapolation_max = d;
       if (a == "--stop-px") o.tracker.lm_stop_displacement_px = d;
@@ -227,6 +228,7 @@ int RunEval(int argc, char** argv) {
       if (a == "--min-lambda") o.tracker.lm_min_lambda = d;
       if (a == "--track-min-lambda") o.tracker.lm_tracking_min_lambda = d;
       if (a == "--acceleration") o.tracker.acceleration_prediction = d;
+      if (a == "--track-ftol") o.tracker.lm_tracking_function_tolerance = d;
       if (a == "--extrapolate-extra-deg") o.tracker.lm_extrapolation_max_extra_rad = d * M_PI / 180;
       if (a == "--coverage") o.tracker.coverage_lost_fraction = d;
       if (a == "--rest") o.tracker.rest_prior_weight = d;

@@ -181,7 +181,8 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   Pose fitted = start;
   LmOptions lo;
   lo.max_iterations = options.max_iterations;
-  lo.function_tolerance = options.function_tolerance;
+  lo.function_tolerance =
+      options.lm_tracking_function_tolerance > 0 ? options.lm_tracking_function_tolerance : options.function_tolerance;
   lo.step_tolerance = options.step_tolerance;
   lo.initial_lambda = options.initial_lambda;
   lo.update_visibility_each_step = true;

@@ -70,6 +70,9 @@ struct TrackerOptions {
   // The damping floor of the per-frame tracking solves (and their coarse-to-fine fallback) when >= 0; < 0: the
   // same as lm_min_lambda (which the initialisation and recovery always use).
   double lm_tracking_min_lambda = -1;
+  // The relative-cost tolerance of the per-frame tracking solves when > 0; <= 0: function_tolerance (which the
+  // initialisation and recovery always use).
+  double lm_tracking_function_tolerance = -1;
   // Extrapolating line search after an accepted LM step with gain ratio > 1 (LmOptions::extrapolation_max):
   // the parabola's minimiser along the step, up to this many times the step; <= 1 disables it.
   double lm_extrapolation_max = 0;
