@@ -12,6 +12,7 @@
 #include <cstring>
 #include <filesystem>
 #include <iostream>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -68,6 +69,9 @@ const char* kUsage =
     "  --select-parts       the selection's short fit also fits the part groups (one step size)\n"
     "  --select-frames N    bootstrap frames used by the selection (evenly spaced; default all)\n"
     "  --select-scale-steps N  overall scale samples of the selection's short fit (default 5)\n"
+    "  --girths LIST        radius multipliers of the posture templates (default 1.5,1.75,2)\n"
+    "  --axes-groups LIST   --fit-axes for these groups only (e.g. head,neck; the torso is split only when\n"
+    "                       pelvis, abdomen or thorax is listed)\n"
     "  --extend-moves       subject fit: repeat an accepted step while the score keeps falling\n"
     "  --axis-change F      subject fit: a, b scales within 1 +- F (default 0.35)\n"
     "  --fit-axes / --no-fit-axes  subject fit: pelvis, abdomen, thorax apart and the half-axes a, b of head,\n"
@@ -105,6 +109,8 @@ int RunTrack(int argc, char** argv) {
   bool fit_axes = defaults.subject_fit.fit_axes, select_parts = defaults.select_parts,
        extend_moves = defaults.subject_fit.extend_moves;
   double axis_change = defaults.subject_fit.max_axis_change;
+  std::vector<std::string> axes_groups = defaults.subject_fit.axes_groups;
+  std::vector<double> girths = defaults.posture.girths;
   int select_frames = defaults.select_frames, select_scale_steps = defaults.select_scale_steps;
   bool constant_velocity = defaults.tracker.constant_velocity, coarse_to_fine = true,
        bootstrap_coverage = defaults.bootstrap_coverage, static_fill = defaults.static_fill;
@@ -193,6 +199,26 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--static-remove") static_fill = false;
     else if (a == "--fit-axes") fit_axes = true;
     else if (a == "--extend-moves") extend_moves = true;
+    else if (a == "--girths") {
+      if (i + 1 >= argc) return Fail("--girths needs a comma-separated list of radius multipliers");
+      girths.clear();
+      std::stringstream ss(argv[++i]);
+      for (std::string g; std::getline(ss, g, ',');) {
+        char* end = nullptr;
+        const double v = std::strtod(g.c_str(), &end);
+        if (g.empty() || *end || !(v > 0)) return Fail("--girths: '" + g + "' is not a positive number");
+        girths.push_back(v);
+      }
+      if (girths.empty()) return Fail("--girths: empty list");
+    }
+    else if (a == "--axes-groups") {
+      if (i + 1 >= argc) return Fail("--axes-groups needs a comma-separated list of part groups");
+      axes_groups.clear();
+      std::stringstream ss(argv[++i]);
+      for (std::string g; std::getline(ss, g, ',');)
+        if (!g.empty()) axes_groups.push_back(g);
+      fit_axes = true;
+    }
     else if (a == "--axis-change") { if (!real(i, "--axis-change", &axis_change)) return 2; }
     else if (a == "--no-fit-axes") fit_axes = false;
     else if (a == "--select-parts") select_parts = true;
@@ -261,6 +287,11 @@ int RunTrack(int argc, char** argv) {
   o.bootstrap_select = bootstrap_select;
   o.subject_fit.fit_axes = fit_axes;
   o.subject_fit.extend_moves = extend_moves;
+  o.posture.girths = girths;
+  o.subject_fit.axes_groups = axes_groups;
+  o.subject_fit.split_torso = false;
+  for (const std::string& g : axes_groups)
+    if (g == "pelvis" || g == "abdomen" || g == "thorax") o.subject_fit.split_torso = true;
   o.subject_fit.max_axis_change = axis_change;
   o.select_parts = select_parts;
   o.select_frames = select_frames;

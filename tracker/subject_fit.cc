@@ -185,7 +185,7 @@ SubjectFitResult FitSubject(const BodyModel& base, const calib::Rig& rig, const 
   std::string error;
   if (!fo.IsValid(&error)) throw std::invalid_argument(error);
   if (masks.empty()) throw std::invalid_argument("FitSubject: no frame to fit");
-  SubjectFitResult res{base, 1.0, SubjectPartGroups(base, fo.fit_axes), 0, 0, 0, 0, 0, start, 0, ""};
+  SubjectFitResult res{base, 1.0, SubjectPartGroups(base, fo.fit_axes && fo.split_torso), 0, 0, 0, 0, 0, start, 0, ""};
   std::ostringstream log;
   log.precision(4);
   auto score = [&](const BodyModel& m, double* iou = nullptr, double* rms = nullptr, Pose* first = nullptr) {

@@ -102,6 +102,7 @@ struct SubjectFitOptions {
   // half-axes a (cone x: left-right for the trunk and head) and b (cone y: front-back) scaled separately, after
   // the length and the radius, in the same descent (a real subject's head / torso is not the model's ellipse).
   bool fit_axes = false;
+  bool split_torso = true;  // with fit_axes: pelvis, abdomen and thorax as groups of their own
   double max_axis_change = 0.35;              // a and b scales stay within 1 +- this (on top of the radius)
   bool extend_moves = false;                  // an accepted step is repeated while the score keeps falling
   std::vector<std::string> axes_groups = {"head", "neck", "thorax", "abdomen", "pelvis", "thigh"};
