@@ -72,6 +72,7 @@ struct SilhouetteConfig {
   int open_px = 1;                     // morphological opening radius
   int close_px = 0;                    // morphological closing radius (0: none; see the example YAML)
   int roi_margin_px = 40;              // distance transform only in the predicted body's box + margin
+  bool operator==(const SilhouetteConfig&) const = default;
 };
 
 struct BodyModelConfig {

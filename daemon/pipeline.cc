@@ -63,6 +63,7 @@ Pipeline::Pipeline(DaemonConfig config, std::unique_ptr<FrameSetSource> source, 
       q_tracker_(config_.pipeline.queue_depth),
       q_output_(std::max(config_.pipeline.queue_depth, 8)) {
   skeleton_ = tracker_->Skeleton();
+  silhouette_in_effect_ = silhouettes_.config();
 }
 
 Pipeline::~Pipeline() { Stop(); }
@@ -86,7 +87,7 @@ bool Pipeline::Start(std::string* error) {
     state_ = "running";
   } else {
     silhouettes_.BeginLearning();
-    learn_remaining_ = config_.silhouette.background_frames;
+    learn_n_ = learn_remaining_ = config_.silhouette.background_frames;
     state_ = "learning_background";
   }
   if (!source_->Start(error)) {
@@ -160,15 +161,18 @@ void Pipeline::AcquisitionLoop() {
     // or a relearn request, marked here so that none of them is dropped (the
     // empty scene is only there at the start).
     if (!options_.replay) {
-      const int n = config_.silhouette.background_frames;
       if (relearn_requested_.exchange(false)) {
-        learn_remaining_ = n;
+        {
+          std::lock_guard<std::mutex> config_lock(config_mutex_);
+          learn_n_ = config_.silhouette.background_frames;
+        }
+        learn_remaining_ = learn_n_;
         std::lock_guard<std::mutex> lock(stats_mutex_);
         state_ = "learning_background";
       }
       if (learn_remaining_ > 0) {
         w->learn = true;
-        w->learn_first = learn_remaining_ == n;
+        w->learn_first = learn_remaining_ == learn_n_;
         w->learn_last = learn_remaining_ == 1;
         --learn_remaining_;
       }
@@ -203,7 +207,20 @@ void Pipeline::SilhouetteLoop() {
       last = w->learn_last;
     }
     if (learn) {
-      if (first) silhouettes_.BeginLearning();
+      if (first) {
+        // Thresholds reloaded since the last learning take effect now.
+        std::unique_lock<std::mutex> config_lock(config_mutex_);
+        if (silhouette_reload_pending_) {
+          const SilhouetteConfig reloaded = config_.silhouette;
+          silhouette_reload_pending_ = false;
+          config_lock.unlock();
+          silhouettes_.SetConfig(reloaded);
+          config_lock.lock();
+          silhouette_in_effect_ = silhouettes_.config();  // status: what the stage now uses
+        }
+        config_lock.unlock();
+        silhouettes_.BeginLearning();
+      }
       silhouettes_.AddLearningSet(set);
       {
         std::lock_guard<std::mutex> lock(stats_mutex_);
@@ -321,7 +338,13 @@ uint64_t Pipeline::frame_sets_dropped() const {
   return q_silhouette_.dropped() + q_tracker_.dropped() + q_output_.dropped();
 }
 
+DaemonConfig Pipeline::config() const {
+  std::lock_guard<std::mutex> lock(config_mutex_);
+  return config_;
+}
+
 RecorderOptions Pipeline::MakeRecorderOptions() const {
+  std::lock_guard<std::mutex> lock(config_mutex_);
   RecorderOptions o;
   o.base_directory = config_.RecordingDirectory();
   o.chunk_frames = config_.recording.chunk_frames;
@@ -334,7 +357,10 @@ RecorderOptions Pipeline::MakeRecorderOptions() const {
   return o;
 }
 
-std::string Pipeline::recording_directory() const { return config_.RecordingDirectory(); }
+std::string Pipeline::recording_directory() const {
+  std::lock_guard<std::mutex> lock(config_mutex_);
+  return config_.RecordingDirectory();
+}
 
 nlohmann::json Pipeline::SessionInfo() const {
   nlohmann::json cams = nlohmann::json::array();
@@ -393,6 +419,7 @@ void Pipeline::RelearnBackground() { relearn_requested_ = true; }
 void Pipeline::ReinitialiseTracker() { reinit_requested_ = true; }
 
 nlohmann::json Pipeline::Reload(const DaemonConfig& c) {
+  std::lock_guard<std::mutex> lock(config_mutex_);
   nlohmann::json restart = nlohmann::json::array();
   auto differs = [](auto a, auto b) { return !(a == b); };
   if (differs(c.rig.simulation.num_cameras, config_.rig.simulation.num_cameras) ||
@@ -422,7 +449,9 @@ nlohmann::json Pipeline::Reload(const DaemonConfig& c) {
   const std::string method = config_.silhouette.method;
   config_.silhouette = c.silhouette;
   config_.silhouette.method = method;
-  return {{"applied", {"recording", "outputs.pose_files", "silhouette (thresholds: from the next relearn)"}},
+  silhouette_reload_pending_ = !(config_.silhouette == silhouette_in_effect_);
+  return {{"applied", {"recording", "outputs.pose_files",
+                       "silhouette (thresholds and background_frames: from the next relearn; status.silhouette)"}},
           {"needs_restart", restart}};
 }
 
@@ -498,11 +527,26 @@ nlohmann::json Pipeline::Status() const {
                     {"frame_sets_written", r.frame_sets_written}, {"poses_written", r.poses_written},
                     {"frame_sets_dropped", r.frame_sets_dropped}, {"bytes_written", r.bytes_written},
                     {"chunks", r.chunks}, {"seconds", std::round(r.seconds * 10) / 10}};
-  const std::string rec_dir = config_.RecordingDirectory();
+  std::string rec_dir;
+  double min_free_mb = 0;
+  {
+    std::lock_guard<std::mutex> lock(config_mutex_);
+    rec_dir = config_.RecordingDirectory();
+    min_free_mb = config_.recording.min_free_mb;
+    const SilhouetteConfig& e = silhouette_in_effect_;
+    j["silhouette"] = {{"method", e.method},
+                       {"background_frames", e.background_frames},
+                       {"threshold_sigma", e.threshold_sigma},
+                       {"min_sigma", e.min_sigma},
+                       {"shadow_tolerance", e.shadow_tolerance},
+                       {"open_px", e.open_px},
+                       {"close_px", e.close_px},
+                       {"reload_pending", silhouette_reload_pending_}};
+  }
   double free_mb = FreeSpaceMb(rec_dir);
   if (free_mb < 0) free_mb = FreeSpaceMb(".");
   j["disk"] = {{"recording_directory", rec_dir}, {"free_mb", std::round(free_mb)},
-               {"min_free_mb", config_.recording.min_free_mb}};
+               {"min_free_mb", min_free_mb}};
   const auto st = stream_.GetStats();
   nlohmann::json clients = nlohmann::json::array();
   for (const auto& c : st.clients)

@@ -122,7 +122,8 @@ class Pipeline {
   int stream_port() const { return stream_.port(); }
   // starting | learning_background | running | stopping | finished
   std::string state() const;
-  const DaemonConfig& config() const { return config_; }
+  // A copy: Reload() may change the reloadable parts at any time.
+  DaemonConfig config() const;
   uint64_t frame_sets_acquired() const { return acquired_.load(); }
   uint64_t poses_published() const { return published_.load(); }
   uint64_t frame_sets_dropped() const;
@@ -150,7 +151,15 @@ class Pipeline {
   RecorderOptions MakeRecorderOptions() const;
   nlohmann::json SessionInfo() const;
 
+  // Written after construction only by Reload() (control thread, or SIGHUP on
+  // the main thread); its reloadable parts (recording, outputs.pose_*,
+  // silhouette) are read and written under config_mutex_, the rest is fixed.
   DaemonConfig config_;
+  mutable std::mutex config_mutex_;
+  // Under config_mutex_: the silhouette thresholds the silhouette stage uses,
+  // and whether reloaded ones wait for the next background relearn.
+  SilhouetteConfig silhouette_in_effect_;
+  bool silhouette_reload_pending_ = false;
   std::unique_ptr<FrameSetSource> source_;
   std::unique_ptr<TrackerStage> tracker_;
   PipelineOptions options_;
@@ -188,6 +197,7 @@ class Pipeline {
   LatencyStats fps_window_;
   std::vector<FrameSetPtr> background_sets_;  // the sets the current background was learnt from
   int learn_remaining_ = 0;  // acquisition thread: learning sets still to mark
+  int learn_n_ = 0;          // acquisition thread: sets of the current learning
 };
 
 }  // namespace conetrack::daemon

@@ -41,6 +41,7 @@ class SilhouetteStage {
   void Segment(const FrameSet& set, std::vector<cv::Mat>* masks);
   // Applies new thresholds (config reload); keeps the learnt statistics.
   void SetConfig(const SilhouetteConfig& config);
+  const SilhouetteConfig& config() const { return config_; }
 
  private:
   tracker::SilhouetteOptions Options() const;

@@ -92,6 +92,24 @@ TEST(DaemonControl, EveryCommandAndBadRequestsGetClearReplies) {
   r = d.Command({{"cmd", "config.reload"}});
   ASSERT_TRUE(r.value("ok", false)) << r.dump();
   EXPECT_TRUE(r.contains("applied") && r.contains("needs_restart")) << r.dump();
+  // Reloaded silhouette thresholds are pending until the next relearn, then in effect.
+  s = d.Status();
+  ASSERT_TRUE(s.contains("silhouette")) << s.dump();
+  EXPECT_FALSE(s["silhouette"]["reload_pending"].get<bool>()) << s.dump();
+  EXPECT_DOUBLE_EQ(s["silhouette"]["threshold_sigma"].get<double>(), 3.0) << s.dump();
+  WriteFile(dir / "c.yaml", TestRigYaml(dir.path()) + "silhouette:\n  threshold_sigma: 4.5\n");
+  r = d.Command({{"cmd", "config.reload"}});
+  ASSERT_TRUE(r.value("ok", false)) << r.dump();
+  s = d.Status();
+  EXPECT_TRUE(s["silhouette"]["reload_pending"].get<bool>()) << s.dump();
+  EXPECT_DOUBLE_EQ(s["silhouette"]["threshold_sigma"].get<double>(), 3.0) << "applied before the relearn: " << s.dump();
+  const int learnt1 = s["frame_sets"]["learnt_background"].get<int>();
+  r = d.Command({{"cmd", "background.relearn"}});
+  ASSERT_TRUE(r.value("ok", false)) << r.dump();
+  EXPECT_TRUE(d.WaitStatus([&](const nlohmann::json& j) {
+    return Running(j) && j["frame_sets"]["learnt_background"].get<int>() >= learnt1 + 10 &&
+           !j["silhouette"]["reload_pending"].get<bool>() && j["silhouette"]["threshold_sigma"].get<double>() == 4.5;
+  }, 30, &s)) << "reloaded threshold not in effect after the relearn: " << s.dump();
   WriteFile(dir / "c.yaml", TestRigYaml(dir.path()) + "tracker_typo: 1\n");
   r = d.Command({{"cmd", "config.reload"}});
   EXPECT_FALSE(r.value("ok", true)) << r.dump();
