@@ -276,6 +276,14 @@ void Pipeline::TrackerLoop() {
     cost_tracker_.Add(Ms(drivers::HostNowNs() - t0));
     tracked_.fetch_add(1);
     w->masks.clear();
+    // The output stage needs the set's metadata only: hand it an image-less
+    // copy (Mat headers released, no pixel copy), so the output queue, whose
+    // recorded entries are never dropped, holds no images during a stall.
+    {
+      auto meta = std::make_shared<FrameSet>(*w->set);
+      for (auto& c : meta->cameras) c.grey.release();
+      w->set = std::move(meta);
+    }
     // A recorded set that reached the tracker is kept in the output queue:
     // the tracker's state now depends on it, so a replay must track it too,
     // and the replay tracks exactly the sets whose pose was recorded.
