@@ -68,6 +68,9 @@ const char* kUsage =
     "                       render and track (default: the built-in default adult model)\n"
     "  --init-candidates N  torso headings completed with limbs at initialisation (default 4)\n"
     "  --no-init-refine     no mirrored-pair swaps / least-supported chain re-fits at initialisation\n"
+    "  --init-twist-alternatives  re-fit each forearm from its twist +-60/+-90 deg (hand flexion negated) at\n"
+    "                       initialisation, kept when the silhouette disagreement drops by the margin\n"
+    "  --init-twist-margin M  that margin (fraction of the silhouette union; default 0.01)\n"
     "  --c2f-relative F     coarse-to-fine fallback skipped when the fit ends below F x the running RMS (0: off)\n"
     "  --seed N             seed of the shape mismatch, noise and calibration error (default 1)\n"
     "  --max-iterations N   LM iterations per frame (default: the tracker's)\n"
@@ -182,6 +185,8 @@ int RunEval(int argc, char** argv) {
       return 0;
     } else if (a == "--no-init-refine") {
       o.tracker.init_refine_chains = false;
+    } else if (a == "--init-twist-alternatives") {
+      o.tracker.init_twist_alternatives = true;
     } else if (a == "--no-coverage-recovery") {
       o.tracker.coverage_recovery = false;
     } else if (a == "--no-constant-velocity") {
@@ -205,6 +210,9 @@ int RunEval(int argc, char** argv) {
     } else if (a == "--bvh-scale") {
       if (!ParseDouble(v, &d) || !(d > 0)) return Fail("--bvh-scale expects metres per unit > 0, got '" + v + "'");
       o.bvh_scale_m_per_unit = d;
+    } else if (a == "--init-twist-margin") {
+      if (!ParseDouble(v, &d) || !(d >= 0) || d > 1) return Fail("--init-twist-margin expects a fraction in [0, 1], got '" + v + "'");
+      o.tracker.init_twist_margin = d;
     } else if (a == "--init-candidates") {
       if (!ParseInt(v, &n) || n < 1 || n > 64) return Fail("--init-candidates expects an integer in [1, 64], got '" + v + "'");
       o.tracker.init_heading_candidates = static_cast<int>(n);

@@ -307,6 +307,67 @@ double Initializer::RefitLeastSupported(const std::vector<std::vector<int>>& cha
   return before;
 }
 
+double Initializer::ContourRms(const Pose& pose) {
+  problem_.active_parts.assign(model_.num_parts(), true);
+  problem_.occluders.assign(model_.num_parts(), true);
+  problem_.UpdateVisibility(pose);
+  FitStats st;
+  problem_.Evaluate(pose, false, &st);
+  return st.rms_px;
+}
+
+double Initializer::TryTwistAlternatives(Pose* pose, int* iterations) {
+  const std::vector<bool> all_active(model_.num_parts(), true), all_free(model_.num_params(), true);
+  double best = Disagreement(*pose);
+  const double D = M_PI / 180;
+  for (const std::vector<int>& chain : LimbChains(model_)) {
+    int twist = -1, hand_flex = -1;
+    for (int p : chain) {
+      const std::string& part = model_.parts()[p].name;
+      for (int d : model_.parts()[p].dofs) {
+        const std::string& dof = model_.dofs()[d].name;
+        if (part.find("forearm") != std::string::npos && dof.size() >= 6 && dof.substr(dof.size() - 6) == ".twist")
+          twist = d;
+        if (part.find("hand") != std::string::npos && dof.size() >= 5 && dof.substr(dof.size() - 5) == ".flex")
+          hand_flex = d;
+      }
+    }
+    if (twist < 0) continue;
+    const std::vector<bool> free = ChainPairDofs(chain, {});
+    const Pose current = *pose;
+    Pose best_pose = current;
+    // The same two re-fits from the current configuration set the bar: an alternative must beat what the extra
+    // iterations alone reach (elsewhere in the body), not only the pose it started from.
+    auto refit = [&](Pose* q) {
+      recovering_ = true;
+      *iterations += Fit(all_active, free, 15, q).iterations;
+      recovering_ = false;
+      *iterations += Fit(all_active, all_free, 20, q).iterations;
+    };
+    Pose reference = current;
+    refit(&reference);
+    double bar = std::min(best, Disagreement(reference));
+    for (double delta_deg : {60.0, -60.0, 90.0, -90.0}) {
+      Pose q = current;
+      q.joint_angles_rad[twist] += delta_deg * D;
+      if (hand_flex >= 0) q.joint_angles_rad[hand_flex] = -q.joint_angles_rad[hand_flex];
+      q.ClampToLimits(model_);
+      if (std::abs(q.joint_angles_rad[twist] - current.joint_angles_rad[twist]) < 20 * D) continue;  // at a limit
+      refit(&q);
+      const double score = Disagreement(q);
+      if (std::getenv("CONETRACK_INIT_TRACE"))
+        std::fprintf(stderr,
+                     "init: %s %+.0f deg (%.1f -> %.1f deg after the fit): disagreement %.4f (to beat %.4f), "
+                     "contour rms %.3f (re-fitted current %.3f)\n",
+                     model_.dofs()[twist].name.c_str(), delta_deg, current.joint_angles_rad[twist] / D,
+                     q.joint_angles_rad[twist] / D, score, bar, ContourRms(q), ContourRms(reference));
+      if (score < bar - options_.init_twist_margin) bar = best = score, best_pose = q;
+    }
+    *pose = best_pose;
+  }
+  return best;
+}
+
 InitResult Initializer::Recover(const std::vector<cv::Mat>& masks, const Pose& pose) {
   InitResult res;
   Prepare(masks, nullptr);
@@ -443,6 +504,7 @@ InitResult Initializer::Run(const std::vector<cv::Mat>& masks) {
     // The least supported chains re-fitted from every start, as in Recover(): a leg fitted on the other leg's
     // silhouette, an arm inside the torso.
     if (options_.init_refine_chains) RefitLeastSupported(chains, 2, &q, &res.iterations);
+    if (options_.init_twist_alternatives) TryTwistAlternatives(&q, &res.iterations);
     finals.push_back({Disagreement(q), q});
     if (std::getenv("CONETRACK_INIT_TRACE"))
       std::fprintf(stderr, "init candidate heading %.1f deg torso cost %.1f -> disagreement %.4f\n",

@@ -28,6 +28,9 @@
 //     After the final fit, the candidate's two least supported chains
 //     (ChainSupport) are re-fitted from every start, as in Recover(), and
 //     all 54 parameters again; kept when the disagreement drops.
+//     Optionally (init_twist_alternatives) each forearm is then re-fitted from its
+//     twist moved by +-60 / +-90 degrees with the hand flexion negated
+//     (TryTwistAlternatives), kept on the same margin.
 //
 // Units: metres, radians, pixels. Thread-safety: a per-thread workspace.
 #pragma once
@@ -78,6 +81,13 @@ class Initializer {
   // a's, reflected through the sagittal plane (x): angles about x are kept, about y and z negated.
   // Returns false (pose unchanged) when the chains are not mirror images of each other.
   bool SwapMirrored(const std::vector<int>& a, const std::vector<int>& b, Pose* pose) const;
+  // Twist-ambiguity guard (TrackerOptions::init_twist_alternatives; Run() calls it after the least-supported
+  // re-fit): for each limb chain holding a forearm, starts with that forearm's twist moved by +-60 / +-90 degrees
+  // (clamped to its limits) and the hand flexion negated; each is re-fitted (that chain's DOFs only, then all
+  // parameters) and kept only when its whole-frame disagreement is below both that of *pose and that of *pose
+  // given the same two re-fits, by init_twist_margin (0.01). Uses the masks
+  // of the last Prepare() / Run(). Returns the disagreement of *pose on return.
+  double TryTwistAlternatives(Pose* pose, int* iterations);
 
  private:
   // keep_current: the chain's configuration in *pose is one of the starts (recovery).
@@ -89,6 +99,8 @@ class Initializer {
   // Re-fits the `count` chains of lowest ChainSupport from every start (keeping the current configuration as
   // one), then all 54 parameters; keeps the result when the disagreement drops. Returns the disagreement.
   double RefitLeastSupported(const std::vector<std::vector<int>>& chains, int count, Pose* pose, int* iterations);
+  // Robust chamfer RMS (px) of `pose`, all parts active and occluding.
+  double ContourRms(const Pose& pose);
   LmSummary Fit(const std::vector<bool>& active, const std::vector<bool>& free, int max_iterations, Pose* pose);
   // Indices into `chains`, least supported (ChainSupport at `pose`) first.
   std::vector<int> ChainsBySupport(const Pose& pose, const std::vector<std::vector<int>>& chains);

@@ -177,6 +177,42 @@ TEST(Initializer, RecoverRefitsAnArmFoldedIntoTheTorso) {
   EXPECT_LT(hand_err, 0.03);
 }
 
+// A bent forearm whose twist is 90 degrees off with the hand flexion negated (the other solution a nearly round
+// forearm allows, seen at the initialisation of CMU clips): the hand's flat section and flexion direction tell
+// the two apart, and TryTwistAlternatives() re-fits the forearm from twist +-60 / +-90 and keeps the right one.
+TEST(Initializer, TwistAlternativesUndoA90DegreeForearmTwistError) {
+  const BodyModel model = BodyModel::DefaultAdult();
+  const calib::Rig rig = calib::MakeRingRig();
+  TrackerOptions options;
+  options.init_twist_alternatives = true;
+  // The hand is small: the right twist explains 0.003 of the silhouette union more than the wrong one (a local
+  // minimum of the re-fit), below the default margin 0.01 (which this frame fails).
+  options.init_twist_margin = 0.002;
+  Initializer init(model, rig, options);
+  Pose truth = WithJoints(model, {{"r_upperarm.abd", -60}, {"r_forearm.flex", 90}, {"r_forearm.twist", 30},
+                                  {"r_hand.flex", 50}, {"l_upperarm.flex", 20}});
+  truth.root_rotation = RotationFromVector(Eigen::Vector3d(0, 0, 0.6));
+  const int twist = model.DofIndex("r_forearm.twist"), hand = model.DofIndex("r_hand.flex");
+  Pose wrong = truth;
+  wrong.joint_angles_rad[twist] = -60 * M_PI / 180;
+  wrong.joint_angles_rad[hand] = -50 * M_PI / 180;
+  const auto masks = Render(model, rig, truth);
+  std::string err;
+  ASSERT_TRUE(init.Prepare(masks, &err)) << err;
+  const double before = init.Disagreement(wrong), at_truth = init.Disagreement(truth);
+  Pose q = wrong;
+  int iterations = 0;
+  const double after = init.TryTwistAlternatives(&q, &iterations);
+  const double D = M_PI / 180;
+  std::printf("twist guard: disagreement %.4f (truth %.4f) -> %.4f; r_forearm.twist %.1f -> %.1f deg (truth 30), "
+              "r_hand.flex %.1f -> %.1f deg (truth 50), %d iterations\n",
+              before, at_truth, after, wrong.joint_angles_rad[twist] / D, q.joint_angles_rad[twist] / D,
+              wrong.joint_angles_rad[hand] / D, q.joint_angles_rad[hand] / D, iterations);
+  EXPECT_LT(after, before - 0.002);
+  EXPECT_NEAR(q.joint_angles_rad[twist] / D, 30, 20);
+  EXPECT_NEAR(q.joint_angles_rad[hand] / D, 50, 20);
+}
+
 TEST(Initializer, ChainsCoverEveryPartOnce) {
   const BodyModel model = BodyModel::DefaultAdult();
   std::vector<int> count(model.num_parts(), 0);

@@ -38,6 +38,8 @@ bool TrackerOptions::IsValid(std::string* error) const {
   if (!(coarse_to_fine_relative >= 0)) return fail("coarse_to_fine_relative must be >= 0");
   if (init_heading_samples < 1 || init_starts_per_chain < 1)
     return fail("init_heading_samples and init_starts_per_chain must be >= 1");
+  if (!(init_twist_margin >= 0) || init_twist_margin > 1)
+    return fail("init_twist_margin must be in [0, 1], got " + std::to_string(init_twist_margin));
   if (error) error->clear();
   return true;
 }

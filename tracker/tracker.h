@@ -123,6 +123,13 @@ struct TrackerOptions {
   int init_starts_per_chain = 6;     // starting poses tried per limb chain
   int init_heading_candidates = 4;   // torso headings completed with limbs (the best, its opposite, others)
   bool init_refine_chains = true;    // mirrored left/right pair swaps and least-supported chain re-fits (init)
+  // Twist-ambiguity guard (Initializer::TryTwistAlternatives): after the initial fit, each forearm is re-fitted
+  // from its twist moved by +-60 / +-90 degrees with the hand flexion negated (the other solution a nearly round
+  // forearm allows); kept only when the whole-frame silhouette disagreement drops by init_twist_margin below both
+  // the current pose's and the current pose's after the same re-fits. Off: on the clean CMU clips it adds flips
+  // (tracker/BENCHMARKS.md, Session 4, E5).
+  bool init_twist_alternatives = false;
+  double init_twist_margin = 0.01;   // disagreement drop (fraction of the union) an alternative twist must bring
 
   bool IsValid(std::string* error) const;
 };
