@@ -18,6 +18,20 @@
 namespace conetrack::tests {
 namespace {
 
+// One line received by the stream test's fast client: it must be JSON and
+// never a drop notice. For a pose, *frame is its frame number, which must
+// follow *prev (and becomes it); -1 for the other message types.
+void TakeFastClientLine(const std::string& line, int64_t* prev, int64_t* frame) {
+  *frame = -1;
+  nlohmann::json j = nlohmann::json::parse(line, nullptr, false);
+  ASSERT_FALSE(j.is_discarded());
+  ASSERT_NE(j["type"], "dropped") << "the fast client must lose nothing: " << line;
+  if (j["type"] != "pose") return;
+  *frame = j["frame"].get<int64_t>();
+  EXPECT_GT(*frame, *prev);
+  *prev = *frame;
+}
+
 // Mean joint-centre error (mm) a tracked pose may have on the simulated rig
 // before the test calls it wrong: loose on purpose (tracking quality is the
 // tracker's tests' business); a pose from the wrong body or frame is metres off.
@@ -105,13 +119,9 @@ TEST(DaemonStream, ThreeHundredWellFormedPosesAndSlowClientsNeverStall) {
       next_slow += 1.0;
     }
     if (!fast.ReadLine(&line, 200)) continue;
-    nlohmann::json j = nlohmann::json::parse(line, nullptr, false);
-    ASSERT_FALSE(j.is_discarded());
-    ASSERT_NE(j["type"], "dropped") << "the fast client must lose nothing: " << line;
-    if (j["type"] != "pose") continue;
-    const int64_t f = j["frame"].get<int64_t>();
-    EXPECT_GT(f, prev);
-    prev = f;
+    int64_t f = -1;
+    ASSERT_NO_FATAL_FAILURE(TakeFastClientLine(line, &prev, &f));
+    if (f < 0) continue;  // not a pose
     if (f > from_frame) ++received;
   }
   const double elapsed = NowS() - t0;
@@ -124,13 +134,9 @@ TEST(DaemonStream, ThreeHundredWellFormedPosesAndSlowClientsNeverStall) {
   while (prev < to_frame) {
     ASSERT_TRUE(fast.ReadLine(&line, 10000)) << "the fast client got nothing within 10 s; last frame " << prev
                                              << ", the daemon published up to " << to_frame;
-    nlohmann::json j = nlohmann::json::parse(line, nullptr, false);
-    ASSERT_FALSE(j.is_discarded());
-    ASSERT_NE(j["type"], "dropped") << "the fast client must lose nothing: " << line;
-    if (j["type"] != "pose") continue;
-    const int64_t f = j["frame"].get<int64_t>();
-    EXPECT_GT(f, prev);
-    prev = f;
+    int64_t f = -1;
+    ASSERT_NO_FATAL_FAILURE(TakeFastClientLine(line, &prev, &f));
+    if (f < 0) continue;  // not a pose
     if (f > from_frame && f <= to_frame) ++received, ++backlog;
   }
   const double rate_with = (published1 - published0) / elapsed;

@@ -322,15 +322,10 @@ double Initializer::TryTwistAlternatives(Pose* pose, int* iterations) {
   const double D = M_PI / 180;
   for (const std::vector<int>& chain : LimbChains(model_)) {
     int twist = -1, hand_flex = -1;
-    for (int p : chain) {
+    for (int p : chain) {  // DOF names are "<part>.<dof>" (body_model.h)
       const std::string& part = model_.parts()[p].name;
-      for (int d : model_.parts()[p].dofs) {
-        const std::string& dof = model_.dofs()[d].name;
-        if (part.find("forearm") != std::string::npos && dof.size() >= 6 && dof.substr(dof.size() - 6) == ".twist")
-          twist = d;
-        if (part.find("hand") != std::string::npos && dof.size() >= 5 && dof.substr(dof.size() - 5) == ".flex")
-          hand_flex = d;
-      }
+      if (part.find("forearm") != std::string::npos) twist = model_.DofIndex(part + ".twist");
+      if (part.find("hand") != std::string::npos) hand_flex = model_.DofIndex(part + ".flex");
     }
     if (twist < 0) continue;
     const std::vector<bool> free = ChainPairDofs(chain, {});

@@ -237,6 +237,7 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
   LmSummary sum;
   const BodyModel& model = problem->model();
   assert(model.num_params() == n_);
+  const bool trace = std::getenv("CONETRACK_LM_TRACE") != nullptr;  // once per solve, not per iteration
   candidate_ = *pose;
   start_ = *pose;
   const double w = opt.prior_weight;
@@ -320,7 +321,7 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
     const double new_cost = evaluate(candidate_, false, &candidate_stats_);
     const double predicted = -(dx_.dot(g_) + 0.5 * dx_.dot(jtj_ * dx_));
     const double rho = predicted > 0 ? (cost - new_cost) / predicted : -1;
-    if (std::getenv("CONETRACK_LM_TRACE"))
+    if (trace)
       std::fprintf(stderr, "lm it %d cost %.3f new %.3f rho %.2f lambda %.1e |dx| %.4f max %.4f (param %d)\n", it, cost,
                    new_cost, rho, lambda, dx_.norm(), biggest, big_index);
     if (new_cost < cost && rho > 0) {
@@ -338,7 +339,7 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
           extrapolated_.Plus(dx2);
           extrapolated_.ClampToLimits(model);
           const double ext_cost = evaluate(extrapolated_, false, &stats_);
-          if (std::getenv("CONETRACK_LM_TRACE"))
+          if (trace)
             std::fprintf(stderr, "lm    extrapolate alpha %.2f cost %.3f (unit step %.3f)\n", alpha, ext_cost, new_cost);
           if (ext_cost < new_cost) {
             std::swap(candidate_, extrapolated_);
@@ -362,7 +363,7 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
         const double rms_change = std::sqrt(std::max(0.0, q) / std::max(1, stats_.num_points));
         const double joint_step = dx_.tail(n_ - BodyModel::kRootParams).cwiseAbs().maxCoeff();
         small_effect = rms_change < opt.stop_displacement_px && joint_step < opt.stop_joint_step_rad;
-        if (std::getenv("CONETRACK_LM_TRACE"))
+        if (trace)
           std::fprintf(stderr, "lm    effect rms %.4f px, joint step %.5f rad\n", rms_change, joint_step);
       }
       const bool done = small_effect || dx_.norm() < opt.step_tolerance;
