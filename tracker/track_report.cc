@@ -420,8 +420,7 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
   TrackSessionOptions o = session;  // the bootstrap's tracker options
   if (!o.bootstrap_coverage) o.tracker.coverage_lost_fraction = 0;
   const calib::Rig& rig = o.rig;
-  std::vector<std::vector<cv::Mat>> observed_all;
-  auto& observed = observed_all;
+  std::vector<std::vector<cv::Mat>> observed;
   {
     FrameSources src(o.masks.empty() ? o.videos : o.masks);
     std::vector<cv::Mat> inputs;
@@ -527,20 +526,20 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
       observed_quick.push_back(observed[nq > 1 ? i * (observed.size() - 1) / (nq - 1) : 0]);
   }
   auto fit_start = [&](const Start& s0, bool quick) {
-    const std::vector<std::vector<cv::Mat>>& observed = quick ? observed_quick : observed_all;
+    const std::vector<std::vector<cv::Mat>>& frames = quick ? observed_quick : observed;
     Fitted out{s0.model, s0.pose, *statics, s0.init_scale, 1e30, "", ""};
     std::ostringstream flog;
     flog.precision(3);
     BodyModel& m = out.model;
     Pose& pose = out.pose;
-    std::vector<std::vector<cv::Mat>> person = observed, predicted;
+    std::vector<std::vector<cv::Mat>> person = frames, predicted;
     auto update_statics = [&]() {
       const std::vector<Pose> poses = TrackFrames(m, rig, o.tracker, pose, person);
       RenderAll(m, rig, poses, &predicted);
       out.statics.Clear();
-      for (size_t f = 0; f < observed.size(); ++f) out.statics.Accumulate(observed[f], predicted[f]);
+      for (size_t f = 0; f < frames.size(); ++f) out.statics.Accumulate(frames[f], predicted[f]);
       out.statics.Finish();
-      for (size_t f = 0; f < observed.size(); ++f) out.statics.RemoveFrom(observed[f], &person[f]);
+      for (size_t f = 0; f < frames.size(); ++f) out.statics.RemoveFrom(frames[f], &person[f]);
       pose = TrackFrames(m, rig, o.tracker, pose, {person[0]}).front();
     };
     if (o.static_object_model)
@@ -562,7 +561,7 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
       if (o.static_object_model && !quick) update_statics();
     }
     double iou = 0, rms = 0;
-    out.score = ScoreSubjectModel(m, rig, o.tracker, pose, observed, o.subject_fit.rms_weight, &iou, &rms);
+    out.score = ScoreSubjectModel(m, rig, o.tracker, pose, frames, o.subject_fit.rms_weight, &iou, &rms);
     flog << "end score on the raw masks " << out.score << " (IoU " << iou << ", RMS " << rms << " px); ";
     out.log = flog.str();
     return out;
