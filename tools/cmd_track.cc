@@ -78,10 +78,20 @@ const char* kUsage =
     "                       neck, trunk and thighs separately\n"
     "  --bootstrap-select N choose the start among the N best posture candidates by a short bootstrap each\n"
     "                       (static objects, overall scale) scored on the raw masks (0/1: off)\n"
+    "  --hull-shape         after the subject fit, the half-axes a, b of head, neck, trunk and thighs measured\n"
+    "                       on the visual hull of the person masks (tracker/hull_shape.h), pose re-fitted\n"
+    "  --hull-parts LIST    parts of --hull-shape (default head,neck,pelvis,abdomen,thorax,l_thigh,r_thigh)\n"
+    "  --hull-frames N      bootstrap frames whose hulls are used (evenly spaced; default 1: frame 0)\n"
+    "  --hull-iterations N  estimate / re-fit rounds (default 2)\n"
+    "  --hull-quantile Q    quantile of the section spread (default 0.9)\n"
+    "  --hull-voxel M       voxel edge in rig units (default 0.01)\n"
+    "  --hull-max-change F  a, b scales within 1 +- F per round (default 0.5)\n"
     "  --posture-headings N headings tried per posture template (default 12)\n"
     "  --posture-keep N     posture-template candidates refined further and ranked (default 3)\n"
     "  --bootstrap-coverage the tracker's coverage test also in the bootstrap's candidate fits (slow)\n"
     "  --no-coarse-to-fine  no torso-first refit of frames with a large start residual\n"
+    "  --reverse-weight W   weight of the reverse (observed-outline-to-model) term of the tracking solves\n"
+    "                       (TrackerOptions::reverse_weight; default 0: off)\n"
     "  --jump-reject MM     keep the previous pose when the fit moves a joint centre by more than MM (rig units\n"
     "                       x 1000) while lowering the RMS by less than --jump-gain PX (default 0.5); 0: off\n"
     "  --background-frames N  use at most N background frames (default: all)\n"
@@ -117,6 +127,10 @@ int RunTrack(int argc, char** argv) {
   double prior_weight = defaults.temporal_prior_weight, rest_prior = -1, jump_reject = defaults.jump_reject_mm,
          jump_gain = defaults.jump_min_gain_px;
   int max_iterations = -1;
+  bool hull_shape = defaults.hull_shape;
+  tracker::HullShapeOptions hull_options = defaults.hull_shape_options;
+  int hull_frames = defaults.hull_shape_frames, hull_iterations = defaults.hull_shape_iterations;
+  double reverse_weight = defaults.tracker.reverse_weight;
   tracker::RobustLoss robust = tracker::TrackerOptions{}.robust_loss;
   auto real = [&](int& i, const char* name, double* out) -> bool {
     if (i + 1 >= argc) return false;
@@ -219,6 +233,20 @@ int RunTrack(int argc, char** argv) {
         if (!g.empty()) axes_groups.push_back(g);
       fit_axes = true;
     }
+    else if (a == "--hull-shape") hull_shape = true;
+    else if (a == "--hull-parts") {
+      if (i + 1 >= argc) return Fail("--hull-parts needs a comma-separated list of part names");
+      hull_options.parts.clear();
+      std::stringstream ss(argv[++i]);
+      for (std::string g; std::getline(ss, g, ',');)
+        if (!g.empty()) hull_options.parts.push_back(g);
+      hull_shape = true;
+    }
+    else if (a == "--hull-frames") { if (!integer(i, "--hull-frames", &hull_frames)) return 2; }
+    else if (a == "--hull-iterations") { if (!integer(i, "--hull-iterations", &hull_iterations)) return 2; }
+    else if (a == "--hull-quantile") { if (!real(i, "--hull-quantile", &hull_options.quantile)) return 2; }
+    else if (a == "--hull-voxel") { if (!real(i, "--hull-voxel", &hull_options.voxel_m)) return 2; }
+    else if (a == "--hull-max-change") { if (!real(i, "--hull-max-change", &hull_options.max_change)) return 2; }
     else if (a == "--axis-change") { if (!real(i, "--axis-change", &axis_change)) return 2; }
     else if (a == "--no-fit-axes") fit_axes = false;
     else if (a == "--select-parts") select_parts = true;
@@ -230,6 +258,7 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--posture-keep") { if (!integer(i, "--posture-keep", &posture_keep)) return 2; }
     else if (a == "--bootstrap-candidates") { if (!integer(i, "--bootstrap-candidates", &bootstrap_candidates)) return 2; }
     else if (a == "--jump-reject") { if (!real0(i, "--jump-reject", &jump_reject)) return 2; }
+    else if (a == "--reverse-weight") { if (!real0(i, "--reverse-weight", &reverse_weight)) return 2; }
     else if (a == "--jump-gain") { if (!real0(i, "--jump-gain", &jump_gain)) return 2; }
     else if (a == "--quiet") quiet = true;
     else return Fail("unknown or incomplete argument '" + a + "'");
@@ -273,6 +302,7 @@ int RunTrack(int argc, char** argv) {
   o.tracker.lost_rms_px = lost_rms;
   o.tracker.robust_loss = robust;
   o.tracker.constant_velocity = constant_velocity;
+  o.tracker.reverse_weight = reverse_weight;
   if (prior_weight > 0) o.temporal_prior_weight = prior_weight;
   if (rest_prior > 0) o.tracker.rest_prior_weight = rest_prior;
   if (max_iterations > 0) o.tracker.max_iterations = max_iterations;
@@ -294,6 +324,16 @@ int RunTrack(int argc, char** argv) {
     if (g == "pelvis" || g == "abdomen" || g == "thorax") o.subject_fit.split_torso = true;
   o.subject_fit.max_axis_change = axis_change;
   o.select_parts = select_parts;
+  o.hull_shape = hull_shape;
+  o.hull_shape_options = hull_options;
+  o.hull_shape_frames = std::max(1, hull_frames);
+  o.hull_shape_iterations = std::max(1, hull_iterations);
+  {
+    std::string error;
+    if (hull_shape && !hull_options.IsValid(&error)) return Fail(error);
+    for (const std::string& p : hull_options.parts)
+      if (hull_shape && o.model.PartIndex(p) < 0) return Fail("--hull-parts: the model has no part '" + p + "'");
+  }
   o.select_frames = select_frames;
   o.select_scale_steps = std::max(1, select_scale_steps);
   o.jump_min_gain_px = jump_gain;

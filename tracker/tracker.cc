@@ -40,6 +40,11 @@ bool TrackerOptions::IsValid(std::string* error) const {
     return fail("init_heading_samples and init_starts_per_chain must be >= 1");
   if (!(init_twist_margin >= 0) || init_twist_margin > 1)
     return fail("init_twist_margin must be in [0, 1], got " + std::to_string(init_twist_margin));
+  if (!(reverse_weight >= 0)) return fail("reverse_weight must be >= 0, got " + std::to_string(reverse_weight));
+  if (!(reverse_max_distance_px > 0))
+    return fail("reverse_max_distance_px must be > 0, got " + std::to_string(reverse_max_distance_px));
+  if (reverse_sample_step_px < 1 || reverse_sample_step_px > 64)
+    return fail("reverse_sample_step_px must be in [1, 64], got " + std::to_string(reverse_sample_step_px));
   if (error) error->clear();
   return true;
 }

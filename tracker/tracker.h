@@ -130,6 +130,15 @@ struct TrackerOptions {
   // (tracker/BENCHMARKS.md, Session 4, E5).
   bool init_twist_alternatives = false;
   double init_twist_margin = 0.01;   // disagreement drop (fraction of the union) an alternative twist must bring
+  // Reverse (observed-outline-to-model) term of the tracking solves (reverse_term.h): every
+  // reverse_sample_step_px-th pixel of the observed silhouette outline (inside the distance-transform box) is
+  // matched to the nearest visible predicted extremal contour of its camera at each visibility update and pulls
+  // it point-to-line; matches farther than reverse_max_distance_px are dropped. reverse_weight scales the
+  // reverse cost against the forward chamfer cost (both normalised per point: 1 = equal weight per point);
+  // 0 (default): off. The initialisation and recovery fits never use it.
+  double reverse_weight = 0;
+  double reverse_max_distance_px = 10.0;
+  int reverse_sample_step_px = 3;
 
   bool IsValid(std::string* error) const;
 };
