@@ -4,6 +4,7 @@
 find_package(yaml-cpp REQUIRED)
 
 add_library(conetrack_daemon
+  async_recovery.cc
   config.cc
   control_commands.cc
   console.cc
@@ -33,3 +34,4 @@ conetrack_test(NAME daemon_sources_test SOURCES sources_test.cc LIBS conetrack_d
 conetrack_test(NAME daemon_pose_message_test SOURCES pose_message_test.cc LIBS conetrack_daemon TIMEOUT 60)
 conetrack_test(NAME daemon_recording_format_test SOURCES recording_format_test.cc LIBS conetrack_daemon TIMEOUT 60)
 conetrack_test(NAME daemon_sockets_test SOURCES pose_stream_test.cc LIBS conetrack_daemon TIMEOUT 120)
+conetrack_test(NAME daemon_async_recovery_test SOURCES async_recovery_test.cc LIBS conetrack_daemon TIMEOUT 120)

@@ -9,6 +9,7 @@
 // Thread-safety: any number of producers and consumers.
 #pragma once
 
+#include <algorithm>
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
@@ -39,6 +40,7 @@ class BoundedQueue {
       }
       items_.push_back(Entry{std::move(value), keep});
       ++pushed_;
+      max_size_ = std::max(max_size_, static_cast<int>(items_.size()));
     }
     not_empty_.notify_one();
     return !dropped;
@@ -51,6 +53,7 @@ class BoundedQueue {
       if (closed_) return false;
       items_.push_back(Entry{std::move(value), false});
       ++pushed_;
+      max_size_ = std::max(max_size_, static_cast<int>(items_.size()));
     }
     not_empty_.notify_one();
     return true;
@@ -84,6 +87,11 @@ class BoundedQueue {
     return static_cast<int>(items_.size());
   }
   int capacity() const { return capacity_; }
+  // The most elements held at once since construction.
+  int max_size() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return max_size_;
+  }
   uint64_t dropped() const {
     std::lock_guard<std::mutex> lock(mutex_);
     return dropped_;
@@ -104,6 +112,7 @@ class BoundedQueue {
   std::deque<Entry> items_;
   bool closed_ = false;
   uint64_t dropped_ = 0, pushed_ = 0;
+  int max_size_ = 0;
 };
 
 }  // namespace conetrack::daemon

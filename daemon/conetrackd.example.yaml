@@ -58,6 +58,10 @@ tracker:
   lost_rms_px: 4.0        # a fit with a larger RMS has status "lost" (the tracker then re-initialises)
   coverage_lost_fraction: 0.05  # a fit leaving more of the observed foreground unexplained is lost too; 0: off
   coverage_recovery: true # re-fit limbs / re-initialise on such a frame (0.1-1.5 s); false: only flag it
+  async_recovery: true    # run that recovery off the tracking thread, re-track the sets tracked meanwhile
+                          # (catch-up) and hand the pose over when it explains more; false: inline (stalls)
+  recovery_buffer: 60     # frame sets kept for the catch-up (masks: 2.9 MB per set at 6 x 800x600);
+                          # a recovery still running when they are full is abandoned (status.recovery)
   init: silhouettes       # how a track starts: silhouettes (automatic initialisation) |
                           # ground_truth (simulated rig only: from the true pose; tests, benchmarks)
 
@@ -65,6 +69,12 @@ pipeline:
   queue_depth: 1          # frame sets held between two stages; when full the oldest is dropped
                           # (1: each stage takes the newest set, so latency stays bounded)
   silhouette_threads: 2   # threads of the silhouette stage (cameras in parallel)
+  tracker_backlog: 90     # frame sets waiting for the tracker (at least queue_depth): the sets that arrive
+                          # during the start-up initialisation (1.2-2.2 s) or a re-initialisation are tracked
+                          # afterwards instead of dropped; beyond it the oldest is dropped (masks only:
+                          # 2.9 MB per set at 6 x 800x600, 90 sets = 3 s at 30 fps = 260 MB)
+  silhouette_backlog: 8   # frame sets waiting for the silhouette stage (grey images, 2.9 MB per set):
+                          # absorbs moments of busy cores; beyond it the oldest is dropped
 
 outputs:
   tcp:                    # the pose stream (daemon/README.md, "Pose stream protocol")

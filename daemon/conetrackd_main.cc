@@ -209,9 +209,11 @@ int main(int argc, char** argv) {
   }
   notifier.Stopping("stopping (" + stop_reason + ")");
   std::printf("conetrackd: stopping (%s)\n", stop_reason.c_str());
-  const nlohmann::json final_status = pipeline.Status();
   control.Stop();
   pipeline.Stop(stop_reason);
+  // After Stop(): the stages have drained (the tracker's backlog included), so
+  // acquired = learnt + tracked + dropped holds in the summary.
+  const nlohmann::json final_status = pipeline.Status();
   std::printf("%s", FormatSummary(final_status, pipeline.last_recording_files()).c_str());
   std::fflush(stdout);
   return 0;

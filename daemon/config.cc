@@ -266,6 +266,8 @@ DaemonConfig ParseConfig(const std::string& yaml_text, const std::string& source
     t.Read("lost_rms_px", &cfg.tracker.lost_rms_px, 0.1, 1000);
     t.Read("coverage_lost_fraction", &cfg.tracker.coverage_lost_fraction, 0, 1);
     t.Read("coverage_recovery", &cfg.tracker.coverage_recovery);
+    t.Read("async_recovery", &cfg.tracker.async_recovery);
+    t.Read("recovery_buffer", &cfg.tracker.recovery_buffer, 1, 100000);
     t.ReadChoice("init", &cfg.tracker.init, {"silhouettes", "ground_truth"});
     if (cfg.tracker.init == "ground_truth" && !cfg.rig.simulated)
       t.Fail(t.node()["init"], "tracker.init",
@@ -276,6 +278,8 @@ DaemonConfig ParseConfig(const std::string& yaml_text, const std::string& source
     Section p(top.Get("pipeline"), "pipeline", source);
     p.Read("queue_depth", &cfg.pipeline.queue_depth, 1, 1000);
     p.Read("silhouette_threads", &cfg.pipeline.silhouette_threads, 1, 64);
+    p.Read("tracker_backlog", &cfg.pipeline.tracker_backlog, 1, 100000);
+    p.Read("silhouette_backlog", &cfg.pipeline.silhouette_backlog, 1, 100000);
     p.CheckUnknown();
   }
   {
@@ -393,11 +397,13 @@ std::string ConfigToYaml(const DaemonConfig& c) {
     << c.tracker.max_iterations << YAML::Key << "sliding_term" << YAML::Value << c.tracker.sliding_term << YAML::Key
     << "lost_rms_px" << YAML::Value << c.tracker.lost_rms_px << YAML::Key << "coverage_lost_fraction" << YAML::Value
     << c.tracker.coverage_lost_fraction << YAML::Key << "coverage_recovery" << YAML::Value
-    << c.tracker.coverage_recovery << YAML::Key << "init" << YAML::Value
+    << c.tracker.coverage_recovery << YAML::Key << "async_recovery" << YAML::Value << c.tracker.async_recovery
+    << YAML::Key << "recovery_buffer" << YAML::Value << c.tracker.recovery_buffer << YAML::Key << "init" << YAML::Value
     << c.tracker.init << YAML::EndMap;
   e << YAML::Key << "pipeline" << YAML::Value << YAML::BeginMap << YAML::Key << "queue_depth" << YAML::Value
     << c.pipeline.queue_depth << YAML::Key << "silhouette_threads" << YAML::Value << c.pipeline.silhouette_threads
-    << YAML::EndMap;
+    << YAML::Key << "tracker_backlog" << YAML::Value << c.pipeline.tracker_backlog << YAML::Key
+    << "silhouette_backlog" << YAML::Value << c.pipeline.silhouette_backlog << YAML::EndMap;
   const auto& o = c.outputs;
   char mode[16];
   std::snprintf(mode, sizeof mode, "0%o", o.control_socket_mode);

@@ -90,6 +90,13 @@ struct TrackerConfig {
   // On such a frame: re-fit the least supported limb chains / re-initialise (costs 0.1-1.5 s on that frame,
   // the pipeline drops the sets that arrive meanwhile), or false: only flag it (status "lost").
   bool coverage_recovery = true;
+  // Run those recoveries off the tracking thread (daemon/async_recovery.h): the main tracker keeps tracking
+  // every set from its own pose while a worker recovers the flagged frame, re-tracks the frames tracked
+  // meanwhile and hands its pose over when it explains more. false: inline, stalling the tracker thread.
+  bool async_recovery = true;
+  // Frame sets kept for that catch-up (one mask per camera each: 6 x 800x600 = 2.9 MB; 60 = 2 s at 30 fps,
+  // 173 MB); a recovery still running when they are full is abandoned (counted in status.recovery).
+  int recovery_buffer = 60;
   // How a track starts (first frame, after a loss or a reset): "silhouettes"
   // (the tracker's automatic initialisation) or "ground_truth" (simulated rig
   // only: start from the simulation's true pose; for measuring the pipeline
@@ -100,6 +107,18 @@ struct TrackerConfig {
 struct PipelineConfig {
   int queue_depth = 1;          // frame sets per inter-stage queue (1: a stage always takes the newest set)
   int silhouette_threads = 2;   // threads of the silhouette stage (cameras in parallel)
+  // Frame sets the tracker stage's input queue holds (at least queue_depth): the sets that arrive while the
+  // tracker is busy with a slow frame (the start-up initialisation ~1.2 s, a re-initialisation after a loss)
+  // wait and are tracked afterwards at tracking speed (~7 ms each) instead of being dropped. Beyond it (the
+  // tracker really cannot keep up) the oldest is dropped and counted. Each set holds its masks only (the
+  // grey images are released): 6 x 800x600 = 2.9 MB, 90 sets = 3 s at 30 fps = 260 MB (the initialisation
+  // takes 1.2 s on an idle 2-core machine, 2.2 s on a loaded one). Latency of a set includes its wait here
+  // (status.stage_ms.tracker_wait, status.backlog.wait_ms).
+  int tracker_backlog = 90;
+  // Frame sets the silhouette stage's input queue holds (at least queue_depth): absorbs the moments the
+  // silhouette stage is slower than the frame period because the cores are busy (a recovery, an
+  // initialisation, other processes); these hold the grey images (6 x 800x600 = 2.9 MB per set).
+  int silhouette_backlog = 8;
 };
 
 struct OutputsConfig {

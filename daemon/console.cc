@@ -32,6 +32,9 @@ std::string FormatStatusLine(const nlohmann::json& s) {
   if (D(s, "latency_ms", "count") > 0)
     l += " | latency " + F("%.1f", D(s, "latency_ms", "median")) + "/" + F("%.1f", D(s, "latency_ms", "p99")) +
          " ms (med/p99)";
+  if (D(s, "backlog", "depth") > 1) l += " | backlog " + F("%.0f", D(s, "backlog", "depth")) + " sets";
+  if (s.contains("recovery") && s["recovery"].value("running", false))
+    l += " | recovering (" + F("%.0f", D(s, "recovery", "buffered")) + " buffered)";
   if (s.contains("tracker"))
     l += " | " + s["tracker"].value("status", "?") + " rms " + F("%.2f", D(s, "tracker", "rms_px")) + " px, " +
          F("%.0f", D(s, "tracker", "iterations")) + " it";
@@ -80,13 +83,34 @@ std::string FormatSummary(const nlohmann::json& s, const std::vector<std::string
          " ms, p99 " + F("%.1f", D(s, "latency_ms", "p99")) + " ms, max " + F("%.1f", D(s, "latency_ms", "max")) +
          " ms\n";
   o += "stage cost:  ms per frame set (median/p99):";
-  for (const char* st : {"silhouette", "tracker", "output"})
+  for (const char* st : {"silhouette", "tracker_wait", "tracker", "output"})
     o += std::string(" ") + st + " " + F("%.2f", D(s, "stage_ms", st, "median")) + "/" +
          F("%.2f", D(s, "stage_ms", st, "p99"));
   o += "\n";
   o += "tracker:     last status " + s["tracker"].value("status", "?") + ", RMS median " +
        F("%.2f", D(s, "tracker", "rms_px_recent", "median")) + " px, " + F("%.0f", D(s, "tracker", "lost_frames")) +
        " lost frames, " + F("%.0f", D(s, "tracker", "resets")) + " resets\n";
+  if (s.contains("backlog"))
+    o += "backlog:     tracker input queue: at most " + F("%.0f", D(s, "backlog", "max_depth")) + " of " +
+         F("%.0f", D(s, "backlog", "capacity")) + " sets waiting, " + F("%.0f", D(s, "backlog", "dropped")) +
+         " dropped; wait median " + F("%.1f", D(s, "backlog", "wait_ms", "median")) + " ms, p99 " +
+         F("%.1f", D(s, "backlog", "wait_ms", "p99")) + " ms, max " + F("%.1f", D(s, "backlog", "wait_ms", "max")) +
+         " ms; silhouette input queue: at most " + F("%.0f", D(s, "backlog", "silhouette", "max_depth")) + " of " +
+         F("%.0f", D(s, "backlog", "silhouette", "capacity")) + ", " +
+         F("%.0f", D(s, "backlog", "silhouette", "dropped")) + " dropped\n";
+  if (s.contains("recovery")) {
+    const nlohmann::json& r = s["recovery"];
+    o += "recovery:    coverage recoveries " + r.value("mode", std::string("?")) + "; " +
+         F("%.0f", D(s, "tracker", "coverage_flagged")) + " sets flagged";
+    if (r.contains("started"))
+      o += ", " + F("%.0f", D(r, "started")) + " started, " + F("%.0f", D(r, "handed_over")) + " handed over, " +
+           F("%.0f", D(r, "rejected")) + " rejected, " + F("%.0f", D(r, "not_better")) + " not better, " +
+           F("%.0f", D(r, "lost_in_catch_up")) + " lost in catch-up, " + F("%.0f", D(r, "abandoned")) +
+           " abandoned; " + F("%.0f", D(r, "catch_up_frames")) + " catch-up frames, at most " +
+           F("%.0f", D(r, "max_buffered")) + " buffered (of " + F("%.0f", D(r, "buffer_capacity")) +
+           "), longest recovery " + F("%.0f", D(r, "max_recover_ms")) + " ms";
+    o += "\n";
+  }
   if (s.contains("accuracy") && s["accuracy"].contains("mean"))
     o += "accuracy:    joint-centre error vs simulation ground truth: mean " + F("%.1f", D(s, "accuracy", "mean")) +
          " mm, median " + F("%.1f", D(s, "accuracy", "median")) + " mm, p99 " + F("%.1f", D(s, "accuracy", "p99")) +

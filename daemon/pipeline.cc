@@ -6,6 +6,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 
 namespace conetrack::daemon {
 namespace {
@@ -59,8 +61,8 @@ Pipeline::Pipeline(DaemonConfig config, std::unique_ptr<FrameSetSource> source, 
       tracker_(std::move(tracker)),
       options_(std::move(options)),
       silhouettes_(source_->num_cameras(), config_.silhouette, config_.pipeline.silhouette_threads),
-      q_silhouette_(config_.pipeline.queue_depth),
-      q_tracker_(config_.pipeline.queue_depth),
+      q_silhouette_(std::max(config_.pipeline.queue_depth, config_.pipeline.silhouette_backlog)),
+      q_tracker_(std::max(config_.pipeline.queue_depth, config_.pipeline.tracker_backlog)),
       q_output_(std::max(config_.pipeline.queue_depth, 8)) {
   skeleton_ = tracker_->Skeleton();
   silhouette_in_effect_ = silhouettes_.config();
@@ -241,6 +243,16 @@ void Pipeline::SilhouetteLoop() {
     silhouettes_.Segment(set, &w->masks);
     w->silhouette_done_ns = drivers::HostNowNs();
     cost_silhouette_.Add(Ms(w->silhouette_done_ns - t0));
+    // The later stages need the set's metadata only: hand on an image-less
+    // copy (Mat headers released, no pixel copy), so that the tracker's
+    // backlog holds masks only, and the output queue, whose recorded entries
+    // are never dropped, holds no images during a stall. (The recorder has
+    // its own reference to the full set.)
+    {
+      auto meta = std::make_shared<FrameSet>(*w->set);
+      for (auto& c : meta->cameras) c.grey.release();
+      w->set = std::move(meta);
+    }
     if (!PushQueue(&q_tracker_, std::move(w))) break;
   }
   q_tracker_.Close();
@@ -248,6 +260,8 @@ void Pipeline::SilhouetteLoop() {
 
 void Pipeline::TrackerLoop() {
   std::shared_ptr<Work> w;
+  // CONETRACK_RECOVERY_TRACE=1: the tracker's slow sets on stderr (diagnosis).
+  const bool trace = std::getenv("CONETRACK_RECOVERY_TRACE") != nullptr;
   for (;;) {
     if (!q_tracker_.Pop(&w, kPoll)) {
       if (q_tracker_.closed() && q_tracker_.size() == 0) break;
@@ -272,17 +286,26 @@ void Pipeline::TrackerLoop() {
       ++reinit_count_;
     }
     const int64_t t0 = drivers::HostNowNs();
+    if (options_.replay) {
+      const auto h = options_.replay->handovers.find(n);
+      if (h != options_.replay->handovers.end()) tracker_->ApplyRecordedHandover(h->second);
+    }
+    if (w->silhouette_done_ns > 0) cost_tracker_wait_.Add(Ms(t0 - w->silhouette_done_ns));
     w->track = tracker_->Track(w->masks, w->set->ground_truth);
-    cost_tracker_.Add(Ms(drivers::HostNowNs() - t0));
+    const double track_ms = Ms(drivers::HostNowNs() - t0);
+    cost_tracker_.Add(track_ms);
+    if (trace && track_ms > 100)
+      std::fprintf(stderr, "tracker: set %llu took %.0f ms (status %s, backlog %d)\n",
+                   static_cast<unsigned long long>(n), track_ms, TrackStatusName(w->track.status), q_tracker_.size());
     tracked_.fetch_add(1);
     w->masks.clear();
-    // The output stage needs the set's metadata only: hand it an image-less
-    // copy (Mat headers released, no pixel copy), so the output queue, whose
-    // recorded entries are never dropped, holds no images during a stall.
-    {
-      auto meta = std::make_shared<FrameSet>(*w->set);
-      for (auto& c : meta->cameras) c.grey.release();
-      w->set = std::move(meta);
+    // A recovery's pose applied before this set: a replay must apply the same
+    // pose at the same set (the hand-over's timing depends on the machine).
+    if (w->track.handed_over && w->recorded && recorder_.recording())
+      recorder_.AddEvent({{"event", "recovery_handover"}, {"frame", n}, {"params", w->track.handover_params}});
+    if (w->track.coverage_lost) {
+      std::lock_guard<std::mutex> lock(stats_mutex_);
+      ++coverage_flagged_;
     }
     // A recorded set that reached the tracker is kept in the output queue:
     // the tracker's state now depends on it, so a replay must track it too,
@@ -413,7 +436,10 @@ bool Pipeline::StartRecording(const std::string& name, std::string* error, bool 
   // after Start(), a set acquired in between was recorded without the reset
   // and its live pose differed from the replay's (a rare flake of
   // integration_daemon_recording_test on a loaded machine).
-  recording_first_pending_ = true;
+  // Only a session with raw frames can be replayed, so only it needs the
+  // reset: a poses-only session (the demo's `--frames N` run) keeps the track
+  // (a reset there cost a second ~1.2 s initialisation right after start-up).
+  recording_first_pending_ = raw_frames;
   if (!recorder_.Start(name, ro, SessionInfo(), skeleton_, config_.trigger.fps, bg, error)) {
     recording_first_pending_ = false;
     return false;
@@ -446,8 +472,14 @@ nlohmann::json Pipeline::Reload(const DaemonConfig& c) {
       differs(c.tracker.sliding_term, config_.tracker.sliding_term) ||
       differs(c.tracker.lost_rms_px, config_.tracker.lost_rms_px) ||
       differs(c.tracker.coverage_lost_fraction, config_.tracker.coverage_lost_fraction) ||
-      differs(c.tracker.coverage_recovery, config_.tracker.coverage_recovery))
+      differs(c.tracker.coverage_recovery, config_.tracker.coverage_recovery) ||
+      differs(c.tracker.async_recovery, config_.tracker.async_recovery) ||
+      differs(c.tracker.recovery_buffer, config_.tracker.recovery_buffer))
     restart.push_back("tracker");
+  if (differs(c.pipeline.tracker_backlog, config_.pipeline.tracker_backlog) ||
+      differs(c.pipeline.silhouette_backlog, config_.pipeline.silhouette_backlog) ||
+      differs(c.pipeline.queue_depth, config_.pipeline.queue_depth))
+    restart.push_back("pipeline");
   if (differs(c.silhouette.method, config_.silhouette.method)) restart.push_back("silhouette.method");
   // Applied now: recording options and pose files (next recording), silhouette thresholds (next relearn).
   config_.recording = c.recording;
@@ -473,6 +505,7 @@ nlohmann::json Pipeline::Accuracy() const {
 nlohmann::json Pipeline::StageCosts() const {
   return {{"acquisition_tap", cost_copy_.Summary()},
           {"silhouette", cost_silhouette_.Summary()},
+          {"tracker_wait", cost_tracker_wait_.Summary()},
           {"tracker", cost_tracker_.Summary()},
           {"output", cost_output_.Summary()}};
 }
@@ -487,7 +520,7 @@ nlohmann::json Pipeline::Status() const {
   const double up = (drivers::HostNowNs() - start_ns_) * 1e-9;
   std::vector<bool> present;
   TrackerStage::Output last;
-  uint64_t last_frame, lost, reinit;
+  uint64_t last_frame, lost, reinit, flagged;
   std::string state;
   {
     std::lock_guard<std::mutex> lock(stats_mutex_);
@@ -496,6 +529,7 @@ nlohmann::json Pipeline::Status() const {
     last_frame = last_frame_;
     lost = lost_frames_;
     reinit = reinit_count_;
+    flagged = coverage_flagged_;
     state = state_;
   }
   j["state"] = state;
@@ -528,7 +562,13 @@ nlohmann::json Pipeline::Status() const {
   j["stage_ms"] = StageCosts();
   j["tracker"] = {{"status", TrackStatusName(last.status)}, {"rms_px", last.rms_px}, {"iterations", last.iterations},
                   {"cameras_used", last.cameras_used}, {"rms_px_recent", rms_px_.Summary()},
-                  {"lost_frames", lost}, {"resets", reinit}};
+                  {"lost_frames", lost}, {"resets", reinit}, {"coverage_flagged", flagged}};
+  j["recovery"] = tracker_->RecoveryStatus();
+  j["backlog"] = {{"depth", q_tracker_.size()}, {"max_depth", q_tracker_.max_size()},
+                  {"capacity", q_tracker_.capacity()}, {"dropped", q_tracker_.dropped()},
+                  {"wait_ms", cost_tracker_wait_.Summary()},
+                  {"silhouette", {{"depth", q_silhouette_.size()}, {"max_depth", q_silhouette_.max_size()},
+                                  {"capacity", q_silhouette_.capacity()}, {"dropped", q_silhouette_.dropped()}}}};
   j["accuracy"] = Accuracy();
   const RecorderStatus r = recorder_.status();
   j["recording"] = {{"state", r.state}, {"message", r.message}, {"name", r.name}, {"directory", r.directory},

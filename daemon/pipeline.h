@@ -8,6 +8,12 @@
 //
 // Live mode: every queue drops its OLDEST frame set when full (counted as
 // frame_sets dropped), so acquisition never blocks and latency stays bounded.
+// The tracker's input queue holds pipeline.tracker_backlog sets (the others
+// pipeline.queue_depth): the sets that arrive while the tracker is busy with
+// a slow frame (start-up initialisation, re-initialisation) wait instead of
+// being dropped, and are tracked in order once it is done; only when the
+// backlog is full (the tracker cannot keep up) is the oldest dropped. Sets
+// enter it without their grey images (masks and metadata only).
 // Deterministic mode (replay, benchmarks): queues wait instead; nothing drops.
 //
 // Background: the first silhouette.background_frames frame sets are learnt as
@@ -27,6 +33,7 @@
 
 #include <atomic>
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <nlohmann/json.hpp>
@@ -69,6 +76,8 @@ struct ReplayScript {
   std::set<uint64_t> learn, learn_first, learn_last;  // sets learnt as background live
   std::set<uint64_t> resets;                    // tracker resets before these sets
   std::set<uint64_t> recording_drops;           // sets tracked live but missing from frames.ctrk (writer behind)
+  // Off-thread recovery hand-overs: before tracking set N the live tracker was started from this pose.
+  std::map<uint64_t, std::vector<double>> handovers;
 };
 
 // Running percentile window (milliseconds).
@@ -193,7 +202,9 @@ class Pipeline {
   uint64_t last_frame_ = 0;
   std::string state_ = "starting";  // starting | learning_background | running | stopping | finished
   uint64_t lost_frames_ = 0, reinit_count_ = 0;
+  uint64_t coverage_flagged_ = 0;  // sets whose fit the coverage test flagged
   LatencyStats latency_, gt_error_mm_, cost_copy_, cost_silhouette_, cost_tracker_, cost_output_, rms_px_;
+  LatencyStats cost_tracker_wait_;  // time a set waited in the tracker backlog (ms)
   LatencyStats fps_window_;
   std::vector<FrameSetPtr> background_sets_;  // the sets the current background was learnt from
   int learn_remaining_ = 0;  // acquisition thread: learning sets still to mark

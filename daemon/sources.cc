@@ -294,6 +294,8 @@ ReplayScript MakeReplayScript(const SessionReader& reader) {
       s.resets.insert(f);
     } else if (ev == "recording_drop") {
       s.recording_drops.insert(f);
+    } else if (ev == "recovery_handover" && e.contains("params") && e["params"].is_array()) {
+      s.handovers[f] = e["params"].get<std::vector<double>>();
     }
   }
   return s;
@@ -329,7 +331,11 @@ bool ConfigFromSession(const std::string& session_dir, DaemonConfig* config, std
   }
   try {
     nlohmann::json j = nlohmann::json::parse(in);
-    *config = ParseConfig(j.at("config_yaml").get<std::string>(), session_dir + "/session.json:config_yaml");
+    const std::string yaml = j.at("config_yaml").get<std::string>();
+    *config = ParseConfig(yaml, session_dir + "/session.json:config_yaml");
+    // Sessions recorded before tracker.async_recovery existed ran their
+    // coverage recoveries inline: replay them so.
+    if (yaml.find("async_recovery") == std::string::npos) config->tracker.async_recovery = false;
   } catch (const std::exception& e) {
     *error = std::string(e.what());
     return false;
@@ -352,6 +358,7 @@ std::unique_ptr<Pipeline> BuildReplayPipeline(const std::string& session_dir, co
   auto source = std::make_unique<ReplaySource>(std::move(reader), speed);
   if (source_out) *source_out = source.get();
   auto tracker = std::make_unique<TrackerStage>(model, rig, config.tracker, config.silhouette.roi_margin_px);
+  tracker->UseScriptedRecovery();  // the recorded hand-overs, not a worker's timing
   PipelineOptions o;
   o.deterministic = true;
   o.publish_tcp = publish_tcp;

@@ -1,5 +1,7 @@
 #include "daemon/tracker_stage.h"
 
+#include <cmath>
+
 namespace conetrack::daemon {
 namespace {
 
@@ -31,6 +33,19 @@ TrackerStage::TrackerStage(tracker::BodyModel model, calib::Rig rig, const Track
   init_from_truth_ = config.init == "ground_truth";
   options_.auto_reinitialise = !init_from_truth_;
   options_.roi_margin_px = roi_margin_px;
+  recovery_buffer_ = config.recovery_buffer;
+  if (!config.coverage_recovery || config.coverage_lost_fraction <= 0) {
+    recovery_ = Recovery::kOff;
+  } else if (!config.async_recovery) {
+    recovery_ = Recovery::kInline;
+  } else {
+    recovery_ = Recovery::kAsync;
+    // The worker recovers with these options (coverage_recovery on); the main tracker only measures.
+    AsyncRecovery::Options ao;
+    ao.max_buffered_frames = config.recovery_buffer;
+    async_ = std::make_unique<AsyncRecovery>(std::make_unique<TrackerRecoveryEngine>(model_, rig_, options_), ao);
+    options_.coverage_recovery = false;
+  }
 }
 
 TrackerStage::~TrackerStage() = default;
@@ -39,6 +54,55 @@ void TrackerStage::Reset() {
   trackers_.clear();
   current_subset_ = 0;
   have_pose_ = false;
+  force_set_pose_ = false;
+  if (async_) async_->Cancel();
+}
+
+void TrackerStage::UseScriptedRecovery() {
+  if (recovery_ != Recovery::kAsync) return;
+  async_.reset();
+  recovery_ = Recovery::kScripted;
+}
+
+void TrackerStage::ApplyPose(const tracker::Pose& pose) {
+  last_pose_ = pose;
+  have_pose_ = true;
+  force_set_pose_ = true;
+}
+
+void TrackerStage::ApplyRecordedHandover(const std::vector<double>& params) {
+  if (static_cast<int>(params.size()) == model_.num_params()) ApplyPose(FromStd(params));
+}
+
+const char* TrackerStage::recovery_mode() const {
+  switch (recovery_) {
+    case Recovery::kOff: return "off";
+    case Recovery::kInline: return "inline";
+    case Recovery::kAsync: return "async";
+    case Recovery::kScripted: return "scripted";
+  }
+  return "?";
+}
+
+nlohmann::json TrackerStage::RecoveryStatus() const {
+  nlohmann::json j = {{"mode", recovery_mode()}};
+  if (!async_) return j;
+  const AsyncRecovery::Stats s = async_->stats();
+  auto r1 = [](double v) { return std::round(v * 10) / 10; };
+  j["started"] = s.started;
+  j["handed_over"] = s.handed_over;
+  j["rejected"] = s.rejected;
+  j["not_better"] = s.not_better;
+  j["lost_in_catch_up"] = s.lost_in_catch_up;
+  j["abandoned"] = s.abandoned;
+  j["catch_up_frames"] = s.catch_up_frames;
+  j["running"] = s.running;
+  j["buffered"] = s.buffered;
+  j["max_buffered"] = s.max_buffered;
+  j["buffer_capacity"] = recovery_buffer_;
+  j["last_recover_ms"] = r1(s.last_recover_ms);
+  j["max_recover_ms"] = r1(s.max_recover_ms);
+  return j;
 }
 
 TrackerStage::Output TrackerStage::Track(const std::vector<cv::Mat>& masks, const std::vector<double>& ground_truth) {
@@ -48,6 +112,15 @@ TrackerStage::Output TrackerStage::Track(const std::vector<cv::Mat>& masks, cons
     last_pose_ = FromStd(ground_truth);
     have_pose_ = true;
     seeded = true;
+    if (async_) async_->Cancel();
+  }
+  // A finished recovery, caught up to the last frame fitted: start this set from its pose.
+  if (async_ && have_pose_ && !seeded) {
+    if (auto h = async_->TakeHandover(seq_)) {
+      ApplyPose(h->pose);
+      out.handed_over = true;
+      out.handover_params = ToStd(h->pose.ToVector());
+    }
   }
   uint64_t subset = 0;
   std::vector<cv::Mat> used;
@@ -72,11 +145,22 @@ TrackerStage::Output TrackerStage::Track(const std::vector<cv::Mat>& masks, cons
     }
     it = trackers_.emplace(subset, std::make_unique<tracker::Tracker>(model_, sub, options_)).first;
     if (have_pose_) it->second->SetPose(last_pose_);
-  } else if ((subset != current_subset_ || seeded) && have_pose_) {
+  } else if ((subset != current_subset_ || seeded || force_set_pose_) && have_pose_) {
     it->second->SetPose(last_pose_);
   }
+  force_set_pose_ = false;
   current_subset_ = subset;
   tracker::FrameResult r = it->second->Track(used);
+  const uint64_t id = ++seq_;
+  if (async_) {
+    if (r.initialised) {
+      async_->Cancel();  // the main tracker re-initialised: the recovery's starting point is gone
+    } else if (async_->running()) {
+      async_->AddFrame(id, subset, used, r.unexplained_fraction);
+    } else if (r.coverage_lost && r.status == tracker::TrackStatus::kTracking) {
+      out.recovery_started = async_->Start(id, subset, used, r.pose, r.unexplained_fraction);
+    }
+  }
   last_pose_ = r.pose;
   have_pose_ = true;
   // Without automatic re-initialisation the tracker forgets its pose on a
@@ -88,6 +172,8 @@ TrackerStage::Output TrackerStage::Track(const std::vector<cv::Mat>& masks, cons
   out.iterations = r.iterations;
   out.ms_distance = r.ms_distance_transform;
   out.ms_fit = r.ms_fit;
+  out.coverage_lost = r.coverage_lost;
+  out.unexplained = r.unexplained_fraction;
   return out;
 }
 

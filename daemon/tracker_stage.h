@@ -10,9 +10,26 @@
 // Also: forward kinematics for the outputs (parts' world poses, joint
 // centres) and the skeleton description of the pose files.
 //
+// Coverage recoveries (tracker.coverage_recovery): with tracker.async_recovery
+// (the default) they run off the tracking thread (AsyncRecovery, see
+// async_recovery.h): the main tracker runs with coverage_recovery off, so a
+// flagged frame (FrameResult::coverage_lost) costs no more than any other;
+// its masks and fitted pose go to the worker, which recovers, re-tracks the
+// frames tracked meanwhile (catch-up) and, when its caught-up pose explains
+// more of the silhouettes than the main tracker's at the same frame, hands it
+// over: Track() applies it (Tracker::SetPose) before fitting the next set,
+// and says so in Output::handed_over (the pipeline records it as a
+// "recovery_handover" event so that a replay applies the same pose at the
+// same set: UseScriptedRecovery() + ApplyRecordedHandover()). With
+// async_recovery false the recovery runs inline in the main tracker, as
+// before (deterministic, but stalls the thread 0.05-1.5 s). A real loss
+// (status lost: RMS, jump) re-initialises synchronously on the main tracker
+// (the pipeline's tracker backlog keeps the sets that arrive meanwhile).
+//
 // Units: metres, radians, pixels. Frames: the rig's world (z up).
-// Thread-safety: Track()/Reset() from one thread (the tracker stage's);
-// PartsAndJoints() and Skeleton() are const and thread-safe.
+// Thread-safety: Track()/Reset()/ApplyRecordedHandover() from one thread (the
+// tracker stage's); PartsAndJoints(), Skeleton() and RecoveryStatus() are
+// const and thread-safe. UseScriptedRecovery() before the first Track().
 #pragma once
 
 #include <map>
@@ -20,7 +37,10 @@
 #include <opencv2/core.hpp>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "calib/camera.h"
+#include "daemon/async_recovery.h"
 #include "daemon/config.h"
 #include "daemon/pose_files.h"
 #include "daemon/pose_message.h"
@@ -39,6 +59,11 @@ class TrackerStage {
     int iterations = 0;
     int cameras_used = 0;
     double ms_distance = 0, ms_fit = 0;
+    bool coverage_lost = false;        // the main tracker's coverage test flagged this fit
+    double unexplained = -1;           // unexplained foreground fraction of this fit (-1: not measured)
+    bool recovery_started = false;     // this set started an off-thread recovery
+    bool handed_over = false;          // a recovered, caught-up pose was applied before this set was fitted
+    std::vector<double> handover_params;  // that pose (for the recording's replay event)
   };
 
   TrackerStage(tracker::BodyModel model, calib::Rig rig, const TrackerConfig& config, int roi_margin_px = 40);
@@ -48,8 +73,17 @@ class TrackerStage {
   // of this set (empty for real cameras); used only with tracker.init
   // "ground_truth", to start a track (first frame, after a loss or a reset).
   Output Track(const std::vector<cv::Mat>& masks, const std::vector<double>& ground_truth = {});
-  // Forget the track: the next frame initialises from the silhouettes.
+  // Forget the track: the next frame initialises from the silhouettes (a running recovery is cancelled).
   void Reset();
+  // Replay of a session recorded with off-thread recovery: no worker; the
+  // recorded hand-overs are applied instead, before the same sets.
+  void UseScriptedRecovery();
+  void ApplyRecordedHandover(const std::vector<double>& params);
+  // "off" | "inline" | "async" | "scripted"
+  const char* recovery_mode() const;
+  // {"mode", "started", "handed_over", "rejected", "not_better", "lost_in_catch_up", "abandoned",
+  //  "catch_up_frames", "running", "buffered", "max_buffered", "buffer_capacity", "last_recover_ms", "max_recover_ms"}
+  nlohmann::json RecoveryStatus() const;
   void PartsAndJoints(const std::vector<double>& params, std::vector<PartPose>* parts,
                       std::vector<Eigen::Vector3d>* joints_m) const;
   SkeletonInfo Skeleton() const;
@@ -66,6 +100,12 @@ class TrackerStage {
   bool have_pose_ = false;
   bool init_from_truth_ = false;
   tracker::Pose last_pose_;
+  bool force_set_pose_ = false;  // a hand-over: the next Track() starts the tracker from last_pose_
+  enum class Recovery { kOff, kInline, kAsync, kScripted } recovery_ = Recovery::kOff;
+  int recovery_buffer_ = 0;
+  uint64_t seq_ = 0;             // frames fitted by the main tracker (ids for the recovery)
+  std::unique_ptr<AsyncRecovery> async_;  // last member: destroyed (worker joined) first
+  void ApplyPose(const tracker::Pose& pose);
 };
 
 // Mean distance (mm) between the joint centres of two parameter vectors.

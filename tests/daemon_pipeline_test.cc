@@ -59,7 +59,11 @@ bool WaitFor(const std::function<bool()>& pred, double timeout_s) {
 TEST(DaemonPipeline, OverloadDropsWholeFrameSetsAndCountsThem) {
   TempDir dir("overload");
   // 90 fps of 6 cameras: well above what one tracker thread fits here.
-  daemon::LivePipeline lp = daemon::BuildLivePipeline(SmallRig(dir.path(), 90), {});
+  // Backlogs of 1: every queue of depth 1, each stage takes the newest set.
+  daemon::DaemonConfig c = SmallRig(dir.path(), 90);
+  c.pipeline.tracker_backlog = 1;
+  c.pipeline.silhouette_backlog = 1;
+  daemon::LivePipeline lp = daemon::BuildLivePipeline(c, {});
   Collected got;
   lp.pipeline->SetPoseCallback([&](const daemon::PoseSample& s) { got.Add(s); });
   std::string error;
@@ -90,6 +94,69 @@ TEST(DaemonPipeline, OverloadDropsWholeFrameSetsAndCountsThem) {
   // Acquisition never blocks: the cameras lost (almost) nothing.
   EXPECT_LE(st["drops"]["camera_frames"].get<double>(), 0.05 * 6 * acquired) << st["cameras"].dump();
   EXPECT_EQ(running["state"], "running");
+}
+
+// With the default tracker backlog, a sustained overload fills it, then
+// drops its oldest sets: counted exactly, poses in frame order, and the
+// latency bounded by the backlog's length (not growing with the run).
+TEST(DaemonPipeline, SustainedOverloadFillsTheBacklogThenDropsTheOldest) {
+  TempDir dir("overload_backlog");
+  daemon::DaemonConfig c = SmallRig(dir.path(), 90);
+  c.pipeline.tracker_backlog = 20;
+  daemon::LivePipeline lp = daemon::BuildLivePipeline(c, {});
+  Collected got;
+  lp.pipeline->SetPoseCallback([&](const daemon::PoseSample& s) { got.Add(s); });
+  std::string error;
+  ASSERT_TRUE(lp.pipeline->Start(&error)) << error;
+  ASSERT_TRUE(WaitFor([&] { return lp.pipeline->Status()["backlog"]["dropped"].get<uint64_t>() > 0; }, 120))
+      << "90 fps must overflow a 20-set backlog\n" << lp.pipeline->Status().dump();
+  ASSERT_TRUE(WaitFor([&] { return got.size() >= 80; }, 120)) << lp.pipeline->Status().dump();
+  lp.pipeline->Stop("test");
+  const nlohmann::json st = lp.pipeline->Status();
+  const auto& fs = st["frame_sets"];
+  const uint64_t acquired = fs["acquired"], learnt = fs["learnt_background"], published = fs["published"],
+                 dropped = fs["dropped_overload"];
+  std::printf("overload, backlog 20: %llu acquired, %llu learnt, %llu published, %llu dropped; backlog %s; latency %s\n",
+              static_cast<unsigned long long>(acquired), static_cast<unsigned long long>(learnt),
+              static_cast<unsigned long long>(published), static_cast<unsigned long long>(dropped),
+              st["backlog"].dump().c_str(), st["latency_ms"].dump().c_str());
+  EXPECT_EQ(acquired, learnt + published + dropped) << "after Stop() every set is learnt, published or dropped";
+  EXPECT_EQ(st["backlog"]["max_depth"].get<int>(), 20) << st["backlog"].dump();
+  EXPECT_GT(st["backlog"]["dropped"].get<uint64_t>(), 0u);
+  EXPECT_EQ(published, got.size());
+  for (std::size_t i = 1; i < got.poses.size(); ++i) EXPECT_GT(got.poses[i].frame, got.poses[i - 1].frame);
+  // A set waits for at most the 20 sets ahead of it in the tracker's backlog
+  // and the silhouette stage's few, each a tracker fit.
+  const double tracker_p99 = st["stage_ms"]["tracker"]["p99"].get<double>();
+  const double sil_p99 = st["stage_ms"]["silhouette"]["p99"].get<double>();
+  const int sil_cap = st["backlog"]["silhouette"]["capacity"].get<int>();
+  EXPECT_LT(st["latency_ms"]["median"].get<double>(), (20 + 3) * tracker_p99 + (sil_cap + 3) * sil_p99 + 100)
+      << st.dump();
+}
+
+// The start-up initialisation (automatic, from the silhouettes) is slower
+// than a frame period; the sets that arrive meanwhile wait in the tracker's
+// backlog and are tracked afterwards, in order: none is dropped.
+TEST(DaemonPipeline, TheSetsArrivingDuringTheFirstFitAreTrackedNotDropped) {
+  TempDir dir("startup");
+  daemon::DaemonConfig c = SmallRig(dir.path(), 15);
+  c.tracker.init = "silhouettes";
+  daemon::LivePipeline lp = daemon::BuildLivePipeline(c, {});
+  Collected got;
+  lp.pipeline->SetPoseCallback([&](const daemon::PoseSample& s) { got.Add(s); });
+  std::string error;
+  ASSERT_TRUE(lp.pipeline->Start(&error)) << error;
+  ASSERT_TRUE(WaitFor([&] { return got.size() >= 45; }, 120)) << lp.pipeline->Status().dump();
+  const nlohmann::json st = lp.pipeline->Status();
+  lp.pipeline->Stop("test");
+  std::printf("start-up: backlog %s; tracker %s\n", st["backlog"].dump().c_str(), st["stage_ms"]["tracker"].dump().c_str());
+  EXPECT_EQ(st["backlog"]["dropped"].get<uint64_t>(), 0u) << st.dump();
+  EXPECT_GT(st["stage_ms"]["tracker"]["max"].get<double>(), 1000.0 / 15)
+      << "the first fit should take longer than a frame period (else this test shows nothing)";
+  EXPECT_GT(st["backlog"]["max_depth"].get<int>(), 1) << "sets waited behind the first fit";
+  std::lock_guard<std::mutex> lock(got.mutex);
+  for (std::size_t i = 1; i < got.poses.size(); ++i)
+    EXPECT_EQ(got.poses[i].frame, got.poses[i - 1].frame + 1) << "no gap: every set after the background is tracked";
 }
 
 TEST(DaemonPipeline, ACameraThatDisappearsLeavesTheOthersRunning) {

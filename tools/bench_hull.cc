@@ -8,7 +8,7 @@
 // visual hull carved from them (voxel centres that project inside the mask of
 // EVERY camera, through the same distorted projection calib::Camera::Project
 // the tracker uses), and its reprojection into every camera (each occupied
-// surface voxel's centre marks its pixel; voxels finer than a pixel, 3x3 closing). Printed
+// surface voxel's centre marks its pixel; voxels finer than a pixel, 3x3 closing; tracker/hull_carve.h). Printed
 // per camera:
 //   IoU       reprojected hull vs the observed mask: 1 when the calibration and
 //             the masks are consistent; a camera whose mask has parts that no
@@ -37,86 +37,12 @@
 #include <opencv2/videoio.hpp>
 
 #include "calib/rig_io.h"
+#include "tracker/hull_carve.h"
 #include "tracker/silhouette.h"
 
 namespace {
 
 using namespace conetrack;
-
-struct Grid {
-  Eigen::Vector3d lo;
-  double step = 0;
-  int nx = 0, ny = 0, nz = 0;
-  std::vector<uint8_t> occ;
-  Eigen::Vector3d Centre(int i, int j, int k) const { return lo + step * Eigen::Vector3d(i + 0.5, j + 0.5, k + 0.5); }
-  uint8_t& at(int i, int j, int k) { return occ[(static_cast<size_t>(k) * ny + j) * nx + i]; }
-  uint8_t get(int i, int j, int k) const {
-    if (i < 0 || j < 0 || k < 0 || i >= nx || j >= ny || k >= nz) return 0;
-    return occ[(static_cast<size_t>(k) * ny + j) * nx + i];
-  }
-};
-
-bool InAll(const calib::Rig& rig, const std::vector<cv::Mat>& masks, const Eigen::Vector3d& p) {
-  Eigen::Vector2d px;
-  for (size_t c = 0; c < rig.cameras.size(); ++c) {
-    if (!rig.cameras[c].Project(p, &px)) return false;
-    const int x = static_cast<int>(std::lround(px.x())), y = static_cast<int>(std::lround(px.y()));
-    if (x < 0 || y < 0 || x >= masks[c].cols || y >= masks[c].rows) return false;
-    if (!masks[c].at<uint8_t>(y, x)) return false;
-  }
-  return true;
-}
-
-Grid Carve(const calib::Rig& rig, const std::vector<cv::Mat>& masks, const Eigen::Vector3d& lo,
-           const Eigen::Vector3d& hi, double step) {
-  Grid g;
-  g.lo = lo;
-  g.step = step;
-  g.nx = static_cast<int>(std::ceil((hi.x() - lo.x()) / step));
-  g.ny = static_cast<int>(std::ceil((hi.y() - lo.y()) / step));
-  g.nz = static_cast<int>(std::ceil((hi.z() - lo.z()) / step));
-  g.occ.assign(static_cast<size_t>(g.nx) * g.ny * g.nz, 0);
-  for (int k = 0; k < g.nz; ++k)
-    for (int j = 0; j < g.ny; ++j)
-      for (int i = 0; i < g.nx; ++i) g.at(i, j, k) = InAll(rig, masks, g.Centre(i, j, k));
-  return g;
-}
-
-bool Bounds(const Grid& g, Eigen::Vector3d* lo, Eigen::Vector3d* hi) {
-  Eigen::Vector3i a(1 << 30, 1 << 30, 1 << 30), b(-1, -1, -1);
-  for (int k = 0; k < g.nz; ++k)
-    for (int j = 0; j < g.ny; ++j)
-      for (int i = 0; i < g.nx; ++i)
-        if (g.get(i, j, k)) {
-          a = a.cwiseMin(Eigen::Vector3i(i, j, k));
-          b = b.cwiseMax(Eigen::Vector3i(i, j, k));
-        }
-  if (b.x() < 0) return false;
-  *lo = g.lo + g.step * a.cast<double>();
-  *hi = g.lo + g.step * (b.cast<double>() + Eigen::Vector3d::Ones());
-  return true;
-}
-
-// The hull's reprojection into camera c: the pixel of every surface voxel's centre (the voxel must be
-// smaller than a pixel's footprint), then a 3x3 closing for the gaps between them. No dilation: a pixel is
-// in when a voxel centre rounds to it, the same pixel-centre rule as the carving.
-cv::Mat Reproject(const Grid& g, const calib::Camera& cam) {
-  cv::Mat out = cv::Mat::zeros(cam.height(), cam.width(), CV_8UC1);
-  for (int k = 0; k < g.nz; ++k)
-    for (int j = 0; j < g.ny; ++j)
-      for (int i = 0; i < g.nx; ++i) {
-        if (!g.get(i, j, k)) continue;
-        if (g.get(i - 1, j, k) && g.get(i + 1, j, k) && g.get(i, j - 1, k) && g.get(i, j + 1, k) &&
-            g.get(i, j, k - 1) && g.get(i, j, k + 1))
-          continue;  // interior: covered by its neighbours
-        Eigen::Vector2d px;
-        if (!cam.Project(g.Centre(i, j, k), &px)) continue;
-        const int x = static_cast<int>(std::lround(px.x())), y = static_cast<int>(std::lround(px.y()));
-        if (x >= 0 && y >= 0 && x < out.cols && y < out.rows) out.at<uint8_t>(y, x) = 255;
-      }
-  cv::morphologyEx(out, out, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(3, 3)));
-  return out;
-}
 
 cv::Mat Outline(const cv::Mat& mask) {  // inner boundary: mask pixels with a background 4-neighbour
   cv::Mat eroded;
@@ -202,21 +128,21 @@ int main(int argc, char** argv) {
     for (int c = 0; c < n; ++c) bg[c].Segment(img[c], &masks[c]);
     const auto t0 = std::chrono::steady_clock::now();
     // Coarse carve over a large box around the world origin, then fine inside the occupied box.
-    Grid coarse = Carve(rig, masks, Eigen::Vector3d(-4, -4, -4), Eigen::Vector3d(4, 4, 4), 0.05);
+    tracker::VoxelHull coarse = tracker::CarveVisualHull(rig, masks, Eigen::Vector3d(-4, -4, -4), Eigen::Vector3d(4, 4, 4), 0.05);
     Eigen::Vector3d lo, hi;
-    if (!Bounds(coarse, &lo, &hi)) {
+    if (!coarse.Bounds(&lo, &hi)) {
       std::printf("frame %d: empty hull\n", f);
       continue;
     }
     lo -= Eigen::Vector3d::Constant(0.1);
     hi += Eigen::Vector3d::Constant(0.1);
-    const Grid g = Carve(rig, masks, lo, hi, voxel);
-    size_t occupied = std::count(g.occ.begin(), g.occ.end(), 1);
+    const tracker::VoxelHull g = tracker::CarveVisualHull(rig, masks, lo, hi, voxel);
+    const size_t occupied = g.Occupied();
     const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     std::printf("frame %d: hull box (%.2f %.2f %.2f)-(%.2f %.2f %.2f), %zu voxels, %.0f ms\n", f, lo.x(), lo.y(),
                 lo.z(), hi.x(), hi.y(), hi.z(), occupied, ms);
     for (int c = 0; c < n; ++c) {
-      const cv::Mat rep = Reproject(g, rig.cameras[c]);
+      const cv::Mat rep = tracker::ReprojectVisualHull(g, rig.cameras[c]);
       // The mask's blobs that touch the hull (drops objects seen by this camera alone, e.g. a leaning board).
       cv::Mat labels, stats, cents, touched = cv::Mat::zeros(masks[c].size(), CV_8UC1);
       const int nl = cv::connectedComponentsWithStats(masks[c], labels, stats, cents, 8, CV_32S);

@@ -78,6 +78,14 @@ const char* kUsage =
     "                       neck, trunk and thighs separately\n"
     "  --bootstrap-select N choose the start among the N best posture candidates by a short bootstrap each\n"
     "                       (static objects, overall scale) scored on the raw masks (0/1: off)\n"
+    "  --hull-shape         after the subject fit, the half-axes a, b of head, neck, trunk and thighs measured\n"
+    "                       on the visual hull of the person masks (tracker/hull_shape.h), pose re-fitted\n"
+    "  --hull-parts LIST    parts of --hull-shape (default head,neck,pelvis,abdomen,thorax,l_thigh,r_thigh)\n"
+    "  --hull-frames N      bootstrap frames whose hulls are used (evenly spaced; default 1: frame 0)\n"
+    "  --hull-iterations N  estimate / re-fit rounds (default 2)\n"
+    "  --hull-quantile Q    quantile of the section spread (default 0.9)\n"
+    "  --hull-voxel M       voxel edge in rig units (default 0.01)\n"
+    "  --hull-max-change F  a, b scales within 1 +- F per round (default 0.5)\n"
     "  --posture-headings N headings tried per posture template (default 12)\n"
     "  --posture-keep N     posture-template candidates refined further and ranked (default 3)\n"
     "  --bootstrap-coverage the tracker's coverage test also in the bootstrap's candidate fits (slow)\n"
@@ -119,6 +127,9 @@ int RunTrack(int argc, char** argv) {
   double prior_weight = defaults.temporal_prior_weight, rest_prior = -1, jump_reject = defaults.jump_reject_mm,
          jump_gain = defaults.jump_min_gain_px;
   int max_iterations = -1;
+  bool hull_shape = defaults.hull_shape;
+  tracker::HullShapeOptions hull_options = defaults.hull_shape_options;
+  int hull_frames = defaults.hull_shape_frames, hull_iterations = defaults.hull_shape_iterations;
   double reverse_weight = defaults.tracker.reverse_weight;
   tracker::RobustLoss robust = tracker::TrackerOptions{}.robust_loss;
   auto real = [&](int& i, const char* name, double* out) -> bool {
@@ -222,6 +233,20 @@ int RunTrack(int argc, char** argv) {
         if (!g.empty()) axes_groups.push_back(g);
       fit_axes = true;
     }
+    else if (a == "--hull-shape") hull_shape = true;
+    else if (a == "--hull-parts") {
+      if (i + 1 >= argc) return Fail("--hull-parts needs a comma-separated list of part names");
+      hull_options.parts.clear();
+      std::stringstream ss(argv[++i]);
+      for (std::string g; std::getline(ss, g, ',');)
+        if (!g.empty()) hull_options.parts.push_back(g);
+      hull_shape = true;
+    }
+    else if (a == "--hull-frames") { if (!integer(i, "--hull-frames", &hull_frames)) return 2; }
+    else if (a == "--hull-iterations") { if (!integer(i, "--hull-iterations", &hull_iterations)) return 2; }
+    else if (a == "--hull-quantile") { if (!real(i, "--hull-quantile", &hull_options.quantile)) return 2; }
+    else if (a == "--hull-voxel") { if (!real(i, "--hull-voxel", &hull_options.voxel_m)) return 2; }
+    else if (a == "--hull-max-change") { if (!real(i, "--hull-max-change", &hull_options.max_change)) return 2; }
     else if (a == "--axis-change") { if (!real(i, "--axis-change", &axis_change)) return 2; }
     else if (a == "--no-fit-axes") fit_axes = false;
     else if (a == "--select-parts") select_parts = true;
@@ -299,6 +324,16 @@ int RunTrack(int argc, char** argv) {
     if (g == "pelvis" || g == "abdomen" || g == "thorax") o.subject_fit.split_torso = true;
   o.subject_fit.max_axis_change = axis_change;
   o.select_parts = select_parts;
+  o.hull_shape = hull_shape;
+  o.hull_shape_options = hull_options;
+  o.hull_shape_frames = std::max(1, hull_frames);
+  o.hull_shape_iterations = std::max(1, hull_iterations);
+  {
+    std::string error;
+    if (hull_shape && !hull_options.IsValid(&error)) return Fail(error);
+    for (const std::string& p : hull_options.parts)
+      if (hull_shape && o.model.PartIndex(p) < 0) return Fail("--hull-parts: the model has no part '" + p + "'");
+  }
   o.select_frames = select_frames;
   o.select_scale_steps = std::max(1, select_scale_steps);
   o.jump_min_gain_px = jump_gain;

@@ -55,48 +55,7 @@ void VerticalExtent(const BodyModel& model, const Pose& pose, double* zmin, doub
   }
 }
 
-bool InAllMasks(const calib::Rig& rig, const std::vector<cv::Mat>& masks, const Eigen::Vector3d& p) {
-  Eigen::Vector2d px;
-  for (size_t c = 0; c < rig.cameras.size(); ++c) {
-    if (!rig.cameras[c].Project(p, &px)) return false;
-    const int x = static_cast<int>(std::lround(px.x())), y = static_cast<int>(std::lround(px.y()));
-    if (x < 0 || y < 0 || x >= masks[c].cols || y >= masks[c].rows || !masks[c].at<uint8_t>(y, x)) return false;
-  }
-  return true;
-}
-
 }  // namespace
-
-bool CoarseVisualHull(const calib::Rig& rig, const std::vector<cv::Mat>& masks, const Eigen::Vector3d& centre,
-                      double half_extent, int voxels, Eigen::Vector3d* lo, Eigen::Vector3d* hi,
-                      Eigen::Vector3d* centroid) {
-  Eigen::Vector3d a = centre - Eigen::Vector3d::Constant(half_extent), b = centre + Eigen::Vector3d::Constant(half_extent);
-  for (int pass = 0; pass < 2; ++pass) {
-    const Eigen::Vector3d size = b - a;
-    const double step = size.maxCoeff() / std::max(4, voxels);
-    const Eigen::Vector3i n = (size / step).array().ceil().cast<int>().max(1);
-    Eigen::Vector3d olo = Eigen::Vector3d::Constant(1e30), ohi = Eigen::Vector3d::Constant(-1e30), sum = Eigen::Vector3d::Zero();
-    int count = 0;
-    for (int k = 0; k < n.z(); ++k)
-      for (int j = 0; j < n.y(); ++j)
-        for (int i = 0; i < n.x(); ++i) {
-          const Eigen::Vector3d p = a + step * Eigen::Vector3d(i + 0.5, j + 0.5, k + 0.5);
-          if (!InAllMasks(rig, masks, p)) continue;
-          olo = olo.cwiseMin(p);
-          ohi = ohi.cwiseMax(p);
-          sum += p;
-          ++count;
-        }
-    if (count == 0) return false;
-    *lo = olo - Eigen::Vector3d::Constant(0.5 * step);
-    *hi = ohi + Eigen::Vector3d::Constant(0.5 * step);
-    *centroid = sum / count;
-    // Second pass: the occupied box with a margin of one coarse voxel.
-    a = *lo - Eigen::Vector3d::Constant(step);
-    b = *hi + Eigen::Vector3d::Constant(step);
-  }
-  return true;
-}
 
 std::vector<std::pair<std::string, Pose>> PostureTemplates(const BodyModel& model, const PostureInitOptions& o) {
   std::vector<std::pair<std::string, Pose>> t;

@@ -28,6 +28,7 @@
 
 #include "calib/camera.h"
 #include "tracker/body_model.h"
+#include "tracker/hull_carve.h"
 #include "tracker/kinematics.h"
 #include "tracker/tracker.h"
 
@@ -54,12 +55,7 @@ struct PostureInitOptions {
   int hull_voxels = 48;
 };
 
-// Coarse visual hull of the masks in the rig's world (z up): the voxel centres inside every camera's mask,
-// within a box of half size half_extent around `centre`, refined once in the occupied box. Returns false
-// when no voxel survives. lo/hi: occupied box; centroid: mean of the occupied voxel centres.
-bool CoarseVisualHull(const calib::Rig& rig, const std::vector<cv::Mat>& masks, const Eigen::Vector3d& centre,
-                      double half_extent, int voxels, Eigen::Vector3d* lo, Eigen::Vector3d* hi,
-                      Eigen::Vector3d* centroid);
+// CoarseVisualHull (the hull for hull_scale) is in hull_carve.h.
 
 struct PostureInitResult {
   bool ok = false;

@@ -19,6 +19,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "calib/synthetic_rig.h"
+#include "tracker/hull_carve.h"
 #include "tracker/posture_init.h"
 #include "tracker/render.h"
 #include "tracker/solver.h"
@@ -558,8 +559,35 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
       out.subject_log = fr.log;
       flog << "subject: scale " << fr.scale << ", score " << fr.score_base << " -> " << fr.score_final << " ("
            << fr.evaluations << " models); ";
-      if (o.static_object_model && !quick) update_statics();
     }
+    if (o.hull_shape && !quick) {
+      // Part cross-sections from the visual hull of the person masks (hull_shape.h); the hull of a frame does
+      // not depend on the model, so it is carved once per frame.
+      const int nf = std::clamp(o.hull_shape_frames, 1, static_cast<int>(person.size()));
+      std::vector<size_t> idx;
+      for (int i = 0; i < nf; ++i) idx.push_back(nf > 1 ? i * (person.size() - 1) / (nf - 1) : 0);
+      double dist = 0;
+      for (const auto& cam : rig.cameras) dist += (cam.center_in_world() - pose.root_translation_m).norm();
+      dist /= std::max<size_t>(1, rig.cameras.size());
+      const double step = o.hull_shape_options.voxel_m;
+      std::vector<std::vector<Eigen::Vector3d>> voxels;
+      for (size_t f : idx)
+        voxels.push_back(
+            CarveVisualHullAround(rig, person[f], pose.root_translation_m, 0.5 * dist, step, 2 * step).OccupiedCentres());
+      for (int it = 0; it < std::max(1, o.hull_shape_iterations); ++it) {
+        const std::vector<Pose> poses = nf > 1 ? TrackFrames(m, rig, o.tracker, pose, person) : std::vector<Pose>{pose};
+        std::vector<std::vector<PartSection>> per_frame;
+        for (size_t i = 0; i < idx.size(); ++i)
+          per_frame.push_back(EstimatePartSections(m, poses[idx[i]], voxels[i], &rig, o.hull_shape_options));
+        std::string hlog;
+        m = ApplyPartSections(m, MergePartSections(per_frame), o.hull_shape_options, &hlog);
+        std::replace(hlog.begin(), hlog.end(), '\n', ';');
+        flog << "hull shape " << it + 1 << " (" << voxels.front().size() << " voxels in frame " << idx.front()
+             << "): " << hlog << " ";
+        pose = TrackFrames(m, rig, o.tracker, pose, {person[0], person[0]}).back();
+      }
+    }
+    if (o.static_object_model && !quick && (o.estimate_subject || o.hull_shape)) update_statics();
     double iou = 0, rms = 0;
     out.score = ScoreSubjectModel(m, rig, o.tracker, pose, frames, o.subject_fit.rms_weight, &iou, &rms);
     flog << "end score on the raw masks " << out.score << " (IoU " << iou << ", RMS " << rms << " px); ";

@@ -35,6 +35,7 @@
 
 #include "calib/camera.h"
 #include "tracker/body_model.h"
+#include "tracker/hull_shape.h"
 #include "tracker/kinematics.h"
 #include "tracker/posture_init.h"
 #include "tracker/silhouette.h"
@@ -128,6 +129,14 @@ struct TrackSessionOptions {
   // between the person and the object becomes outline).
   bool static_fill = true;
   SubjectFitOptions subject_fit;
+  // Subject shape from the visual hull (hull_shape.h), after the subject fit of every start: the half-axes a, b
+  // of hull_shape.parts are measured on the visual hull of the person masks (observed minus static objects) at
+  // the fitted poses of hull_shape_frames bootstrap frames (evenly spaced), applied, and the pose re-fitted;
+  // hull_shape_iterations times. Deterministic (no re-tracking per candidate model). Off by default.
+  bool hull_shape = false;
+  HullShapeOptions hull_shape_options;
+  int hull_shape_frames = 1;
+  int hull_shape_iterations = 2;
   // Temporal prior of the tracking (not of the bootstrap): when > 0, TrackerOptions::prior_weight of the
   // per-frame tracker (px^2/rad^2, the pull of every joint angle towards its value at the frame's start, i.e.
   // the previous estimate) is this. The bootstrap (initialisation, subject fit) keeps tracker.prior_weight.
