@@ -22,6 +22,7 @@
 //                      LM / prediction experiments: [--extrapolate A] [--extrapolate-rho R] [--extrapolate-extra-deg D]
 //                      [--stop-px P] [--stop-joint-deg D] [--track-min-lambda L] [--initial-lambda L]
 //                      [--acceleration W] [--no-constant-velocity] [--model FILE.body]
+//                      reverse term: [--reverse-weight W] [--reverse-cap PX] [--reverse-step PX]
 // Benchmarks print figures; nothing here is a timed test.
 #include <opencv2/core.hpp>
 #include <time.h>
@@ -72,7 +73,8 @@ double Median(std::vector<double> v) {
                "bench_tracker: %s\nusage: bench_tracker [--frames N] [--bvh FILE] [--no-sliding] [--no-visibility]\n"
                "                     [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W] [--floor F]\n"
                "                     [--min-lambda L] [--ftol T] [--max-iterations N] [--margin PX]\n"
-               "                     [--visibility-updates N] [--no-jacobian-check] [--csv FILE] [--verbose]\n",
+               "                     [--visibility-updates N] [--no-jacobian-check] [--csv FILE] [--verbose]\n"
+               "                     [--reverse-weight W] [--reverse-cap PX] [--reverse-step PX]\n",
                why);
   std::exit(2);
 }
@@ -121,6 +123,9 @@ int main(int argc, char** argv) {
     else if (a == "--no-jacobian-check") jacobian_check = false;
     else if (a == "--coverage") options.coverage_lost_fraction = std::atof(value().c_str());
     else if (a == "--no-coverage-recovery") options.coverage_recovery = false;
+    else if (a == "--reverse-weight") options.reverse_weight = std::atof(value().c_str());
+    else if (a == "--reverse-cap") options.reverse_max_distance_px = std::atof(value().c_str());
+    else if (a == "--reverse-step") options.reverse_sample_step_px = std::atoi(value().c_str());
     else if (a == "--verbose") verbose = true;
     else Usage(("unknown option " + a).c_str());
   }
@@ -158,7 +163,7 @@ int main(int argc, char** argv) {
   std::vector<double> iters, ms_total, ms_dt, ms_fit, angle_err, mpjpe, rms, cpu_ms;
   std::vector<double> worst_dof(model.num_joint_dofs(), 0.0), sum_dof(model.num_joint_dofs(), 0.0);
   int lost = 0, lost_status = 0, reinit = 0, coverage_flagged = 0, recovered = 0, lost_flagged = 0;
-  std::vector<double> lm_solves, coverage_cpu_ms, unexplained;
+  std::vector<double> lm_solves, coverage_cpu_ms, unexplained, reverse_rms, reverse_matches;
   SilhouetteCoverage coverage_probe;  // the coverage test's own cost, measured apart (same computation as Track's)
   PredictedSilhouettes probe_silhouettes;
   CoverageStats probe_stats;
@@ -210,6 +215,7 @@ int main(int argc, char** argv) {
     angle_err.push_back(e);
     mpjpe.push_back(j);
     rms.push_back(r.rms_px);
+    if (r.num_reverse_matches > 0) reverse_rms.push_back(r.reverse_rms_px), reverse_matches.push_back(r.num_reverse_matches);
     if (csv)
       std::fprintf(csv, "%d,%s,%d,%.4f,%.4f,%.4f,%.3f,%.3f,%.3f\n", f, TrackStatusName(r.status), r.iterations,
                    r.initial_rms_px, r.rms_px, e, j, r.ms_distance_transform, r.ms_fit);
@@ -232,6 +238,11 @@ int main(int argc, char** argv) {
               "mean %.2f\n",
               coverage_flagged, options.coverage_lost_fraction, recovered, lost_flagged, lost, mean(unexplained),
               unexplained.empty() ? 0.0 : *std::max_element(unexplained.begin(), unexplained.end()), mean(lm_solves));
+  if (options.reverse_weight > 0)
+    std::printf("reverse term (weight %.3g, cap %.1f px, step %d px): reverse rms mean %.3f px over %zu frames, "
+                "matched observed samples per frame mean %.0f\n",
+                options.reverse_weight, options.reverse_max_distance_px, options.reverse_sample_step_px,
+                mean(reverse_rms), reverse_rms.size(), mean(reverse_matches));
   std::printf("coverage test cost (thread CPU, predicted silhouettes + coverage, measured apart): %.3f ms/frame\n",
               mean(coverage_cpu_ms));
   std::printf("speed (tracking frames, one core): %.2f ms/frame (median %.2f) = distance transforms %.2f + fit %.2f\n",

@@ -54,6 +54,8 @@ const char* kUsage =
     "  --no-coverage-recovery  only flag coverage failures, do not re-fit the chains\n"
     "  --rest W / --prior W / --ftol T  tracker rest prior weight, prior to the start pose, LM function tolerance\n"
     "  --rest-observed S    rest prior scaled by S / (S + J^T J diagonal) per DOF (0: uniform)\n"
+    "  --reverse-weight W   weight of the reverse (observed-outline-to-model) term of the tracking solves\n"
+    "                       (TrackerOptions::reverse_weight; default 0: off); --reverse-cap PX its outlier cap\n"
     "  --extrapolate A      LM: after a step with gain ratio > 1, try the parabola's minimiser along it, up to\n"
     "                       A times the step (TrackerOptions::lm_extrapolation_max; <= 1: off)\n"
     "  --extrapolate-extra-deg D  ... adding at most D deg (or D/57.3 m) to any parameter (default: no limit)\n"
@@ -228,7 +230,8 @@ int RunEval(int argc, char** argv) {
     } else if (a == "--coverage" || a == "--rest" || a == "--prior" || a == "--ftol" || a == "--c2f-relative" ||
                a == "--rest-observed" || a == "--extrapolate" || a == "--stop-px" || a == "--stop-joint-deg" ||
                a == "--min-lambda" || a == "--track-min-lambda" || a == "--acceleration" ||
-               a == "--extrapolate-extra-deg" || a == "--track-ftol") {
+               a == "--extrapolate-extra-deg" || a == "--track-ftol" || a == "--reverse-weight" ||
+               a == "--reverse-cap") {
       if (!ParseDouble(v, &d) || !(d >= 0)) return Fail(a + " expects a number >= 0, got '" + v + "'");
       if (a == "--extrapolate") o.tracker.lm_extrapolation_max = d;
       if (a == "--stop-px") o.tracker.lm_stop_displacement_px = d;
@@ -244,6 +247,8 @@ int RunEval(int argc, char** argv) {
       if (a == "--ftol") o.tracker.function_tolerance = d;
       if (a == "--c2f-relative") o.tracker.coarse_to_fine_relative = d;
       if (a == "--rest-observed") o.tracker.rest_prior_observed_px2 = d;
+      if (a == "--reverse-weight") o.tracker.reverse_weight = d;
+      if (a == "--reverse-cap") o.tracker.reverse_max_distance_px = d;
     } else if (a == "--fps") {
       if (!ParseDouble(v, &d)) return Fail("--fps expects a number, got '" + v + "'");
       o.fps = d;

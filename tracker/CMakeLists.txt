@@ -62,6 +62,7 @@ target_sources(conetrack_tracker PRIVATE
   chamfer.cc
   visibility.cc
   solver.cc
+  reverse_term.cc
   tracker.cc
   initializer.cc
   coverage.cc
@@ -73,3 +74,4 @@ conetrack_test(NAME tracker_tracker_test SOURCES tracker_test.cc LIBS conetrack_
 conetrack_test(NAME tracker_initializer_test SOURCES initializer_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_coverage_test SOURCES coverage_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_solver_test SOURCES solver_test.cc LIBS conetrack_tracker)
+conetrack_test(NAME tracker_reverse_term_test SOURCES reverse_term_test.cc LIBS conetrack_tracker)

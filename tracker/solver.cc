@@ -18,6 +18,8 @@ ContourFitOptions ContourFitOptionsFrom(const TrackerOptions& options) {
   o.samples_per_ruling = options.samples_per_ruling;
   o.robust_loss = options.robust_loss;
   o.robust_cap_px = options.robust_cap_px;
+  o.reverse_weight = options.reverse_weight;
+  o.reverse_max_distance_px = options.reverse_max_distance_px;
   return o;
 }
 
@@ -79,7 +81,8 @@ static double AngleDistance(double a, double b) {
 }
 
 template <typename PointFn>
-void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, PointFn&& fn) {
+void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, bool with_ends, bool all_parts,
+                                     PointFn&& fn) {
   const int P = model_.num_parts(), Ncam = static_cast<int>(rig_.cameras.size());
   const int S = options.samples_per_ruling;
   if (static_cast<int>(hidden_.size()) != Ncam * P * 2 * S) hidden_.assign(Ncam * P * 2 * S, 0);
@@ -91,7 +94,7 @@ void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, Point
     const calib::Camera& cam = rig_.cameras[c];
     const Eigen::Vector3d& C = cam.center_in_world();
     for (int p = 0; p < P; ++p) {
-      if (!active_parts[p]) continue;
+      if (!all_parts && !active_parts[p]) continue;
       const Cone& cone = model_.parts()[p].cone;
       const Eigen::Isometry3d world_from_cone = fk_.world_from_part[p] * cone.part_from_cone;
       ContourGenerator gen = SolveContourGenerator(cone, world_from_cone, C);
@@ -106,14 +109,40 @@ void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, Point
         const double theta = gen.theta[r];
         const Eigen::Matrix<double, 1, 6> dtheta =
             (with_jacobian && options.use_sliding) ? SlidingThetaJacobian(cone, theta, world_from_cone, C) : zero;
-        for (int i = 0; i < S; ++i) {
-          const double z = RulingSampleZ(cone, i, S);
+        for (int i = with_ends ? -1 : 0; i < (with_ends ? S + 1 : S); ++i) {
+          const double z = i < 0 ? cone.z1 : i >= S ? cone.z2 : RulingSampleZ(cone, i, S);
           if (!ContourPointJacobian(cone, world_from_cone, cam, theta, z, with_jacobian && options.use_sliding, dtheta,
                                     &pixel, &J))
             continue;
-          fn(c, p, (ri + r) * S + i, theta, pixel, J);
+          fn(c, p, ri + r, i, theta, pixel, J);
         }
       }
+    }
+  }
+}
+
+template <typename CapFn>
+void ContourFitProblem::ForEachCapPoint(bool all_parts, bool only_matched, CapFn&& fn) {
+  const int P = model_.num_parts(), Ncam = static_cast<int>(rig_.cameras.size());
+  Eigen::Vector2d pixel;
+  Eigen::Matrix<double, 2, 6> J;
+  const Eigen::Matrix<double, 1, 6> zero = Eigen::Matrix<double, 1, 6>::Zero();
+  for (int c = 0; c < Ncam; ++c) {
+    const calib::Camera& cam = rig_.cameras[c];
+    for (int p = 0; p < P; ++p) {
+      if (!all_parts && !active_parts[p]) continue;
+      const Cone& cone = model_.parts()[p].cone;
+      const Eigen::Isometry3d world_from_cone = fk_.world_from_part[p] * cone.part_from_cone;
+      for (int e = 0; e < 2; ++e)
+        for (int m = 0; m < kCapPoints; ++m) {
+          const int idx = CapIndex(c, p, e, m);
+          if (only_matched && !matcher_.has_matches(idx)) continue;
+          // X(theta, z) at z = z1 or z2 is a point of the end ellipse, fixed on the part: no sliding.
+          if (!ContourPointJacobian(cone, world_from_cone, cam, 2 * M_PI * m / kCapPoints, e ? cone.z2 : cone.z1,
+                                    false, zero, &pixel, &J))
+            continue;
+          fn(c, p, idx, pixel, J);
+        }
     }
   }
 }
@@ -121,6 +150,7 @@ void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, Point
 void ContourFitProblem::ClearVisibility() {
   std::fill(hidden_.begin(), hidden_.end(), 0);
   std::fill(ruling_theta_valid_.begin(), ruling_theta_valid_.end(), 0);
+  reverse_scale_ = 0;  // no frozen reverse matches
 }
 
 void ContourFitProblem::UpdateVisibility(const Pose& pose) {
@@ -128,14 +158,50 @@ void ContourFitProblem::UpdateVisibility(const Pose& pose) {
   ForwardKinematics(model_, pose, &fk_, false);
   if (options.visibility) silhouettes_.Compute(model_, fk_, rig_);
   const int S = options.samples_per_ruling;
-  ForEachPoint(pose, false, [&](int c, int p, int idx, double theta, const Eigen::Vector2d& pixel,
-                                const Eigen::Matrix<double, 2, 6>&) {
-    const int ri = idx / S;  // (RulingIndex + r)
+  const int P = model_.num_parts(), Ncam = static_cast<int>(rig_.cameras.size());
+  const bool reverse = options.reverse_weight > 0 && outlines_ != nullptr;
+  reverse_scale_ = 0;
+  if (reverse) {
+    matcher_.Reset(Ncam * P * ReverseStride());
+    for (int c = 0; c < Ncam; ++c)
+      for (int p = 0; p < P; ++p) {
+        for (int r = 0; r < 2; ++r) matcher_.AddBlock(c, ReverseIndex(RulingIndex(c, p) + r, -1), S + 2, true);
+        for (int e = 0; e < 2; ++e) matcher_.AddBlock(c, CapIndex(c, p, e, 0), kCapPoints, false);
+      }
+    if (!options.visibility) silhouettes_.Compute(model_, fk_, rig_);  // the caps' own-outline test needs them
+  }
+  int forward_points = 0;
+  Eigen::Vector2d grad;
+  double d;
+  ForEachPoint(pose, false, reverse, reverse, [&](int c, int p, int ri, int i, double theta, const Eigen::Vector2d& pixel,
+                                                  const Eigen::Matrix<double, 2, 6>&) {
     ruling_theta_[ri] = theta;
     ruling_theta_valid_[ri] = 1;
-    if (options.visibility)
-      hidden_[idx] = silhouettes_.Hidden(c, p, pixel, -options.visibility_margin_px, &occluders) ? 1 : 0;
+    const bool hidden =
+        options.visibility && silhouettes_.Hidden(c, p, pixel, -options.visibility_margin_px, &occluders);
+    if (i >= 0 && i < S) {
+      hidden_[ri * S + i] = hidden ? 1 : 0;
+      if (reverse && !hidden && active_parts[p] && images_ && (*images_)[c].Lookup(pixel.x(), pixel.y(), &d, &grad))
+        ++forward_points;
+    }
+    // The observed outline of the union is made of the parts' outlines where they are not inside another part:
+    // the reverse term's visibility has no contact margin (0.5 px of tolerance instead).
+    if (reverse)
+      matcher_.SetPoint(ReverseIndex(ri, i), pixel,
+                        !options.visibility || !silhouettes_.Hidden(c, p, pixel, kReverseMarginPx, &occluders));
   });
+  if (reverse) {
+    // Cap points on the outer outline of the part's own polygon (not seen through it), not hidden by others.
+    ForEachCapPoint(true, false, [&](int c, int p, int idx, const Eigen::Vector2d& pixel,
+                                     const Eigen::Matrix<double, 2, 6>&) {
+      const bool outline = silhouettes_.PartPolygon(c, p).Depth(pixel) < 0.5;
+      const bool hidden = options.visibility && silhouettes_.Hidden(c, p, pixel, kReverseMarginPx, &occluders);
+      matcher_.SetPoint(idx, pixel, outline && !hidden);
+    });
+    matcher_.Match(*outlines_, options.reverse_max_distance_px);
+    if (matcher_.num_samples() > 0 && !matcher_.matches().empty())
+      reverse_scale_ = options.reverse_weight * forward_points / matcher_.num_samples();
+  }
 }
 
 double ContourFitProblem::Evaluate(const Pose& pose, bool with_jacobian, FitStats* stats) {
@@ -145,13 +211,38 @@ double ContourFitProblem::Evaluate(const Pose& pose, bool with_jacobian, FitStat
     for (int p = 0; p < P; ++p) M_[p].setZero(), b_[p].setZero();
   std::fill(cam_sum_sq_.begin(), cam_sum_sq_.end(), 0.0);
   std::fill(cam_count_.begin(), cam_count_.end(), 0);
-  double cost = 0;
-  int hidden = 0, outside = 0;
+  double cost = 0, reverse_cost = 0, reverse_sq = 0;
+  int hidden = 0, outside = 0, reverse_count = 0;
   const double cap = options.robust_cap_px;
   const RobustLoss loss = options.robust_loss;
+  const int S = options.samples_per_ruling;
+  const bool reverse = reverse_on();
+  const double rs = reverse_scale_;
+  const std::vector<ReverseMatch>& matches = matcher_.matches();
   Eigen::Vector2d grad;
-  ForEachPoint(pose, with_jacobian, [&](int c, int p, int idx, double, const Eigen::Vector2d& pixel,
-                                        const Eigen::Matrix<double, 2, 6>& J) {
+  // The frozen reverse matches of predicted point v, at its pixel and screw Jacobian.
+  auto reverse_rows = [&](int p, int v, const Eigen::Vector2d& pixel, const Eigen::Matrix<double, 2, 6>& J) {
+    for (int k = matcher_.first(v); k < matcher_.first(v + 1); ++k) {
+      const ReverseMatch& m = matches[k];
+      const double r = m.n.dot(m.q - pixel);
+      double w;
+      reverse_cost += 0.5 * rs * RobustRho(loss, cap, r, &w);
+      reverse_sq += r * r;
+      ++reverse_count;
+      if (with_jacobian && w > 0) {
+        const Eigen::Matrix<double, 1, 6> g = -(m.n.transpose() * J);
+        M_[p].noalias() += (rs * w * g.transpose()) * g;
+        b_[p].noalias() += (rs * w * r) * g.transpose();
+      }
+    }
+  };
+  ForEachPoint(pose, with_jacobian, reverse, false, [&](int c, int p, int ri, int i, double, const Eigen::Vector2d& pixel,
+                                                        const Eigen::Matrix<double, 2, 6>& J) {
+    if (reverse) {
+      reverse_rows(p, ReverseIndex(ri, i), pixel, J);
+      if (i < 0 || i >= S) return;
+    }
+    const int idx = ri * S + i;
     if (hidden_[idx]) {
       ++hidden;
       return;
@@ -172,6 +263,9 @@ double ContourFitProblem::Evaluate(const Pose& pose, bool with_jacobian, FitStat
       b_[p].noalias() += (w * d) * g.transpose();
     }
   });
+  if (reverse)
+    ForEachCapPoint(false, true, [&](int, int p, int idx, const Eigen::Vector2d& pixel,
+                                     const Eigen::Matrix<double, 2, 6>& J) { reverse_rows(p, idx, pixel, J); });
   if (with_jacobian) {
     jtj_.setZero();
     jtr_.setZero();
@@ -189,8 +283,14 @@ double ContourFitProblem::Evaluate(const Pose& pose, bool with_jacobian, FitStat
     }
     jtj_.triangularView<Eigen::StrictlyLower>() = jtj_.transpose();
   }
+  cost += reverse_cost;
   if (stats) {
     stats->cost = cost;
+    stats->reverse_cost = reverse_cost;
+    stats->reverse_rms_px = reverse_count ? std::sqrt(reverse_sq / reverse_count) : 0.0;
+    stats->num_reverse_matches = reverse_count;
+    stats->num_reverse_samples = reverse ? matcher_.num_samples() : 0;
+    stats->num_reverse_rejected = reverse ? matcher_.num_rejected() : 0;
     stats->num_hidden = hidden;
     stats->num_outside = outside;
     const int Ncam = static_cast<int>(rig_.cameras.size());
@@ -216,8 +316,9 @@ void ContourFitProblem::Residuals(const Pose& pose, Eigen::VectorXd* r, Eigen::M
   if (J) J->setZero(total, n);
   valid->assign(total, 0);
   Eigen::Vector2d grad;
-  ForEachPoint(pose, J != nullptr, [&](int c, int p, int idx, double, const Eigen::Vector2d& pixel,
-                                       const Eigen::Matrix<double, 2, 6>& Jp) {
+  ForEachPoint(pose, J != nullptr, false, false, [&](int c, int p, int ri, int i, double, const Eigen::Vector2d& pixel,
+                                                     const Eigen::Matrix<double, 2, 6>& Jp) {
+    const int idx = ri * S + i;
     if (hidden_[idx]) return;
     double d;
     if (!(*images_)[c].Lookup(pixel.x(), pixel.y(), &d, &grad)) return;
@@ -228,6 +329,34 @@ void ContourFitProblem::Residuals(const Pose& pose, Eigen::VectorXd* r, Eigen::M
       for (int j : part_params_[p]) (*J)(idx, j) = g.dot(fk_.screws.col(j));
     }
   });
+}
+
+void ContourFitProblem::ReverseResiduals(const Pose& pose, Eigen::VectorXd* r, Eigen::MatrixXd* J,
+                                         std::vector<char>* valid) {
+  const int n = model_.num_params();
+  const std::vector<ReverseMatch>& matches = matcher_.matches();
+  const int total = reverse_on() ? static_cast<int>(matches.size()) : 0;
+  r->setZero(total);
+  if (J) J->setZero(total, n);
+  valid->assign(total, 0);
+  if (!total) return;
+  auto rows = [&](int p, int v, const Eigen::Vector2d& pixel, const Eigen::Matrix<double, 2, 6>& Jp) {
+    for (int k = matcher_.first(v); k < matcher_.first(v + 1); ++k) {
+      const ReverseMatch& m = matches[k];
+      (*r)[k] = m.n.dot(m.q - pixel);
+      (*valid)[k] = 1;
+      if (J) {
+        const Eigen::Matrix<double, 1, 6> g = -(m.n.transpose() * Jp);
+        for (int j : part_params_[p]) (*J)(k, j) = g.dot(fk_.screws.col(j));
+      }
+    }
+  };
+  ForEachPoint(pose, J != nullptr, true, false, [&](int, int p, int ri, int i, double, const Eigen::Vector2d& pixel,
+                                                    const Eigen::Matrix<double, 2, 6>& Jp) {
+    rows(p, ReverseIndex(ri, i), pixel, Jp);
+  });
+  ForEachCapPoint(false, true, [&](int, int p, int idx, const Eigen::Vector2d& pixel,
+                                   const Eigen::Matrix<double, 2, 6>& Jp) { rows(p, idx, pixel, Jp); });
 }
 
 LmSolver::LmSolver(int n) : n_(n), A_(n, n), jtj_(n, n), g_(n), dx_(n), rhs_(n), llt_(n) {}

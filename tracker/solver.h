@@ -18,6 +18,19 @@
 // S = samples_per_ruling; rulings keep their identity across small pose
 // changes (matched to the nearest theta of the last UpdateVisibility()).
 //
+// Reverse term (reverse_term.h; on when options.reverse_weight > 0 and observed outline samples are given by
+// SetObservedOutlines): at every UpdateVisibility each observed outline sample q_k is matched to the nearest
+// visible predicted outline (the rulings through their ends and samples, and kCapPoints points on each end-cap
+// ellipse) and the match (vertex v, frozen unit normal n_k) is kept until the next update, adding
+//   1/2 s sum_k rho(r_k),  r_k = n_k . (q_k - x_v(Phi)),  dr_k/dPhi = -n_k^T J_I (A + B) J_H,
+// accumulated in the same per-part screw-space normal matrices as the forward rows. The scale
+//   s = reverse_weight * N_f / N_q
+// (N_f: visible forward points inside the distance images, N_q: observed samples of all cameras, matched or not,
+// both counted at the update and frozen with the matches) weights one observed sample like one predicted point
+// at reverse_weight 1, whatever the sampling densities; dividing by all samples rather than the matched ones keeps
+// a few surviving matches from being blown up when most are rejected. Matches to parts that are not active
+// (coarse-to-fine torso stage) absorb their samples but add nothing.
+//
 // LmSolver: dense Levenberg-Marquardt (Marquardt's diagonal scaling, Nielsen's
 // damping update, as Ceres' TinySolver) over the 54 pose parameters with
 // Pose::Plus as the update and joint limits enforced by projection
@@ -36,6 +49,7 @@
 #include "tracker/body_model.h"
 #include "tracker/chamfer.h"
 #include "tracker/kinematics.h"
+#include "tracker/reverse_term.h"
 #include "tracker/tracker.h"
 #include "tracker/visibility.h"
 
@@ -48,6 +62,9 @@ struct ContourFitOptions {
   int samples_per_ruling = 8;
   RobustLoss robust_loss = RobustLoss::kHuber;
   double robust_cap_px = 8.0;
+  // Reverse (observed-outline-to-model) term: weight (0: off) and the outlier cap of a match (px).
+  double reverse_weight = 0;
+  double reverse_max_distance_px = 10.0;
 };
 
 // The contour-fit settings of a tracker's options (sliding term, visibility test, sampling, robust loss).
@@ -57,12 +74,20 @@ ContourFitOptions ContourFitOptionsFrom(const TrackerOptions& options);
 double RobustRho(RobustLoss loss, double cap, double r, double* weight);
 
 struct FitStats {
-  double cost = 0;                         // 1/2 sum rho(D_j)
+  double cost = 0;                         // 1/2 sum rho(D_j) (+ the reverse cost when on)
   double rms_px = 0;                       // RMS of D_j over visible points inside the distance images
   std::vector<double> rms_px_per_camera;
   int num_points = 0;                      // visible points inside the distance images
   int num_hidden = 0;                      // dropped by the visibility test
   int num_outside = 0;                     // outside the distance images (cost = rho(outside_value))
+  // Reverse term (zero when off): its cost 1/2 s sum rho(r_k), the RMS of r_k over the evaluated matches (px),
+  // the matches evaluated (active parts, projecting), the observed samples and those beyond the cap at the
+  // last visibility update.
+  double reverse_cost = 0;
+  double reverse_rms_px = 0;
+  int num_reverse_matches = 0;
+  int num_reverse_samples = 0;
+  int num_reverse_rejected = 0;
 };
 
 class ContourFitProblem {
@@ -74,6 +99,9 @@ class ContourFitProblem {
   std::vector<bool> occluders;     // parts that hide others in the visibility test (default: all)
 
   void SetDistanceImages(const std::vector<DistanceImage>* images) { images_ = images; }
+  // Observed outline samples per camera (SampleObservedOutline) for the reverse term; null (default): no reverse
+  // term whatever options.reverse_weight. Takes effect at the next UpdateVisibility.
+  void SetObservedOutlines(const std::vector<std::vector<Eigen::Vector2d>>* samples) { outlines_ = samples; }
   // Recomputes the predicted silhouettes and the hidden flags at `pose`.
   void UpdateVisibility(const Pose& pose);
   void ClearVisibility();  // no point hidden
@@ -86,6 +114,12 @@ class ContourFitProblem {
   // Jacobian dD_j / dPhi (rows of invalid points are zero). valid[j] tells which points exist.
   void Residuals(const Pose& pose, Eigen::VectorXd* r, Eigen::MatrixXd* J, std::vector<char>* valid);
   int num_points_max() const { return static_cast<int>(hidden_.size()); }
+  // The reverse residuals r_k (unscaled, one per frozen match, 0 where invalid) and, if J is not null, their dense
+  // analytic Jacobian; valid[k]: the match's part is active and its point projects.
+  void ReverseResiduals(const Pose& pose, Eigen::VectorXd* r, Eigen::MatrixXd* J, std::vector<char>* valid);
+  bool reverse_on() const { return reverse_scale_ > 0; }  // the reverse term enters the cost until the next update
+  double reverse_scale() const { return reverse_scale_; }  // s (above)
+  const ReverseMatcher& reverse_matcher() const { return matcher_; }
 
   const PredictedSilhouettes& silhouettes() const { return silhouettes_; }
   const BodyModel& model() const { return model_; }
@@ -94,8 +128,26 @@ class ContourFitProblem {
 
  private:
   int RulingIndex(int cam, int part) const { return (cam * model_.num_parts() + part) * 2; }
+  // Calls fn(camera, part, ruling, k, theta, pixel, d pixel / d screw) for the contour points of the active parts
+  // (all parts when all_parts), ruling = RulingIndex + r; k = 0 .. S - 1 the samples, and with ends also k = -1
+  // (z1) and k = S (z2).
   template <typename PointFn>
-  void ForEachPoint(const Pose& pose, bool with_jacobian, PointFn&& fn);
+  void ForEachPoint(const Pose& pose, bool with_jacobian, bool with_ends, bool all_parts, PointFn&& fn);
+  // Reverse point layout, per (camera, part): 2 rulings of S + 2 points (k = -1 .. S), then 2 caps of kCapPoints.
+  static constexpr int kCapPoints = 16;
+  static constexpr double kReverseMarginPx = 0.5;  // a reverse point is hidden when inside another part by more
+  int ReverseStride() const { return 2 * (options.samples_per_ruling + 2) + 2 * kCapPoints; }
+  int ReverseIndex(int ruling, int k) const {
+    return (ruling / 2) * ReverseStride() + (ruling % 2) * (options.samples_per_ruling + 2) + k + 1;
+  }
+  int CapIndex(int cam, int part, int cap, int m) const {
+    return (cam * model_.num_parts() + part) * ReverseStride() + 2 * (options.samples_per_ruling + 2) +
+           cap * kCapPoints + m;
+  }
+  // Calls fn(camera, part, index, pixel, d pixel / d screw) for the end-cap points (rigid: no sliding) of the active
+  // parts (all when all_parts), only those with reverse matches when only_matched. Uses fk_ as it is.
+  template <typename CapFn>
+  void ForEachCapPoint(bool all_parts, bool only_matched, CapFn&& fn);
 
   const BodyModel& model_;
   const calib::Rig& rig_;
@@ -112,6 +164,9 @@ class ContourFitProblem {
   Eigen::VectorXd jtr_;
   std::vector<double> cam_sum_sq_;
   std::vector<int> cam_count_;
+  const std::vector<std::vector<Eigen::Vector2d>>* outlines_ = nullptr;
+  ReverseMatcher matcher_;
+  double reverse_scale_ = 0;
 };
 
 struct LmOptions {

@@ -6,6 +6,7 @@
 #include "tracker/chamfer.h"
 #include "tracker/coverage.h"
 #include "tracker/initializer.h"
+#include "tracker/reverse_term.h"
 #include "tracker/solver.h"
 #include "tracker/visibility.h"
 
@@ -70,6 +71,8 @@ class TrackerImpl {
     problem.options = ContourFitOptionsFrom(options);
     images.resize(rig.cameras.size());
     problem.SetDistanceImages(&images);
+    outlines.resize(rig.cameras.size());
+    if (options.reverse_weight > 0) problem.SetObservedOutlines(&outlines);
     pose = Pose::Zero(model);
     torso_parts = TorsoParts(model);
     torso_free.assign(model.num_params(), false);
@@ -101,6 +104,18 @@ class TrackerImpl {
     return coverage_stats.unexplained;
   }
   bool CoverageOn() const { return options.coverage_lost_fraction > 0; }
+  // The distance images (and, with the reverse term, the observed outline samples) inside the predicted body's box
+  // at `at` plus the margin.
+  void PrepareImages(const Pose& at, const std::vector<cv::Mat>& masks) {
+    ForwardKinematics(model, at, &fk, false);
+    roi_silhouettes.Compute(model, fk, rig);
+    ComputeDistanceImagesAroundBody(roi_silhouettes, masks, options.roi_margin_px, options.signed_distance, &images);
+    if (options.reverse_weight > 0)
+      for (size_t c = 0; c < masks.size(); ++c) {
+        outlines[c].clear();
+        SampleObservedOutline(masks[c], images[c].roi(), options.reverse_sample_step_px, &outlines[c]);
+      }
+  }
 
   BodyModel model;
   calib::Rig rig;
@@ -114,6 +129,7 @@ class TrackerImpl {
   PredictedSilhouettes coverage_silhouettes;
   CoverageStats coverage_stats;
   std::vector<DistanceImage> images;
+  std::vector<std::vector<Eigen::Vector2d>> outlines;  // reverse term: observed outline samples per camera
   Pose pose, prev_pose, prev2_pose, start;
   bool has_pose = false, has_prev = false, has_prev2 = false;  // prev2: the frame before prev (acceleration)
   double running_rms = -1;
@@ -179,9 +195,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
     start.ClampToLimits(model);
   }
   // Distance transforms inside the predicted body's box + margin.
-  ForwardKinematics(model, start, &fk, false);
-  roi_silhouettes.Compute(model, fk, rig);
-  ComputeDistanceImagesAroundBody(roi_silhouettes, masks, options.roi_margin_px, options.signed_distance, &images);
+  PrepareImages(start, masks);
   const auto t1 = Clock::now();
   res.ms_distance_transform = Ms(t0, t1);
 
@@ -250,10 +264,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
         res.unexplained_per_camera = cov.unexplained_per_camera;
         coverage_lost = u > options.coverage_lost_fraction;
         // The tracker's statistics at the recovered pose, with distance images that cover it.
-        ForwardKinematics(model, fitted, &fk, false);
-        roi_silhouettes.Compute(model, fk, rig);
-        ComputeDistanceImagesAroundBody(roi_silhouettes, masks, options.roi_margin_px, options.signed_distance,
-                                        &images);
+        PrepareImages(fitted, masks);
         problem.UpdateVisibility(fitted);
         problem.Evaluate(fitted, false, &st);
       }
@@ -267,6 +278,8 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   res.rms_px_per_camera = st.rms_px_per_camera;
   res.num_points = st.num_points;
   res.num_hidden = st.num_hidden;
+  res.reverse_rms_px = st.reverse_rms_px;
+  res.num_reverse_matches = st.num_reverse_matches;
   res.pose = fitted;
 
   const bool jump = running_rms > 0 && st.rms_px > options.lost_jump_factor * std::max(running_rms, 0.5);

@@ -155,6 +155,8 @@ struct FrameResult {
   int iterations = 0;                 // LM iterations (initialisation: all of its iterations)
   int num_points = 0;                 // visible contour points used in the last iteration
   int num_hidden = 0;                 // predicted points dropped by the visibility test
+  double reverse_rms_px = 0;          // reverse term (TrackerOptions::reverse_weight): RMS of its residuals (px)
+  int num_reverse_matches = 0;        // ... and its matched observed outline samples (0: off)
   double ms_distance_transform = 0;   // outline + distance transforms, all cameras
   double ms_fit = 0;                  // contour prediction + LM
   double ms_total = 0;

@@ -1,0 +1,167 @@
+#include "tracker/reverse_term.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace conetrack::tracker {
+
+void SampleObservedOutline(const cv::Mat& mask, cv::Rect roi, int step_px, std::vector<Eigen::Vector2d>* samples) {
+  CV_Assert(mask.type() == CV_8UC1);
+  const cv::Rect image(0, 0, mask.cols, mask.rows);
+  roi = roi.area() > 0 ? (roi & image) : image;
+  if (roi.width < 2 || roi.height < 2) return;
+  const int step = std::max(1, step_px);
+  const int cells_x = (roi.width + step - 1) / step, cells_y = (roi.height + step - 1) / step;
+  std::vector<char> taken(static_cast<size_t>(cells_x) * cells_y, 0);
+  auto keep = [&](double x, double y) {  // x, y: image coordinates of the crossing
+    const int cx = std::min(cells_x - 1, static_cast<int>((x - roi.x) / step));
+    const int cy = std::min(cells_y - 1, static_cast<int>((y - roi.y) / step));
+    char& t = taken[static_cast<size_t>(cy) * cells_x + cx];
+    if (t) return;
+    t = 1;
+    samples->emplace_back(x, y);
+  };
+  for (int y = roi.y; y < roi.y + roi.height; ++y) {
+    const unsigned char* row = mask.ptr<unsigned char>(y);
+    const unsigned char* next = y + 1 < roi.y + roi.height ? mask.ptr<unsigned char>(y + 1) : nullptr;
+    for (int x = roi.x; x < roi.x + roi.width; ++x) {
+      const bool fg = row[x] != 0;
+      if (x + 1 < roi.x + roi.width && fg != (row[x + 1] != 0)) keep(x + 0.5, y);
+      if (next && fg != (next[x] != 0)) keep(x, y + 0.5);
+    }
+  }
+}
+
+void ReverseMatcher::Reset(int num_points) {
+  pixel_.resize(num_points);
+  visible_.assign(num_points, 0);
+  set_.assign(num_points, 0);
+  blocks_.clear();
+  matches_.clear();
+  offsets_.assign(num_points + 1, 0);
+  num_samples_ = num_rejected_ = 0;
+}
+
+void ReverseMatcher::AddBlock(int camera, int first, int size, bool straight) {
+  Block b;
+  b.camera = camera;
+  b.first = first;
+  b.size = size;
+  b.straight = straight;
+  blocks_.push_back(b);
+}
+
+void ReverseMatcher::SetPoint(int index, const Eigen::Vector2d& pixel, bool visible) {
+  pixel_[index] = pixel;
+  set_[index] = 1;
+  visible_[index] = visible ? 1 : 0;
+}
+
+namespace {
+struct Candidate {
+  double best;
+  bool found = false;
+  ReverseMatch m;
+  void Offer(double d, int point, const Eigen::Vector2d& n, bool point_to_point) {
+    if (d >= best) return;
+    best = d;
+    found = true;
+    m.point = point;
+    m.n = n;
+    m.point_to_point = point_to_point;
+  }
+};
+}  // namespace
+
+void ReverseMatcher::Match(const std::vector<std::vector<Eigen::Vector2d>>& observed, double max_distance_px) {
+  scratch_.clear();
+  num_samples_ = num_rejected_ = 0;
+  for (Block& b : blocks_) {
+    b.any = false;
+    bool boxed = false;
+    for (int k = 0; k < b.size; ++k) {
+      const int i = b.first + k;
+      if (!(visible_[i] || (b.straight && set_[i] && (k == 0 || k == b.size - 1)))) continue;
+      b.any = b.any || visible_[i];
+      const Eigen::Vector2d& x = pixel_[i];
+      if (!boxed) b.box << x.x(), x.y(), x.x(), x.y();
+      boxed = true;
+      b.box[0] = std::min(b.box[0], x.x());
+      b.box[1] = std::min(b.box[1], x.y());
+      b.box[2] = std::max(b.box[2], x.x());
+      b.box[3] = std::max(b.box[3], x.y());
+    }
+  }
+  const int ncam = static_cast<int>(observed.size());
+  for (int c = 0; c < ncam; ++c) {
+    const std::vector<Eigen::Vector2d>& samples = observed[c];
+    for (int s = 0; s < static_cast<int>(samples.size()); ++s) {
+      const Eigen::Vector2d& q = samples[s];
+      ++num_samples_;
+      Candidate cand{max_distance_px};
+      for (const Block& b : blocks_) {
+        if (b.camera != c || !b.any) continue;
+        const double best = cand.best;
+        if (q.x() < b.box[0] - best || q.x() > b.box[2] + best || q.y() < b.box[1] - best || q.y() > b.box[3] + best)
+          continue;
+        const int last = b.first + b.size - 1;
+        if (b.straight && set_[b.first] && set_[last]) {
+          // The ruling's line, where q's foot is within [z1, z2] and one spacing of a visible point.
+          const Eigen::Vector2d e = pixel_[last] - pixel_[b.first];
+          const double len = e.norm();
+          if (len > 1e-9) {
+            const Eigen::Vector2d u = e / len, normal(-u.y(), u.x());
+            const double t = u.dot(q - pixel_[b.first]);
+            if (t >= 0 && t <= len) {
+              const double spacing = len / std::max(1, b.size - 2);
+              int nearest = -1;
+              double along = spacing;
+              for (int k = 0; k < b.size; ++k) {
+                const int i = b.first + k;
+                if (!visible_[i]) continue;
+                const double a = std::abs(u.dot(pixel_[i] - pixel_[b.first]) - t);
+                if (a <= along) along = a, nearest = i;
+              }
+              if (nearest >= 0) cand.Offer(std::abs(normal.dot(q - pixel_[nearest])), nearest, normal, false);
+            }
+          }
+        }
+        for (int k = 0; k < b.size; ++k) {
+          const int i = b.first + k;
+          if (!visible_[i]) continue;
+          const Eigen::Vector2d d = q - pixel_[i];
+          const double dn = d.norm();
+          cand.Offer(dn, i, dn > 1e-9 ? Eigen::Vector2d(d / dn) : Eigen::Vector2d(1, 0), true);
+          if (b.straight) continue;
+          const int j = k + 1 < b.size ? i + 1 : b.first;  // closed: the last point joins the first
+          if (j == i || !visible_[j]) continue;
+          const Eigen::Vector2d e = pixel_[j] - pixel_[i];
+          const double len2 = e.squaredNorm();
+          if (len2 < 1e-12) continue;
+          const double t = d.dot(e) / len2;
+          if (t <= 0 || t >= 1) continue;
+          const double len = std::sqrt(len2);
+          const Eigen::Vector2d normal(-e.y() / len, e.x() / len);
+          cand.Offer(std::abs(normal.dot(d)), t < 0.5 ? i : j, normal, false);
+        }
+      }
+      if (!cand.found) {
+        ++num_rejected_;
+        continue;
+      }
+      cand.m.sample = s;
+      cand.m.q = q;
+      cand.m.distance = cand.best;
+      scratch_.push_back(cand.m);
+    }
+  }
+  // Group by predicted point (counting sort): the solver visits each point once and applies its matches.
+  std::fill(offsets_.begin(), offsets_.end(), 0);
+  for (const ReverseMatch& m : scratch_) ++offsets_[m.point + 1];
+  for (size_t i = 1; i < offsets_.size(); ++i) offsets_[i] += offsets_[i - 1];
+  matches_.resize(scratch_.size());
+  fill_.assign(offsets_.begin(), offsets_.end() - 1);
+  for (const ReverseMatch& m : scratch_) matches_[fill_[m.point]++] = m;
+}
+
+}  // namespace conetrack::tracker
