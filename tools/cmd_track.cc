@@ -83,7 +83,9 @@ const char* kUsage =
     "  --hull-parts LIST    parts of --hull-shape (default head,neck,pelvis,abdomen,thorax,l_thigh,r_thigh)\n"
     "  --hull-frames N      bootstrap frames whose hulls are used (evenly spaced; default 1: frame 0)\n"
     "  --hull-iterations N  estimate / re-fit rounds (default 2)\n"
-    "  --hull-quantile Q    quantile of the section spread (default 0.9)\n"
+    "  --hull-method M      tangents (default: ellipse fitted to the hull section's tangents from each camera)\n"
+    "                       or spread (quantile of the section's spread)\n"
+    "  --hull-quantile Q    quantile of the section spread (method spread; default 0.9)\n"
     "  --hull-voxel M       voxel edge in rig units (default 0.01)\n"
     "  --hull-max-change F  a, b scales within 1 +- F per round (default 0.5)\n"
     "  --posture-headings N headings tried per posture template (default 12)\n"
@@ -244,6 +246,13 @@ int RunTrack(int argc, char** argv) {
     }
     else if (a == "--hull-frames") { if (!integer(i, "--hull-frames", &hull_frames)) return 2; }
     else if (a == "--hull-iterations") { if (!integer(i, "--hull-iterations", &hull_iterations)) return 2; }
+    else if (a == "--hull-method" && i + 1 < argc) {
+      const std::string m = argv[++i];
+      if (m == "tangents") hull_options.method = tracker::HullShapeOptions::kSilhouetteTangents;
+      else if (m == "spread") hull_options.method = tracker::HullShapeOptions::kSpread;
+      else return Fail("--hull-method: expected tangents or spread, got '" + m + "'");
+      hull_shape = true;
+    }
     else if (a == "--hull-quantile") { if (!real(i, "--hull-quantile", &hull_options.quantile)) return 2; }
     else if (a == "--hull-voxel") { if (!real(i, "--hull-voxel", &hull_options.voxel_m)) return 2; }
     else if (a == "--hull-max-change") { if (!real(i, "--hull-max-change", &hull_options.max_change)) return 2; }

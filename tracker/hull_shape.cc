@@ -116,7 +116,7 @@ std::vector<PartSection> EstimatePartSections(const BodyModel& model, const Pose
     }
     s.a_spread = s.a;
     s.b_spread = s.b;
-    if (rig && o.method == HullShapeOptions::kSilhouetteWidths) {
+    if (rig && o.method == HullShapeOptions::kSilhouetteTangents) {
       // Silhouette tangents (step 3'): per camera, the angular extremes of the section seen from the camera
       // centre projected along the axis, C (exact for a cylinder: its outline planes contain C and are parallel
       // to the axis); a tangent at angle alpha from the direction e to the section centre m has the normal

@@ -16,13 +16,16 @@
 //      for u uniformly distributed over the unit disc's x extent (a filled ellipse's marginal:
 //      P(|u| < t) = (2 / pi) (asin t + t sqrt(1 - t^2))), so a filled ellipse of half-axes (a, b) measures
 //      (a, b) up to the voxel size.
-//   3'. (method kSilhouetteWidths, the default, with the rig) the hull of a few views circumscribes the section
-//      by a polygon whose spread (step 3) overestimates a flat section's short axis (8 views of a 2:1
-//      ellipse: +20 %); but its half extent w_c along the normal n_c (in the section plane) of camera c's
-//      viewing direction is the silhouette's half width that camera sees. The ellipse's support function
-//      h(n)^2 = a^2 n_x^2 + b^2 n_y^2 is fitted to the w_c^2 by linear least squares in (a^2, b^2);
-//      w_c = (Q_{1-e} - Q_e of n_c . (u, v)) / 2 + voxel / 2 (e = extent_trim). Falls back to step 3 when
-//      fewer than 2 views give widths or the fit is not positive.
+//   3'. (method kSilhouetteTangents, the default, with the rig) the hull of a few views circumscribes the
+//      section by a polygon whose spread (step 3) overestimates a flat section's short axis (8 views of a 2:1
+//      ellipse: +20 %), but its tangents from each camera are the silhouette's outline that camera sees.
+//      Per camera c with centre C (projected along the part's axis into the section plane, exact for a
+//      cylinder, whose outline planes contain C and are parallel to the axis): the angular extremes alpha of
+//      the section's voxels around the direction e from C to the section centre m (median of u, v), trimmed
+//      by extent_trim; each is a tangent line with normal n = R(alpha) e_perp and support
+//      h(n) = |m - C| |sin alpha| + voxel / 2 of the ellipse: h(n)^2 = a^2 n_x^2 + b^2 n_y^2, fitted in
+//      (a^2, b^2) by linear least squares over all tangents. Falls back to step 3 when fewer than 2 views
+//      give tangents or the fit is not positive.
 //   4. ApplyPartSections scales each part's a and b (BodyModel::WithPartScale, lengths unchanged) to the
 //      estimate, the left/right pair averaged (weighted by voxel counts), the scale within 1 +- max_change.
 // The visual hull circumscribes the body, so a few cameras (Utrecht: 4) overestimate a section slightly; the
@@ -51,8 +54,8 @@ struct HullShapeOptions {
   int min_voxels = 30;         // fewer kept voxels: the part is not estimated
   double max_change = 0.5;     // a, b scales within [1 - max_change, 1 + max_change]
   bool symmetric = true;       // l_/r_ pairs get the same (count-weighted mean) estimate
-  enum Method { kSpread, kSilhouetteWidths };
-  Method method = kSilhouetteWidths;
+  enum Method { kSpread, kSilhouetteTangents };
+  Method method = kSilhouetteTangents;
   double extent_trim = 0.02;   // e of step 3'
   bool IsValid(std::string* error) const;
 };
