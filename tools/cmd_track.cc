@@ -81,6 +81,7 @@ const char* kUsage =
     "  --hull-shape         after the subject fit, the half-axes a, b of head, neck, trunk and thighs measured\n"
     "                       on the visual hull of the person masks (tracker/hull_shape.h), pose re-fitted\n"
     "  --hull-parts LIST    parts of --hull-shape (default head,neck,pelvis,abdomen,thorax,l_thigh,r_thigh)\n"
+    "  --hull-before-fit    --hull-shape before the subject fit (overall scale, part descent) instead of after\n"
     "  --hull-frames N      bootstrap frames whose hulls are used (evenly spaced; default 1: frame 0)\n"
     "  --hull-iterations N  estimate / re-fit rounds (default 2)\n"
     "  --hull-method M      tangents (default: ellipse fitted to the hull section's tangents from each camera)\n"
@@ -88,6 +89,9 @@ const char* kUsage =
     "  --hull-quantile Q    quantile of the section spread (method spread; default 0.9)\n"
     "  --hull-voxel M       voxel edge in rig units (default 0.01)\n"
     "  --hull-max-change F  a, b scales within 1 +- F per round (default 0.5)\n"
+    "  --posture-hull-weight W  posture candidates: score += W * (fraction of hull voxels no cone explains +\n"
+    "                       fraction of model volume outside the hull) / 2 (3-D plausibility; default 0: off)\n"
+    "  --posture-hull-step M  voxel edge of that hull (rig units, default 0.02)\n"
     "  --posture-headings N headings tried per posture template (default 12)\n"
     "  --posture-keep N     posture-template candidates refined further and ranked (default 3)\n"
     "  --bootstrap-coverage the tracker's coverage test also in the bootstrap's candidate fits (slow)\n"
@@ -129,7 +133,8 @@ int RunTrack(int argc, char** argv) {
   double prior_weight = defaults.temporal_prior_weight, rest_prior = -1, jump_reject = defaults.jump_reject_mm,
          jump_gain = defaults.jump_min_gain_px;
   int max_iterations = -1;
-  bool hull_shape = defaults.hull_shape;
+  double posture_hull_weight = defaults.posture.hull_weight, posture_hull_step = defaults.posture.hull_step;
+  bool hull_shape = defaults.hull_shape, hull_before = defaults.hull_shape_before_fit;
   tracker::HullShapeOptions hull_options = defaults.hull_shape_options;
   int hull_frames = defaults.hull_shape_frames, hull_iterations = defaults.hull_shape_iterations;
   double reverse_weight = defaults.tracker.reverse_weight;
@@ -235,7 +240,10 @@ int RunTrack(int argc, char** argv) {
         if (!g.empty()) axes_groups.push_back(g);
       fit_axes = true;
     }
+    else if (a == "--posture-hull-weight") { if (!real0(i, "--posture-hull-weight", &posture_hull_weight)) return 2; }
+    else if (a == "--posture-hull-step") { if (!real(i, "--posture-hull-step", &posture_hull_step)) return 2; }
     else if (a == "--hull-shape") hull_shape = true;
+    else if (a == "--hull-before-fit") hull_before = hull_shape = true;
     else if (a == "--hull-parts") {
       if (i + 1 >= argc) return Fail("--hull-parts needs a comma-separated list of part names");
       hull_options.parts.clear();
@@ -333,7 +341,10 @@ int RunTrack(int argc, char** argv) {
     if (g == "pelvis" || g == "abdomen" || g == "thorax") o.subject_fit.split_torso = true;
   o.subject_fit.max_axis_change = axis_change;
   o.select_parts = select_parts;
+  o.posture.hull_weight = posture_hull_weight;
+  o.posture.hull_step = posture_hull_step;
   o.hull_shape = hull_shape;
+  o.hull_shape_before_fit = hull_before;
   o.hull_shape_options = hull_options;
   o.hull_shape_frames = std::max(1, hull_frames);
   o.hull_shape_iterations = std::max(1, hull_iterations);

@@ -183,6 +183,65 @@ std::vector<PartSection> MergePartSections(const std::vector<std::vector<PartSec
   return out;
 }
 
+HullAgreement CompareWithHull(const BodyModel& model, const Pose& pose, const VoxelHull& hull) {
+  HullAgreement out;
+  if (hull.nx == 0 || hull.step <= 0) return out;
+  KinematicsData fk(model);
+  ForwardKinematics(model, pose, &fk, false);
+  const int np = model.num_parts();
+  std::vector<Eigen::Isometry3d> cone_from_world(np), world_from_cone(np);
+  for (int p = 0; p < np; ++p) {
+    world_from_cone[p] = fk.world_from_part[p] * model.parts()[p].cone.part_from_cone;
+    cone_from_world[p] = world_from_cone[p].inverse();
+  }
+  auto inside = [&](int p, const Eigen::Vector3d& x) {
+    const Cone& c = model.parts()[p].cone;
+    if (x.z() < c.z1 || x.z() > c.z2) return false;
+    const double s = 1 + c.k * x.z();
+    if (s <= 0) return false;
+    const double u = x.x() / (c.a * s), v = x.y() / (c.b * s);
+    return u * u + v * v <= 1;
+  };
+  // Hull voxels explained by some cone.
+  size_t occupied = 0, unexplained = 0;
+  for (int k = 0; k < hull.nz; ++k)
+    for (int j = 0; j < hull.ny; ++j)
+      for (int i = 0; i < hull.nx; ++i) {
+        if (!hull.get(i, j, k)) continue;
+        ++occupied;
+        const Eigen::Vector3d X = hull.Centre(i, j, k);
+        bool in = false;
+        for (int p = 0; p < np && !in; ++p) in = inside(p, cone_from_world[p] * X);
+        if (!in) ++unexplained;
+      }
+  out.unexplained = occupied ? static_cast<double>(unexplained) / occupied : 0;
+  // Model volume outside the hull: each cone's interior on a grid of the hull's step (cone frame).
+  const double h = hull.step;
+  double total = 0, outside = 0;
+  for (int p = 0; p < np; ++p) {
+    const Cone& c = model.parts()[p].cone;
+    const double smax = std::max({1.0, 1 + c.k * c.z1, 1 + c.k * c.z2});
+    const int nx = std::max(1, static_cast<int>(std::ceil(2 * c.a * smax / h)));
+    const int ny = std::max(1, static_cast<int>(std::ceil(2 * c.b * smax / h)));
+    const int nz = std::max(1, static_cast<int>(std::ceil((c.z2 - c.z1) / h)));
+    const double dx = 2 * c.a * smax / nx, dy = 2 * c.b * smax / ny, dz = (c.z2 - c.z1) / nz;
+    for (int kz = 0; kz < nz; ++kz)
+      for (int ky = 0; ky < ny; ++ky)
+        for (int kx = 0; kx < nx; ++kx) {
+          const Eigen::Vector3d x(-c.a * smax + (kx + 0.5) * dx, -c.b * smax + (ky + 0.5) * dy, c.z1 + (kz + 0.5) * dz);
+          if (!inside(p, x)) continue;
+          const double vol = dx * dy * dz;
+          total += vol;
+          const Eigen::Vector3d g = ((world_from_cone[p] * x) - hull.lo) / h;
+          if (!hull.get(static_cast<int>(std::floor(g.x())), static_cast<int>(std::floor(g.y())),
+                        static_cast<int>(std::floor(g.z()))))
+            outside += vol;
+        }
+  }
+  out.outside = total > 0 ? outside / total : 0;
+  return out;
+}
+
 BodyModel ApplyPartSections(const BodyModel& model, const std::vector<PartSection>& sections,
                             const HullShapeOptions& o, std::string* log) {
   std::ostringstream l;

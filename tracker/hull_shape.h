@@ -41,6 +41,7 @@
 
 #include "calib/camera.h"
 #include "tracker/body_model.h"
+#include "tracker/hull_carve.h"
 #include "tracker/kinematics.h"
 
 namespace conetrack::tracker {
@@ -81,6 +82,16 @@ std::vector<PartSection> EstimatePartSections(const BodyModel& model, const Pose
 
 // Count-weighted mean of per-frame estimates of the same parts (same order, as EstimatePartSections returns).
 std::vector<PartSection> MergePartSections(const std::vector<std::vector<PartSection>>& per_frame);
+
+// 3-D agreement of the posed model with a visual hull (a plausibility term for start selection: a pose can be
+// silhouette-consistent in a few views and still put volume where no hull is):
+//   unexplained = fraction of the hull's occupied voxels whose centre is inside no cone,
+//   outside     = fraction of the model's volume (cone interiors sampled on a grid of the hull's step, each
+//                 sample weighted by its cell volume; overlaps counted per cone) outside the occupied voxels.
+struct HullAgreement {
+  double unexplained = 0, outside = 0;
+};
+HullAgreement CompareWithHull(const BodyModel& model, const Pose& pose, const VoxelHull& hull);
 
 // Step 4. *log (may be null) gets one line per changed part.
 BodyModel ApplyPartSections(const BodyModel& model, const std::vector<PartSection>& sections,

@@ -10,6 +10,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "tracker/hull_shape.h"
 #include "tracker/render.h"
 #include "tracker/silhouette.h"
 
@@ -139,6 +140,7 @@ PostureInitResult InitialiseFromPostures(const BodyModel& model, const calib::Ri
   struct Cand {
     Pose pose;
     double score, iou, rms;
+    double hull = 0;  // (unexplained + outside) / 2 (hull_weight)
     std::string name;
     double heading;
     int scale_index;
@@ -148,6 +150,7 @@ PostureInitResult InitialiseFromPostures(const BodyModel& model, const calib::Ri
   const std::vector<std::pair<std::string, Pose>> templates = PostureTemplates(model, init);
   std::vector<double> base_scale(templates.size(), 1.0);  // per template
   Eigen::Vector3d place = centroid;
+  VoxelHull hull;  // for the 3-D plausibility term (hull_weight)
   if (init.hull_scale) {
     double dist = 0;
     for (const auto& cam : rig.cameras) dist += (cam.center_in_world() - centroid).norm();
@@ -155,6 +158,9 @@ PostureInitResult InitialiseFromPostures(const BodyModel& model, const calib::Ri
     Eigen::Vector3d lo, hi, hc;
     if (CoarseVisualHull(rig, masks, centroid, 0.5 * dist, init.hull_voxels, &lo, &hi, &hc)) {
       res.hull_height = hi.z() - lo.z();
+      if (init.hull_weight > 0)
+        hull = CarveVisualHull(rig, masks, lo - Eigen::Vector3d::Constant(init.hull_step),
+                               hi + Eigen::Vector3d::Constant(init.hull_step), init.hull_step);
       place = hc;
       for (size_t t = 0; t < templates.size(); ++t) {
         double z0, z1;
@@ -190,6 +196,11 @@ PostureInitResult InitialiseFromPostures(const BodyModel& model, const calib::Ri
     c->rms = r.rms_px;
     c->iou = MeanIoU(models[c->scale_index], c->pose, rig, masks);
     c->score = (1 - c->iou) + init.rms_weight * c->rms;
+    if (hull.nx > 0) {
+      const HullAgreement h = CompareWithHull(models[c->scale_index], c->pose, hull);
+      c->hull = 0.5 * (h.unexplained + h.outside);
+      c->score += init.hull_weight * c->hull;
+    }
   };
   const bool debug = std::getenv("CONETRACK_DEBUG_INIT") != nullptr;
   const int H = std::max(1, init.headings);
@@ -211,8 +222,9 @@ PostureInitResult InitialiseFromPostures(const BodyModel& model, const calib::Ri
         const double iou0 = debug ? MeanIoU(m, c.pose, rig, masks) : 0;
         refine(&c, std::max(1, init.refine_passes));
         if (debug)
-          std::fprintf(stderr, "posture_init: scale %.2f girth %.2f %-24s heading %5.1f: IoU %.3f -> %.3f, rms %.2f px, score %.3f\n",
-                       scales[si], girths[si], name.c_str(), c.heading, iou0, c.iou, c.rms, c.score);
+          std::fprintf(stderr, "posture_init: scale %.2f girth %.2f %-24s heading %5.1f: IoU %.3f -> %.3f, rms %.2f px, hull %.3f, "
+                       "score %.3f\n", scales[si], girths[si], name.c_str(), c.heading, iou0, c.iou, c.rms, c.hull,
+                       c.score);
         cands.push_back(c);
         ++res.candidates;
       }
@@ -225,7 +237,7 @@ PostureInitResult InitialiseFromPostures(const BodyModel& model, const calib::Ri
   for (int i = 0; i < keep; ++i) {
     const Cand& c = cands[i];
     res.ranked.push_back({c.pose, scales[c.scale_index], girths[c.scale_index], c.heading, c.score, c.iou, c.rms,
-                          c.name});
+                          c.hull, c.name});
   }
   const Cand& best = cands.front();
   res.ok = true;

@@ -53,6 +53,11 @@ struct PostureInitOptions {
   bool hull_scale = false;
   std::vector<double> girths = {1.5, 1.75, 2.0};
   int hull_voxels = 48;
+  // 3-D plausibility (hull_scale only): score += hull_weight * (unexplained + outside) / 2 of CompareWithHull
+  // (hull_shape.h) against a hull of the masks carved with voxels of hull_step (rig units): the fraction of
+  // hull voxels no cone explains and of model volume outside the hull. 0: off.
+  double hull_weight = 0;
+  double hull_step = 0.02;
 };
 
 // CoarseVisualHull (the hull for hull_scale) is in hull_carve.h.
@@ -74,6 +79,7 @@ struct PostureInitResult {
   struct Ranked {
     Pose pose;
     double scale = 1, girth = 1, heading_deg = 0, score = 0, iou = 0, rms_px = 0;
+    double hull = 0;  // the 3-D term (unexplained + outside) / 2 (hull_weight > 0; else 0)
     std::string posture;
   };
   std::vector<Ranked> ranked;

@@ -490,7 +490,9 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
           const double csc = score_of(scaled, c.pose, observed[0], &iou);
           log << "posture template #" << k + 1 << ": '" << c.posture << "' heading " << c.heading_deg
               << " deg, scale " << c.scale << " (visual hull height " << pr.hull_height << " m), girth " << c.girth
-              << ", score " << csc << " (IoU " << iou << "); ";
+              << ", score " << csc << " (IoU " << iou << ")";
+          if (po.hull_weight > 0) log << ", 3-D hull term " << c.hull << " (posture score " << c.score << ")";
+          log << "; ";
           std::ostringstream name;
           name << "posture templates (" << c.posture << ", heading " << c.heading_deg << ", girth " << c.girth << ")";
           Start st{scaled, c.pose, c.scale, name.str()};
@@ -545,22 +547,7 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
     };
     if (o.static_object_model)
       for (int it = 0; it < (quick ? 1 : 2); ++it) update_statics();
-    if (o.estimate_subject) {
-      SubjectFitOptions so = o.subject_fit;
-      so.fit_parts = so.fit_parts && o.estimate_parts && (!quick || o.select_parts);
-      if (quick) {
-        so.scale_steps = std::max(1, o.select_scale_steps);
-        so.min_part_step = so.part_step;  // one step size of the descent
-      }
-      const SubjectFitResult fr = FitSubject(m, rig, o.tracker, pose, person, so);
-      m = fr.model;
-      pose = fr.pose;
-      out.subject_scale = s0.init_scale * fr.scale;
-      out.subject_log = fr.log;
-      flog << "subject: scale " << fr.scale << ", score " << fr.score_base << " -> " << fr.score_final << " ("
-           << fr.evaluations << " models); ";
-    }
-    if (o.hull_shape && !quick) {
+    auto hull_shape_step = [&]() {
       // Part cross-sections from the visual hull of the person masks (hull_shape.h); the hull of a frame does
       // not depend on the model, so it is carved once per frame.
       const int nf = std::clamp(o.hull_shape_frames, 1, static_cast<int>(person.size()));
@@ -586,7 +573,24 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
              << "): " << hlog << " ";
         pose = TrackFrames(m, rig, o.tracker, pose, {person[0], person[0]}).back();
       }
+    };
+    if (o.hull_shape && o.hull_shape_before_fit && !quick) hull_shape_step();
+    if (o.estimate_subject) {
+      SubjectFitOptions so = o.subject_fit;
+      so.fit_parts = so.fit_parts && o.estimate_parts && (!quick || o.select_parts);
+      if (quick) {
+        so.scale_steps = std::max(1, o.select_scale_steps);
+        so.min_part_step = so.part_step;  // one step size of the descent
+      }
+      const SubjectFitResult fr = FitSubject(m, rig, o.tracker, pose, person, so);
+      m = fr.model;
+      pose = fr.pose;
+      out.subject_scale = s0.init_scale * fr.scale;
+      out.subject_log = fr.log;
+      flog << "subject: scale " << fr.scale << ", score " << fr.score_base << " -> " << fr.score_final << " ("
+           << fr.evaluations << " models); ";
     }
+    if (o.hull_shape && !o.hull_shape_before_fit && !quick) hull_shape_step();
     if (o.static_object_model && !quick && (o.estimate_subject || o.hull_shape)) update_statics();
     double iou = 0, rms = 0;
     out.score = ScoreSubjectModel(m, rig, o.tracker, pose, frames, o.subject_fit.rms_weight, &iou, &rms);

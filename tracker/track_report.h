@@ -129,7 +129,7 @@ struct TrackSessionOptions {
   // between the person and the object becomes outline).
   bool static_fill = true;
   SubjectFitOptions subject_fit;
-  // Subject shape from the visual hull (hull_shape.h), after the subject fit of every start: the half-axes a, b
+  // Subject shape from the visual hull (hull_shape.h), after (or before) the subject fit of every start: the half-axes a, b
   // of hull_shape.parts are measured on the visual hull of the person masks (observed minus static objects) at
   // the fitted poses of hull_shape_frames bootstrap frames (evenly spaced), applied, and the pose re-fitted;
   // hull_shape_iterations times. Deterministic (no re-tracking per candidate model). Off by default.
@@ -137,6 +137,7 @@ struct TrackSessionOptions {
   HullShapeOptions hull_shape_options;
   int hull_shape_frames = 1;
   int hull_shape_iterations = 2;
+  bool hull_shape_before_fit = false;  // run it before the subject fit (scale, part descent) instead of after
   // Temporal prior of the tracking (not of the bootstrap): when > 0, TrackerOptions::prior_weight of the
   // per-frame tracker (px^2/rad^2, the pull of every joint angle towards its value at the frame's start, i.e.
   // the previous estimate) is this. The bootstrap (initialisation, subject fit) keeps tracker.prior_weight.
