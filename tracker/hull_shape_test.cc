@@ -140,3 +140,27 @@ TEST(HullShape, EstimatesKnownHalfAxes) {
 
 }  // namespace
 }  // namespace conetrack::tracker
+
+namespace conetrack::tracker {
+namespace {
+
+TEST(HullShape, CompareWithHullSeparatesRightFromWrongPose) {
+  const Scene s = MakeScene(320, 240);
+  const VoxelHull hull = CarveVisualHullAround(s.rig, s.masks, s.pose.root_translation_m, 1.5, 0.02, 0.04);
+  const HullAgreement right = CompareWithHull(s.truth, s.pose, hull);
+  // The true pose: its volume is inside its own hull up to the voxel edges (2 cm voxels on 3-10 cm radii: ~7 %),
+  // and it explains most of the hull
+  // (the rest: phantom volume and voxels straddling the surface).
+  EXPECT_LT(right.outside, 0.1);
+  EXPECT_LT(right.unexplained, 0.35);
+  // The same body turned by 90 degrees about its vertical axis and bent forward: clearly worse in both terms.
+  Pose wrong = s.pose;
+  wrong.root_rotation = RotationFromVector(Eigen::Vector3d(0, 0, 0.6 + M_PI / 2));
+  wrong.joint_angles_rad[s.truth.DofIndex("abdomen.flex")] = 0.6;
+  const HullAgreement bad = CompareWithHull(s.truth, wrong, hull);
+  EXPECT_GT(bad.outside, right.outside + 0.15);
+  EXPECT_GT(bad.unexplained, right.unexplained + 0.1);
+}
+
+}  // namespace
+}  // namespace conetrack::tracker
