@@ -59,6 +59,7 @@ void ReverseMatcher::SetPoint(int index, const Eigen::Vector2d& pixel, bool visi
 
 namespace {
 struct Candidate {
+  explicit Candidate(double cap) : best(cap) {}
   double best;
   bool found = false;
   ReverseMatch m;
@@ -76,7 +77,10 @@ struct Candidate {
 void ReverseMatcher::Match(const std::vector<std::vector<Eigen::Vector2d>>& observed, double max_distance_px) {
   scratch_.clear();
   num_samples_ = num_rejected_ = 0;
-  for (Block& b : blocks_) {
+  along_.resize(pixel_.size());
+  for (auto& list : camera_blocks_) list.clear();
+  for (int bi = 0; bi < static_cast<int>(blocks_.size()); ++bi) {
+    Block& b = blocks_[bi];
     b.any = false;
     bool boxed = false;
     for (int k = 0; k < b.size; ++k) {
@@ -91,47 +95,66 @@ void ReverseMatcher::Match(const std::vector<std::vector<Eigen::Vector2d>>& obse
       b.box[2] = std::max(b.box[2], x.x());
       b.box[3] = std::max(b.box[3], x.y());
     }
+    if (!b.any) continue;
+    if (b.camera >= static_cast<int>(camera_blocks_.size())) camera_blocks_.resize(b.camera + 1);
+    camera_blocks_[b.camera].push_back(bi);
+    const int last = b.first + b.size - 1;
+    b.line = false;
+    if (b.straight && set_[b.first] && set_[last]) {
+      const Eigen::Vector2d e = pixel_[last] - pixel_[b.first];
+      b.length = e.norm();
+      if (b.length > 1e-9) {
+        b.line = true;
+        b.u = e / b.length;
+        b.normal = Eigen::Vector2d(-b.u.y(), b.u.x());
+        b.spacing = b.length / std::max(1, b.size - 2);
+        for (int k = 0; k < b.size; ++k) along_[b.first + k] = b.u.dot(pixel_[b.first + k] - pixel_[b.first]);
+      }
+    }
   }
-  const int ncam = static_cast<int>(observed.size());
+  const int ncam = std::min(observed.size(), camera_blocks_.size());
   for (int c = 0; c < ncam; ++c) {
     const std::vector<Eigen::Vector2d>& samples = observed[c];
+    const std::vector<int>& list = camera_blocks_[c];
+    const int nb = static_cast<int>(list.size());
+    int previous = 0;  // position in `list` of the block that matched the previous sample
     for (int s = 0; s < static_cast<int>(samples.size()); ++s) {
       const Eigen::Vector2d& q = samples[s];
-      ++num_samples_;
-      Candidate cand{max_distance_px};
-      for (const Block& b : blocks_) {
-        if (b.camera != c || !b.any) continue;
+      Candidate cand(max_distance_px);
+      int matched_at = previous;
+      for (int o = 0; o < nb; ++o) {
+        // Consecutive samples are neighbours on the outline: the previous sample's block first gives a small
+        // bound early, and the box test then skips most blocks.
+        const int at = o == 0 ? previous : (o <= previous ? o - 1 : o);
+        const Block& b = blocks_[list[at]];
+        const bool was_found = cand.found;
+        const double was_best = cand.best;
         const double best = cand.best;
         if (q.x() < b.box[0] - best || q.x() > b.box[2] + best || q.y() < b.box[1] - best || q.y() > b.box[3] + best)
           continue;
-        const int last = b.first + b.size - 1;
-        if (b.straight && set_[b.first] && set_[last]) {
+        if (b.line) {
           // The ruling's line, where q's foot is within [z1, z2] and one spacing of a visible point.
-          const Eigen::Vector2d e = pixel_[last] - pixel_[b.first];
-          const double len = e.norm();
-          if (len > 1e-9) {
-            const Eigen::Vector2d u = e / len, normal(-u.y(), u.x());
-            const double t = u.dot(q - pixel_[b.first]);
-            if (t >= 0 && t <= len) {
-              const double spacing = len / std::max(1, b.size - 2);
-              int nearest = -1;
-              double along = spacing;
-              for (int k = 0; k < b.size; ++k) {
-                const int i = b.first + k;
-                if (!visible_[i]) continue;
-                const double a = std::abs(u.dot(pixel_[i] - pixel_[b.first]) - t);
-                if (a <= along) along = a, nearest = i;
-              }
-              if (nearest >= 0) cand.Offer(std::abs(normal.dot(q - pixel_[nearest])), nearest, normal, false);
+          const double t = b.u.dot(q - pixel_[b.first]);
+          if (t >= 0 && t <= b.length) {
+            int nearest = -1;
+            double along = b.spacing;
+            for (int i = b.first; i < b.first + b.size; ++i) {
+              if (!visible_[i]) continue;
+              const double a = std::abs(along_[i] - t);
+              if (a <= along) along = a, nearest = i;
             }
+            if (nearest >= 0) cand.Offer(std::abs(b.normal.dot(q - pixel_[nearest])), nearest, b.normal, false);
           }
         }
         for (int k = 0; k < b.size; ++k) {
           const int i = b.first + k;
           if (!visible_[i]) continue;
           const Eigen::Vector2d d = q - pixel_[i];
-          const double dn = d.norm();
-          cand.Offer(dn, i, dn > 1e-9 ? Eigen::Vector2d(d / dn) : Eigen::Vector2d(1, 0), true);
+          const double dn2 = d.squaredNorm();
+          if (dn2 < cand.best * cand.best) {
+            const double dn = std::sqrt(dn2);
+            cand.Offer(dn, i, dn > 1e-9 ? Eigen::Vector2d(d / dn) : Eigen::Vector2d(1, 0), true);
+          }
           if (b.straight) continue;
           const int j = k + 1 < b.size ? i + 1 : b.first;  // closed: the last point joins the first
           if (j == i || !visible_[j]) continue;
@@ -144,7 +167,9 @@ void ReverseMatcher::Match(const std::vector<std::vector<Eigen::Vector2d>>& obse
           const Eigen::Vector2d normal(-e.y() / len, e.x() / len);
           cand.Offer(std::abs(normal.dot(d)), t < 0.5 ? i : j, normal, false);
         }
+        if (cand.found && (!was_found || cand.best < was_best)) matched_at = at;
       }
+      previous = matched_at;
       if (!cand.found) {
         ++num_rejected_;
         continue;
@@ -155,6 +180,8 @@ void ReverseMatcher::Match(const std::vector<std::vector<Eigen::Vector2d>>& obse
       scratch_.push_back(cand.m);
     }
   }
+  for (size_t c = 0; c < observed.size(); ++c) num_samples_ += static_cast<int>(observed[c].size());
+  for (size_t c = ncam; c < observed.size(); ++c) num_rejected_ += static_cast<int>(observed[c].size());
   // Group by predicted point (counting sort): the solver visits each point once and applies its matches.
   std::fill(offsets_.begin(), offsets_.end(), 0);
   for (const ReverseMatch& m : scratch_) ++offsets_[m.point + 1];

@@ -68,7 +68,7 @@ void SampleObservedOutline(const cv::Mat& mask, cv::Rect roi, int step_px, std::
 struct ReverseMatch {
   int sample = 0;              // index of the observed sample in its camera's list
   int point = 0;               // predicted point (ReverseMatcher layout) whose pixel x_v(Phi) enters r
-  Eigen::Vector2d q, n;        // observed sample and frozen unit normal
+  Eigen::Vector2d q = Eigen::Vector2d::Zero(), n = Eigen::Vector2d::UnitX();  // observed sample, frozen unit normal
   double distance = 0;         // |r| at the linearisation point (px)
   bool point_to_point = false;  // matched to a vertex rather than inside a segment
 };
@@ -98,9 +98,14 @@ class ReverseMatcher {
     int camera, first, size;
     bool straight;
     bool any = false;        // a visible point
-    Eigen::Vector4d box;     // min x, min y, max x, max y of its visible points (and ends, when straight)
+    Eigen::Vector4d box = Eigen::Vector4d::Zero();  // min x, min y, max x, max y of its visible points (and ends)
+    bool line = false;       // straight, both ends projected, not degenerate
+    Eigen::Vector2d u = Eigen::Vector2d::Zero(), normal = Eigen::Vector2d::Zero();  // line direction z1 -> z2, normal
+    double length = 0, spacing = 0;
   };
   std::vector<Block> blocks_;
+  std::vector<std::vector<int>> camera_blocks_;  // per camera, its blocks with a visible point
+  std::vector<double> along_;                    // per point of a line block: its coordinate along the line
   std::vector<Eigen::Vector2d> pixel_;
   std::vector<char> visible_, set_;
   std::vector<ReverseMatch> matches_, scratch_;

@@ -1,6 +1,7 @@
 #include "tracker/solver.h"
 
 #include <algorithm>
+#include <array>
 #include <cassert>
 #include <cmath>
 #include <cstdio>
@@ -122,27 +123,41 @@ void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, bool 
 }
 
 template <typename CapFn>
-void ContourFitProblem::ForEachCapPoint(bool all_parts, bool only_matched, CapFn&& fn) {
+void ContourFitProblem::ForEachCapPoint(bool with_jacobian, bool all_parts, bool only_matched, CapFn&& fn) {
+  static const auto kCosSin = [] {
+    std::array<Eigen::Vector2d, kCapPoints> t;
+    for (int m = 0; m < kCapPoints; ++m) t[m] = {std::cos(2 * M_PI * m / kCapPoints), std::sin(2 * M_PI * m / kCapPoints)};
+    return t;
+  }();
   const int P = model_.num_parts(), Ncam = static_cast<int>(rig_.cameras.size());
   Eigen::Vector2d pixel;
-  Eigen::Matrix<double, 2, 6> J;
-  const Eigen::Matrix<double, 1, 6> zero = Eigen::Matrix<double, 1, 6>::Zero();
+  Eigen::Matrix<double, 2, 6> J = Eigen::Matrix<double, 2, 6>::Zero();
+  Eigen::Matrix<double, 2, 3> J_I;
   for (int c = 0; c < Ncam; ++c) {
     const calib::Camera& cam = rig_.cameras[c];
     for (int p = 0; p < P; ++p) {
       if (!all_parts && !active_parts[p]) continue;
       const Cone& cone = model_.parts()[p].cone;
       const Eigen::Isometry3d world_from_cone = fk_.world_from_part[p] * cone.part_from_cone;
-      for (int e = 0; e < 2; ++e)
+      for (int e = 0; e < 2; ++e) {
+        const double z = e ? cone.z2 : cone.z1, sc = 1.0 + cone.k * z;
         for (int m = 0; m < kCapPoints; ++m) {
           const int idx = CapIndex(c, p, e, m);
           if (only_matched && !matcher_.has_matches(idx)) continue;
-          // X(theta, z) at z = z1 or z2 is a point of the end ellipse, fixed on the part: no sliding.
-          if (!ContourPointJacobian(cone, world_from_cone, cam, 2 * M_PI * m / kCapPoints, e ? cone.z2 : cone.z1,
-                                    false, zero, &pixel, &J))
+          // X(theta_m, z) at z = z1 or z2 (Cone::SurfacePoint) is a point of the end ellipse, fixed on the part:
+          // d pixel / d screw = J_I A, A = [-[X]x, I] (no sliding).
+          const Eigen::Vector3d X =
+              world_from_cone * Eigen::Vector3d(cone.a * kCosSin[m].x() * sc, cone.b * kCosSin[m].y() * sc, z);
+          if (with_jacobian) {
+            if (!cam.ProjectWithJacobian(X, &pixel, &J_I)) continue;
+            J.leftCols<3>() = -J_I * Skew(X);
+            J.rightCols<3>() = J_I;
+          } else if (!cam.Project(X, &pixel)) {
             continue;
+          }
           fn(c, p, idx, pixel, J);
         }
+      }
     }
   }
 }
@@ -192,7 +207,7 @@ void ContourFitProblem::UpdateVisibility(const Pose& pose) {
   });
   if (reverse) {
     // Cap points on the outer outline of the part's own polygon (not seen through it), not hidden by others.
-    ForEachCapPoint(true, false, [&](int c, int p, int idx, const Eigen::Vector2d& pixel,
+    ForEachCapPoint(false, true, false, [&](int c, int p, int idx, const Eigen::Vector2d& pixel,
                                      const Eigen::Matrix<double, 2, 6>&) {
       const bool outline = silhouettes_.PartPolygon(c, p).Depth(pixel) < 0.5;
       const bool hidden = options.visibility && silhouettes_.Hidden(c, p, pixel, kReverseMarginPx, &occluders);
@@ -264,8 +279,10 @@ double ContourFitProblem::Evaluate(const Pose& pose, bool with_jacobian, FitStat
     }
   });
   if (reverse)
-    ForEachCapPoint(false, true, [&](int, int p, int idx, const Eigen::Vector2d& pixel,
-                                     const Eigen::Matrix<double, 2, 6>& J) { reverse_rows(p, idx, pixel, J); });
+    ForEachCapPoint(with_jacobian, false, true, [&](int, int p, int idx, const Eigen::Vector2d& pixel,
+                                                    const Eigen::Matrix<double, 2, 6>& J) {
+      reverse_rows(p, idx, pixel, J);
+    });
   if (with_jacobian) {
     jtj_.setZero();
     jtr_.setZero();
@@ -355,8 +372,8 @@ void ContourFitProblem::ReverseResiduals(const Pose& pose, Eigen::VectorXd* r, E
                                                     const Eigen::Matrix<double, 2, 6>& Jp) {
     rows(p, ReverseIndex(ri, i), pixel, Jp);
   });
-  ForEachCapPoint(false, true, [&](int, int p, int idx, const Eigen::Vector2d& pixel,
-                                   const Eigen::Matrix<double, 2, 6>& Jp) { rows(p, idx, pixel, Jp); });
+  ForEachCapPoint(J != nullptr, false, true, [&](int, int p, int idx, const Eigen::Vector2d& pixel,
+                                                 const Eigen::Matrix<double, 2, 6>& Jp) { rows(p, idx, pixel, Jp); });
 }
 
 LmSolver::LmSolver(int n) : n_(n), A_(n, n), jtj_(n, n), g_(n), dx_(n), rhs_(n), llt_(n) {}

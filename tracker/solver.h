@@ -145,9 +145,10 @@ class ContourFitProblem {
            cap * kCapPoints + m;
   }
   // Calls fn(camera, part, index, pixel, d pixel / d screw) for the end-cap points (rigid: no sliding) of the active
-  // parts (all when all_parts), only those with reverse matches when only_matched. Uses fk_ as it is.
+  // parts (all when all_parts), only those with reverse matches when only_matched. Uses fk_ as it is; the
+  // Jacobian is filled only with_jacobian.
   template <typename CapFn>
-  void ForEachCapPoint(bool all_parts, bool only_matched, CapFn&& fn);
+  void ForEachCapPoint(bool with_jacobian, bool all_parts, bool only_matched, CapFn&& fn);
 
   const BodyModel& model_;
   const calib::Rig& rig_;
