@@ -45,9 +45,12 @@ TrackerRecoveryEngine::Pair& TrackerRecoveryEngine::For(uint64_t subset) {
 }
 
 RecoveryStep TrackerRecoveryEngine::Recover(uint64_t subset, const std::vector<cv::Mat>& masks,
-                                            const tracker::Pose& start) {
+                                            const tracker::Pose& start, bool reinitialise) {
   Pair& p = For(subset);
-  p.recover->SetPose(start);
+  if (reinitialise)
+    p.recover->Reset();  // the next Track() initialises from the silhouettes
+  else
+    p.recover->SetPose(start);
   const tracker::FrameResult r = p.recover->Track(masks);
   RecoveryStep s;
   // Accepted: a chain re-fit was kept (recovered), or the tracker re-initialised
@@ -100,12 +103,14 @@ bool AsyncRecovery::running() const {
 }
 
 bool AsyncRecovery::Start(uint64_t frame, uint64_t subset, std::vector<cv::Mat> masks,
-                          const tracker::Pose& main_pose, double main_unexplained) {
+                          const tracker::Pose& main_pose, double main_unexplained, bool reinitialise) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     if (stop_ || state_ != State::kIdle || engine_busy_) return false;
     start_ = Frame{frame, subset, std::move(masks), main_unexplained};
     start_pose_ = main_pose;
+    reinitialise_ = reinitialise;
+    if (reinitialise) ++stats_.reinit_started;
     subset_ = subset;
     buffer_.clear();
     frames_caught_up_ = 0;
@@ -153,6 +158,7 @@ std::optional<AsyncRecovery::Handover> AsyncRecovery::TakeHandover(uint64_t last
   h.unexplained = unexplained_;
   h.main_unexplained = caught_up_main_unexplained_;
   ++stats_.handed_over;
+  if (reinitialise_) ++stats_.reinit_handed_over;
   stats_.last_frames_caught_up = frames_caught_up_;
   EndLocked();
   return h;
@@ -224,17 +230,19 @@ void AsyncRecovery::Loop() {
       start_pending_ = false;
       Frame f = start_;  // masks shared (cv::Mat reference counts)
       const tracker::Pose start_pose = start_pose_;
+      const bool reinit = reinitialise_;
       engine_busy_ = true;
       lock.unlock();
       const auto t0 = std::chrono::steady_clock::now();
-      RecoveryStep step = engine_->Recover(f.subset, f.masks, start_pose);
+      RecoveryStep step = engine_->Recover(f.subset, f.masks, start_pose, reinit);
       const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       f.masks.clear();
       lock.lock();
       engine_busy_ = false;
       if (Trace())
-        std::fprintf(stderr, "recovery: frame %llu recover %s in %.0f ms, unexplained %.4f (main %.4f)\n",
-                     static_cast<unsigned long long>(f.frame), step.ok ? "accepted" : "rejected", ms,
+        std::fprintf(stderr, "recovery: frame %llu %s %s in %.0f ms, unexplained %.4f (main %.4f)\n",
+                     static_cast<unsigned long long>(f.frame), reinit ? "re-initialisation" : "recovery",
+                     step.ok ? "accepted" : "rejected", ms,
                      step.unexplained, f.main_unexplained);
       stats_.last_recover_ms = ms;
       stats_.max_recover_ms = std::max(stats_.max_recover_ms, ms);

@@ -78,8 +78,10 @@ struct RecoveryStep {
 class RecoveryEngine {
  public:
   virtual ~RecoveryEngine() = default;
-  // The recovery proper, on the flagged frame, from the main tracker's fitted pose.
-  virtual RecoveryStep Recover(uint64_t subset, const std::vector<cv::Mat>& masks, const tracker::Pose& start) = 0;
+  // The recovery proper, on the flagged frame, from the main tracker's fitted pose; with reinitialise (the
+  // main tracker lost the track), a full initialisation from the silhouettes instead.
+  virtual RecoveryStep Recover(uint64_t subset, const std::vector<cv::Mat>& masks, const tracker::Pose& start,
+                               bool reinitialise) = 0;
   // Catch-up: the next buffered frame, from the pose of the previous step.
   virtual RecoveryStep CatchUp(uint64_t subset, const std::vector<cv::Mat>& masks) = 0;
   // Set (by AsyncRecovery) while a recovery is cancelled or the worker stops; engines may poll it.
@@ -96,7 +98,8 @@ class TrackerRecoveryEngine : public RecoveryEngine {
   // options: the main tracker's; rig: the full rig (subsets are cut from it).
   TrackerRecoveryEngine(tracker::BodyModel model, calib::Rig rig, tracker::TrackerOptions options);
   ~TrackerRecoveryEngine() override;
-  RecoveryStep Recover(uint64_t subset, const std::vector<cv::Mat>& masks, const tracker::Pose& start) override;
+  RecoveryStep Recover(uint64_t subset, const std::vector<cv::Mat>& masks, const tracker::Pose& start,
+                       bool reinitialise) override;
   RecoveryStep CatchUp(uint64_t subset, const std::vector<cv::Mat>& masks) override;
 
  private:
@@ -133,6 +136,8 @@ class AsyncRecovery {
   };
   struct Stats {
     uint64_t started = 0;
+    uint64_t reinit_started = 0;    // of which: full re-initialisations after a loss
+    uint64_t reinit_handed_over = 0;
     uint64_t handed_over = 0;     // accepted, caught up, better: the main tracker took the pose
     uint64_t rejected = 0;        // the tracker's recovery found nothing better on the flagged frame
     uint64_t not_better = 0;      // caught up, but not better than the main tracker there
@@ -157,8 +162,12 @@ class AsyncRecovery {
   bool running() const;
   // Starts a recovery on frame `frame` (masks are shared, not copied: the
   // caller must not write into them). False when one is running.
+  // reinitialise: the main tracker lost the track (status lost): the worker
+  // initialises from the silhouettes instead of recovering from main_pose;
+  // pass main_unexplained 1 for frames the main tracker has lost (any tracked
+  // pose of the worker is better there).
   bool Start(uint64_t frame, uint64_t subset, std::vector<cv::Mat> masks, const tracker::Pose& main_pose,
-             double main_unexplained);
+             double main_unexplained, bool reinitialise = false);
   // A frame the main tracker tracked while the recovery runs (no-op when none
   // runs). Abandons the recovery when the buffer is full or the subset differs.
   void AddFrame(uint64_t frame, uint64_t subset, std::vector<cv::Mat> masks, double main_unexplained);
@@ -208,6 +217,7 @@ class AsyncRecovery {
   std::atomic<bool> cancel_{false};
   Frame start_;
   tracker::Pose start_pose_;
+  bool reinitialise_ = false;
   std::deque<Frame> buffer_;
   uint64_t subset_ = 0;
   // Worker's result so far.

@@ -27,6 +27,7 @@ struct Script {
   double catch_up_unexplained = 0.01;
   int lose_at_catch_up = -1;  // this catch-up call (1-based) reports a loss
   uint64_t last_subset = 0;
+  bool reinitialise = false;
   void Open() {
     std::lock_guard<std::mutex> lock(mutex);
     gate_open = true;
@@ -43,9 +44,11 @@ tracker::Pose PoseX(double x) {
 class ScriptedEngine : public RecoveryEngine {
  public:
   explicit ScriptedEngine(Script* s) : s_(s) {}
-  RecoveryStep Recover(uint64_t subset, const std::vector<cv::Mat>& masks, const tracker::Pose& start) override {
+  RecoveryStep Recover(uint64_t subset, const std::vector<cv::Mat>& masks, const tracker::Pose& start,
+                       bool reinitialise) override {
     std::unique_lock<std::mutex> lock(s_->mutex);
     ++s_->recover_calls;
+    s_->reinitialise = reinitialise;
     s_->in_recover = true;
     s_->last_subset = subset;
     s_->cv.notify_all();
@@ -127,6 +130,22 @@ TEST(AsyncRecovery, ARecoveryThatFinishesAfterNFramesHandsOverTheCaughtUpPose) {
   EXPECT_FALSE(s.gave_up);
   // And the next recovery can start.
   EXPECT_TRUE(r->Start(20, kAll, Masks(), PoseX(7), 0.2));
+}
+
+TEST(AsyncRecovery, AReinitialisationAfterALossIsHandedOverWhenTheMainTrackerIsStillLost) {
+  Script s;
+  s.catch_up_unexplained = 0.3;  // any tracked pose beats a lost main tracker (main_unexplained 1)
+  auto r = Make(&s);
+  ASSERT_TRUE(r->Start(1, kAll, Masks(), PoseX(7), 1.0, /*reinitialise=*/true));
+  r->AddFrame(2, kAll, Masks(), 1.0);
+  s.Open();
+  ASSERT_TRUE(r->WaitSettled(kSettle));
+  EXPECT_TRUE(s.reinitialise) << "the engine was asked to re-initialise";
+  const auto h = r->TakeHandover(2);
+  ASSERT_TRUE(h.has_value());
+  EXPECT_DOUBLE_EQ(h->pose.root_translation_m.x(), 101.0);
+  EXPECT_EQ(r->stats().reinit_started, 1u);
+  EXPECT_EQ(r->stats().reinit_handed_over, 1u);
 }
 
 TEST(AsyncRecovery, ARecoveredPoseThatIsNotBetterAfterCatchUpIsDiscarded) {

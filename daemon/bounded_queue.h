@@ -70,6 +70,25 @@ class BoundedQueue {
     not_full_.notify_one();
     return true;
   }
+  // Drops the oldest elements not marked keep until at most n are left
+  // (counted in dropped()). Returns how many were dropped.
+  int TrimTo(int n) {
+    int count = 0;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      for (auto it = items_.begin(); it != items_.end() && static_cast<int>(items_.size()) > n;) {
+        if (it->keep) {
+          ++it;
+          continue;
+        }
+        it = items_.erase(it);
+        ++dropped_;
+        ++count;
+      }
+    }
+    if (count > 0) not_full_.notify_all();
+    return count;
+  }
   void Close() {
     {
       std::lock_guard<std::mutex> lock(mutex_);

@@ -94,9 +94,10 @@ struct TrackerConfig {
   // every set from its own pose while a worker recovers the flagged frame, re-tracks the frames tracked
   // meanwhile and hands its pose over when it explains more. false: inline, stalling the tracker thread.
   bool async_recovery = true;
-  // Frame sets kept for that catch-up (one mask per camera each: 6 x 800x600 = 2.9 MB; 60 = 2 s at 30 fps,
-  // 173 MB); a recovery still running when they are full is abandoned (counted in status.recovery).
-  int recovery_buffer = 60;
+  // Frame sets kept for that catch-up (one mask per camera each: 6 x 800x600 = 2.9 MB; 90 = 3 s at 30 fps,
+  // 260 MB: a re-initialisation in the worker took 1.2 s on an idle machine, 3.7 s on a loaded one); a
+  // recovery still running when they are full is abandoned (counted in status.recovery).
+  int recovery_buffer = 90;
   // How a track starts (first frame, after a loss or a reset): "silhouettes"
   // (the tracker's automatic initialisation) or "ground_truth" (simulated rig
   // only: start from the simulation's true pose; for measuring the pipeline

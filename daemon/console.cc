@@ -93,7 +93,8 @@ std::string FormatSummary(const nlohmann::json& s, const std::vector<std::string
   if (s.contains("backlog"))
     o += "backlog:     tracker input queue: at most " + F("%.0f", D(s, "backlog", "max_depth")) + " of " +
          F("%.0f", D(s, "backlog", "capacity")) + " sets waiting, " + F("%.0f", D(s, "backlog", "dropped")) +
-         " dropped; wait median " + F("%.1f", D(s, "backlog", "wait_ms", "median")) + " ms, p99 " +
+         " dropped; " + F("%.0f", D(s, "backlog", "stalls_bridged")) + " slow fits bridged, " +
+         F("%.0f", D(s, "backlog", "flushes")) + " cut back; wait median " + F("%.1f", D(s, "backlog", "wait_ms", "median")) + " ms, p99 " +
          F("%.1f", D(s, "backlog", "wait_ms", "p99")) + " ms, max " + F("%.1f", D(s, "backlog", "wait_ms", "max")) +
          " ms; silhouette input queue: at most " + F("%.0f", D(s, "backlog", "silhouette", "max_depth")) + " of " +
          F("%.0f", D(s, "backlog", "silhouette", "capacity")) + ", " +
@@ -106,7 +107,8 @@ std::string FormatSummary(const nlohmann::json& s, const std::vector<std::string
       o += ", " + F("%.0f", D(r, "started")) + " started, " + F("%.0f", D(r, "handed_over")) + " handed over, " +
            F("%.0f", D(r, "rejected")) + " rejected, " + F("%.0f", D(r, "not_better")) + " not better, " +
            F("%.0f", D(r, "lost_in_catch_up")) + " lost in catch-up, " + F("%.0f", D(r, "abandoned")) +
-           " abandoned; " + F("%.0f", D(r, "catch_up_frames")) + " catch-up frames, at most " +
+           " abandoned (re-initialisations after a loss: " + F("%.0f", D(r, "reinit_started")) + " started, " +
+           F("%.0f", D(r, "reinit_handed_over")) + " handed over); " + F("%.0f", D(r, "catch_up_frames")) + " catch-up frames, at most " +
            F("%.0f", D(r, "max_buffered")) + " buffered (of " + F("%.0f", D(r, "buffer_capacity")) +
            "), longest recovery " + F("%.0f", D(r, "max_recover_ms")) + " ms";
     o += "\n";

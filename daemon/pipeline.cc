@@ -262,7 +262,41 @@ void Pipeline::TrackerLoop() {
   std::shared_ptr<Work> w;
   // CONETRACK_RECOVERY_TRACE=1: the tracker's slow sets on stderr (diagnosis).
   const bool trace = std::getenv("CONETRACK_RECOVERY_TRACE") != nullptr;
+  // The backlog bridges stalls, not sustained overload (see pipeline.h):
+  // after a fit longer than three frame periods that ends tracking, the sets
+  // queued behind it are kept and tracked in order ("draining") until the
+  // backlog is down to queue_depth; it stops draining and drops the oldest
+  // down to queue_depth when the backlog grows by more than a second of sets
+  // beyond its depth at that fit instead (the tracker cannot catch up), when
+  // it overflows, or when the pipeline stops.
+  // Otherwise each pop first drops all but the newest queue_depth sets, as a
+  // queue of depth queue_depth would.
+  const int depth = std::max(1, config_.pipeline.queue_depth);
+  const double stall_ms = 3000.0 / std::max(1.0, config_.trigger.fps);
+  // How much a draining backlog may grow beyond its depth at the last slow fit
+  // (one second of sets: the cores are shared with a running recovery, the
+  // silhouette stage and, in simulation, the renderer) before it counts as
+  // not catching up.
+  const int grow_slack = std::max(2, static_cast<int>(config_.trigger.fps));
+  bool draining = false;
+  int drain_start_depth = 0;
+  uint64_t drain_start_dropped = 0;
   for (;;) {
+    if (!options_.deterministic) {
+      // Stopping: what is still queued is not waited for (counted as dropped).
+      if (stop_) draining = false;
+      const int size = q_tracker_.size();
+      if (draining && (size <= depth || size > drain_start_depth + grow_slack ||
+                       q_tracker_.dropped() > drain_start_dropped)) {
+        draining = false;
+        if (size > depth) {
+          backlog_flushes_.fetch_add(1);
+          if (trace) std::fprintf(stderr, "tracker: backlog cut back from %d sets (drain started at %d)\n", size,
+                                  drain_start_depth);
+        }
+      }
+      if (!draining) q_tracker_.TrimTo(depth);
+    }
     if (!q_tracker_.Pop(&w, kPoll)) {
       if (q_tracker_.closed() && q_tracker_.size() == 0) break;
       continue;
@@ -289,11 +323,23 @@ void Pipeline::TrackerLoop() {
     if (options_.replay) {
       const auto h = options_.replay->handovers.find(n);
       if (h != options_.replay->handovers.end()) tracker_->ApplyRecordedHandover(h->second);
+      if (options_.replay->recovery_waits.count(n)) tracker_->SkipNextFit();
     }
     if (w->silhouette_done_ns > 0) cost_tracker_wait_.Add(Ms(t0 - w->silhouette_done_ns));
     w->track = tracker_->Track(w->masks, w->set->ground_truth);
     const double track_ms = Ms(drivers::HostNowNs() - t0);
     cost_tracker_.Add(track_ms);
+    // Only a slow fit that ends tracking is bridged (a failed initialisation
+    // is retried on the newest set, not on the sets queued behind it), and
+    // only the first of a drain: a second slow fit while draining must not
+    // move the limits, or repeated slow fits would hold the backlog full.
+    if (!options_.deterministic && !draining && track_ms > stall_ms && q_tracker_.size() > depth &&
+        w->track.status == TrackStatus::kTracking) {
+      stalls_bridged_.fetch_add(1);
+      draining = true;
+      drain_start_depth = q_tracker_.size();
+      drain_start_dropped = q_tracker_.dropped();
+    }
     if (trace && track_ms > 100)
       std::fprintf(stderr, "tracker: set %llu took %.0f ms (status %s, backlog %d)\n",
                    static_cast<unsigned long long>(n), track_ms, TrackStatusName(w->track.status), q_tracker_.size());
@@ -303,6 +349,8 @@ void Pipeline::TrackerLoop() {
     // pose at the same set (the hand-over's timing depends on the machine).
     if (w->track.handed_over && w->recorded && recorder_.recording())
       recorder_.AddEvent({{"event", "recovery_handover"}, {"frame", n}, {"params", w->track.handover_params}});
+    if (w->track.waited && w->recorded && recorder_.recording())
+      recorder_.AddEvent({{"event", "recovery_wait"}, {"frame", n}});
     if (w->track.coverage_lost) {
       std::lock_guard<std::mutex> lock(stats_mutex_);
       ++coverage_flagged_;
@@ -567,6 +615,7 @@ nlohmann::json Pipeline::Status() const {
   j["backlog"] = {{"depth", q_tracker_.size()}, {"max_depth", q_tracker_.max_size()},
                   {"capacity", q_tracker_.capacity()}, {"dropped", q_tracker_.dropped()},
                   {"wait_ms", cost_tracker_wait_.Summary()},
+                  {"stalls_bridged", stalls_bridged_.load()}, {"flushes", backlog_flushes_.load()},
                   {"silhouette", {{"depth", q_silhouette_.size()}, {"max_depth", q_silhouette_.max_size()},
                                   {"capacity", q_silhouette_.capacity()}, {"dropped", q_silhouette_.dropped()}}}};
   j["accuracy"] = Accuracy();

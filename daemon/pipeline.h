@@ -8,12 +8,17 @@
 //
 // Live mode: every queue drops its OLDEST frame set when full (counted as
 // frame_sets dropped), so acquisition never blocks and latency stays bounded.
-// The tracker's input queue holds pipeline.tracker_backlog sets (the others
-// pipeline.queue_depth): the sets that arrive while the tracker is busy with
-// a slow frame (start-up initialisation, re-initialisation) wait instead of
-// being dropped, and are tracked in order once it is done; only when the
-// backlog is full (the tracker cannot keep up) is the oldest dropped. Sets
-// enter it without their grey images (masks and metadata only).
+// The tracker's input queue holds up to pipeline.tracker_backlog sets: the
+// sets that arrive while the tracker is busy with a slow fit (the start-up
+// initialisation, a hand-over's catch-up; any fit longer than three frame
+// periods) wait instead of being dropped, and are tracked in order at
+// tracking speed afterwards. A sustained overload (fits slower than the frame
+// period, no stall) is not queued: the tracker then takes the newest
+// queue_depth sets as before and drops the rest, so the latency stays
+// bounded by the stages' costs; a backlog that grows instead of draining, or
+// overflows, is cut back the same way. Sets enter it without their grey
+// images (masks and metadata only). The silhouette stage's input queue holds
+// pipeline.silhouette_backlog sets (drop-oldest).
 // Deterministic mode (replay, benchmarks): queues wait instead; nothing drops.
 //
 // Background: the first silhouette.background_frames frame sets are learnt as
@@ -78,6 +83,7 @@ struct ReplayScript {
   std::set<uint64_t> recording_drops;           // sets tracked live but missing from frames.ctrk (writer behind)
   // Off-thread recovery hand-overs: before tracking set N the live tracker was started from this pose.
   std::map<uint64_t, std::vector<double>> handovers;
+  std::set<uint64_t> recovery_waits;  // sets the live tracker did not fit (lost, waiting for a re-initialisation)
 };
 
 // Running percentile window (milliseconds).
@@ -195,6 +201,7 @@ class Pipeline {
   // Statistics.
   std::atomic<uint64_t> acquired_{0}, tracked_{0}, published_{0}, learnt_{0};
   std::atomic<uint64_t> camera_frames_dropped_{0};
+  std::atomic<uint64_t> stalls_bridged_{0}, backlog_flushes_{0};  // tracker backlog: slow fits bridged, flushes
   std::atomic<int> cameras_present_{0};
   mutable std::mutex stats_mutex_;
   std::vector<bool> last_present_;

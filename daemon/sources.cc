@@ -294,6 +294,8 @@ ReplayScript MakeReplayScript(const SessionReader& reader) {
       s.resets.insert(f);
     } else if (ev == "recording_drop") {
       s.recording_drops.insert(f);
+    } else if (ev == "recovery_wait") {
+      s.recovery_waits.insert(f);
     } else if (ev == "recovery_handover" && e.contains("params") && e["params"].is_array()) {
       s.handovers[f] = e["params"].get<std::vector<double>>();
     }

@@ -45,6 +45,7 @@ TrackerStage::TrackerStage(tracker::BodyModel model, calib::Rig rig, const Track
     ao.max_buffered_frames = config.recovery_buffer;
     async_ = std::make_unique<AsyncRecovery>(std::make_unique<TrackerRecoveryEngine>(model_, rig_, options_), ao);
     options_.coverage_recovery = false;
+    options_.auto_reinitialise = false;  // a loss is re-initialised by the worker (see the header)
   }
 }
 
@@ -54,7 +55,9 @@ void TrackerStage::Reset() {
   trackers_.clear();
   current_subset_ = 0;
   have_pose_ = false;
+  have_good_pose_ = false;
   force_set_pose_ = false;
+  waiting_ = false;
   if (async_) async_->Cancel();
 }
 
@@ -69,6 +72,8 @@ void TrackerStage::ApplyPose(const tracker::Pose& pose) {
   have_pose_ = true;
   force_set_pose_ = true;
 }
+
+void TrackerStage::SkipNextFit() { skip_next_ = true; }
 
 void TrackerStage::ApplyRecordedHandover(const std::vector<double>& params) {
   if (static_cast<int>(params.size()) == model_.num_params()) ApplyPose(FromStd(params));
@@ -91,6 +96,8 @@ nlohmann::json TrackerStage::RecoveryStatus() const {
   auto r1 = [](double v) { return std::round(v * 10) / 10; };
   j["started"] = s.started;
   j["handed_over"] = s.handed_over;
+  j["reinit_started"] = s.reinit_started;
+  j["reinit_handed_over"] = s.reinit_handed_over;
   j["rejected"] = s.rejected;
   j["not_better"] = s.not_better;
   j["lost_in_catch_up"] = s.lost_in_catch_up;
@@ -118,6 +125,7 @@ TrackerStage::Output TrackerStage::Track(const std::vector<cv::Mat>& masks, cons
   if (async_ && have_pose_ && !seeded) {
     if (auto h = async_->TakeHandover(seq_)) {
       ApplyPose(h->pose);
+      waiting_ = false;
       out.handed_over = true;
       out.handover_params = ToStd(h->pose.ToVector());
     }
@@ -136,6 +144,21 @@ TrackerStage::Output TrackerStage::Track(const std::vector<cv::Mat>& masks, cons
     if (have_pose_) out.params = ToStd(last_pose_.ToVector());
     return out;
   }
+  // Lost, with the worker re-initialising: no fit (a fit from a stale pose
+  // costs 100-200 ms and explains nothing); the set goes to the worker's
+  // catch-up and is published as lost at the last good pose. Replay: where
+  // the live tracker did so (recorded "recovery_wait" events).
+  const bool skip = recovery_ == Recovery::kAsync ? waiting_ && async_->running() : skip_next_;
+  skip_next_ = false;
+  if (skip) {
+    const uint64_t id = ++seq_;
+    if (async_) async_->AddFrame(id, subset, used, 1.0);
+    out.status = TrackStatus::kLost;
+    out.params = ToStd(last_good_pose_.ToVector());
+    out.waited = true;
+    return out;
+  }
+  waiting_ = false;
   auto it = trackers_.find(subset);
   if (it == trackers_.end()) {
     calib::Rig sub;
@@ -152,17 +175,33 @@ TrackerStage::Output TrackerStage::Track(const std::vector<cv::Mat>& masks, cons
   current_subset_ = subset;
   tracker::FrameResult r = it->second->Track(used);
   const uint64_t id = ++seq_;
+  const bool lost = r.status != tracker::TrackStatus::kTracking;
   if (async_) {
+    // For the worker's "better" test a lost main fit scores 1 (nothing explained).
+    const double score = lost ? 1.0 : r.unexplained_fraction;
     if (r.initialised) {
-      async_->Cancel();  // the main tracker re-initialised: the recovery's starting point is gone
+      async_->Cancel();  // the main tracker initialised: a running recovery's starting point is gone
     } else if (async_->running()) {
-      async_->AddFrame(id, subset, used, r.unexplained_fraction);
-    } else if (r.coverage_lost && r.status == tracker::TrackStatus::kTracking) {
-      out.recovery_started = async_->Start(id, subset, used, r.pose, r.unexplained_fraction);
+      async_->AddFrame(id, subset, used, score);
+    } else if (lost && !init_from_truth_) {
+      out.recovery_started = async_->Start(id, subset, used, r.pose, score, /*reinitialise=*/true);
+    } else if (r.coverage_lost && !lost) {
+      out.recovery_started = async_->Start(id, subset, used, r.pose, score);
     }
   }
   last_pose_ = r.pose;
   have_pose_ = true;
+  if (!lost) {
+    last_good_pose_ = r.pose;
+    have_good_pose_ = true;
+  } else if ((recovery_ == Recovery::kAsync || recovery_ == Recovery::kScripted) && !init_from_truth_ &&
+             have_good_pose_ && !r.initialised) {
+    // The main tracker forgot its pose (auto_reinitialise off): go on from the
+    // last good one while the worker re-initialises (no stall here).
+    last_pose_ = last_good_pose_;
+    force_set_pose_ = true;
+    waiting_ = recovery_ == Recovery::kAsync && async_->running();
+  }
   // Without automatic re-initialisation the tracker forgets its pose on a
   // loss; the next frame then starts from the ground truth again.
   if (init_from_truth_ && r.status == tracker::TrackStatus::kLost) have_pose_ = false;

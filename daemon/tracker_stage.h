@@ -23,8 +23,15 @@
 // same set: UseScriptedRecovery() + ApplyRecordedHandover()). With
 // async_recovery false the recovery runs inline in the main tracker, as
 // before (deterministic, but stalls the thread 0.05-1.5 s). A real loss
-// (status lost: RMS, jump) re-initialises synchronously on the main tracker
-// (the pipeline's tracker backlog keeps the sets that arrive meanwhile).
+// (status lost: RMS, jump): inline, the main tracker re-initialises
+// synchronously (1-2 s; the pipeline's tracker backlog keeps the sets that
+// arrive meanwhile); async, the main tracker (auto_reinitialise off) goes on
+// from its last good pose (status lost until it or a hand-over recovers) and
+// the worker initialises from the silhouettes of the lost set, catches up and
+// hands over as for a recovery; meanwhile the sets are not fitted (a fit from
+// the stale pose costs 100-200 ms and explains nothing) but published as lost
+// at the last good pose (Output::waited; recorded as "recovery_wait"). Only the very first fit (no pose to go on
+// from) and ground-truth starts stay on the tracking thread.
 //
 // Units: metres, radians, pixels. Frames: the rig's world (z up).
 // Thread-safety: Track()/Reset()/ApplyRecordedHandover() from one thread (the
@@ -62,6 +69,7 @@ class TrackerStage {
     bool coverage_lost = false;        // the main tracker's coverage test flagged this fit
     double unexplained = -1;           // unexplained foreground fraction of this fit (-1: not measured)
     bool recovery_started = false;     // this set started an off-thread recovery
+    bool waited = false;               // lost, waiting for the worker's re-initialisation: not fitted
     bool handed_over = false;          // a recovered, caught-up pose was applied before this set was fitted
     std::vector<double> handover_params;  // that pose (for the recording's replay event)
   };
@@ -79,9 +87,10 @@ class TrackerStage {
   // recorded hand-overs are applied instead, before the same sets.
   void UseScriptedRecovery();
   void ApplyRecordedHandover(const std::vector<double>& params);
+  void SkipNextFit();  // replay: the next Track() does what the live one did while waiting (Output::waited)
   // "off" | "inline" | "async" | "scripted"
   const char* recovery_mode() const;
-  // {"mode", "started", "handed_over", "rejected", "not_better", "lost_in_catch_up", "abandoned",
+  // {"mode", "started", "handed_over", "reinit_started", "reinit_handed_over", "rejected", "not_better", "lost_in_catch_up", "abandoned",
   //  "catch_up_frames", "running", "buffered", "max_buffered", "buffer_capacity", "last_recover_ms", "max_recover_ms"}
   nlohmann::json RecoveryStatus() const;
   void PartsAndJoints(const std::vector<double>& params, std::vector<PartPose>* parts,
@@ -100,6 +109,10 @@ class TrackerStage {
   bool have_pose_ = false;
   bool init_from_truth_ = false;
   tracker::Pose last_pose_;
+  tracker::Pose last_good_pose_;  // the last fit with status tracking (async: where a lost track goes on from)
+  bool have_good_pose_ = false;
+  bool waiting_ = false;    // lost, waiting for the worker's re-initialisation: fits skipped
+  bool skip_next_ = false;  // replay: the live tracker skipped this set's fit
   bool force_set_pose_ = false;  // a hand-over: the next Track() starts the tracker from last_pose_
   enum class Recovery { kOff, kInline, kAsync, kScripted } recovery_ = Recovery::kOff;
   int recovery_buffer_ = 0;

@@ -3,7 +3,10 @@
 //  - overload: frames arrive faster than the tracker fits them; whole frame
 //    sets are dropped and counted (acquired = learnt + published + dropped),
 //    published frame numbers increase, the latency stays bounded by the
-//    stages' own costs (queues of depth 1 never let work pile up);
+//    stages' own costs (queues of depth 1 never let work pile up), also with
+//    the default tracker backlog (it bridges stalls, not overload);
+//  - start-up: the sets behind the slow first fit wait in the tracker's
+//    backlog and are all tracked;
 //  - degraded rig: a camera withheld from the pipeline (LiveSource's test
 //    hook, as if unplugged) leaves the others running; the status says which
 //    camera is missing, poses keep coming from the cameras left, and the
@@ -96,42 +99,41 @@ TEST(DaemonPipeline, OverloadDropsWholeFrameSetsAndCountsThem) {
   EXPECT_EQ(running["state"], "running");
 }
 
-// With the default tracker backlog, a sustained overload fills it, then
-// drops its oldest sets: counted exactly, poses in frame order, and the
-// latency bounded by the backlog's length (not growing with the run).
-TEST(DaemonPipeline, SustainedOverloadFillsTheBacklogThenDropsTheOldest) {
+// With the default tracker backlog: a sustained overload (every fit a little
+// slower than the frame period, no stall) is not queued in the backlog: the
+// tracker takes the newest set and the rest are dropped and counted, so the
+// latency stays bounded by the stages' costs as with queues of depth 1.
+TEST(DaemonPipeline, SustainedOverloadIsNotQueuedInTheBacklog) {
   TempDir dir("overload_backlog");
   daemon::DaemonConfig c = SmallRig(dir.path(), 90);
-  c.pipeline.tracker_backlog = 20;
+  ASSERT_GT(c.pipeline.tracker_backlog, 20) << "the default backlog";
   daemon::LivePipeline lp = daemon::BuildLivePipeline(c, {});
   Collected got;
   lp.pipeline->SetPoseCallback([&](const daemon::PoseSample& s) { got.Add(s); });
   std::string error;
   ASSERT_TRUE(lp.pipeline->Start(&error)) << error;
-  ASSERT_TRUE(WaitFor([&] { return lp.pipeline->Status()["backlog"]["dropped"].get<uint64_t>() > 0; }, 120))
-      << "90 fps must overflow a 20-set backlog\n" << lp.pipeline->Status().dump();
   ASSERT_TRUE(WaitFor([&] { return got.size() >= 80; }, 120)) << lp.pipeline->Status().dump();
   lp.pipeline->Stop("test");
   const nlohmann::json st = lp.pipeline->Status();
   const auto& fs = st["frame_sets"];
   const uint64_t acquired = fs["acquired"], learnt = fs["learnt_background"], published = fs["published"],
                  dropped = fs["dropped_overload"];
-  std::printf("overload, backlog 20: %llu acquired, %llu learnt, %llu published, %llu dropped; backlog %s; latency %s\n",
+  std::printf("overload, default backlog: %llu acquired, %llu learnt, %llu published, %llu dropped; backlog %s; latency %s\n",
               static_cast<unsigned long long>(acquired), static_cast<unsigned long long>(learnt),
               static_cast<unsigned long long>(published), static_cast<unsigned long long>(dropped),
               st["backlog"].dump().c_str(), st["latency_ms"].dump().c_str());
+  EXPECT_GT(dropped, 0u) << "90 fps must overload the pipeline";
   EXPECT_EQ(acquired, learnt + published + dropped) << "after Stop() every set is learnt, published or dropped";
-  EXPECT_EQ(st["backlog"]["max_depth"].get<int>(), 20) << st["backlog"].dump();
-  EXPECT_GT(st["backlog"]["dropped"].get<uint64_t>(), 0u);
   EXPECT_EQ(published, got.size());
   for (std::size_t i = 1; i < got.poses.size(); ++i) EXPECT_GT(got.poses[i].frame, got.poses[i - 1].frame);
-  // A set waits for at most the 20 sets ahead of it in the tracker's backlog
-  // and the silhouette stage's few, each a tracker fit.
+  // Not queued: the tracker's input never held (nearly) the backlog's capacity.
+  EXPECT_LT(st["backlog"]["max_depth"].get<int>(), st["backlog"]["capacity"].get<int>()) << st["backlog"].dump();
+  // Bounded latency: a few stage costs (plus the silhouette stage's short
+  // queue), not the backlog's length.
   const double tracker_p99 = st["stage_ms"]["tracker"]["p99"].get<double>();
   const double sil_p99 = st["stage_ms"]["silhouette"]["p99"].get<double>();
   const int sil_cap = st["backlog"]["silhouette"]["capacity"].get<int>();
-  EXPECT_LT(st["latency_ms"]["median"].get<double>(), (20 + 3) * tracker_p99 + (sil_cap + 3) * sil_p99 + 100)
-      << st.dump();
+  EXPECT_LT(st["latency_ms"]["median"].get<double>(), 3 * tracker_p99 + (sil_cap + 3) * sil_p99 + 100) << st.dump();
 }
 
 // The start-up initialisation (automatic, from the silhouettes) is slower
