@@ -228,6 +228,60 @@ TEST(Tracker, CoverageTestFlagsAndRecoversAFoldedArm) {
   }
 }
 
+// The reverse term (TrackerOptions::reverse_weight) through the Tracker: a right forearm started folded onto its
+// upper arm (flexion +115 deg off, the arm raised sideways) with the coverage recovery off. Forward only, the fit
+// stays folded (the observed forearm outline is explained by nothing); with the reverse term the same single
+// Track() call unfolds it, given visibility updates (re-matching) after every step: with the default 2 per frame
+// the matches freeze long before a 115 deg fold is undone (the default is tuned for frame-to-frame motion), and a
+// region of interest that holds the true forearm (the samples are taken in the distance transform's box, 20 px
+// around the predicted body by default: with it the fit stops at the box's edge, ~75 deg off). FrameResult carries the reverse statistics; rms_px stays the forward RMS.
+TEST(Tracker, ReverseTermUnfoldsAFoldedForearmWithoutRecovery) {
+  const BodyModel model = BodyModel::DefaultAdult();
+  const calib::Rig rig = calib::MakeRingRig();
+  Pose truth = Pose::Zero(model);
+  truth.joint_angles_rad[model.DofIndex("r_upperarm.abd")] = -1.2;
+  truth.joint_angles_rad[model.DofIndex("r_forearm.flex")] = 0.1;
+  truth.joint_angles_rad[model.DofIndex("l_upperarm.flex")] = 0.5;
+  truth.joint_angles_rad[model.DofIndex("l_forearm.flex")] = 1.2;
+  Pose folded = truth;
+  folded.joint_angles_rad[model.DofIndex("r_forearm.flex")] = 2.1;
+  const auto masks = Render(model, rig, truth);
+  const int d = model.DofIndex("r_forearm.flex");
+  for (const double w : {0.0, 2.0}) {
+    TrackerOptions o;
+    o.coverage_lost_fraction = 0;  // no coverage test / recovery: the fit alone
+    o.auto_reinitialise = false;
+    o.reverse_weight = w;
+    o.max_visibility_updates = -1;  // re-match after every accepted step (ICP), as many steps as it takes
+    o.max_iterations = 40;
+    o.roi_margin_px = 60;  // the outline samples come from the distance transform's box: it must hold the forearm
+    Tracker tracker(model, rig, o);
+    tracker.SetPose(folded);
+    const FrameResult r = tracker.Track(masks);
+    const double err = std::abs(r.pose.joint_angles_rad[d] - truth.joint_angles_rad[d]) * 180 / M_PI;
+    std::printf("reverse weight %.1f: r_forearm.flex error %.1f deg, mpjpe %.1f mm, rms %.3f px, reverse rms %.3f px "
+                "(%d matches), %d iterations\n",
+                w, err, MpjpeMm(model, r.pose, truth), r.rms_px, r.reverse_rms_px, r.num_reverse_matches, r.iterations);
+    if (w == 0) {
+      EXPECT_EQ(r.num_reverse_matches, 0);
+      EXPECT_GT(err, 60.0);
+      EXPECT_GT(MpjpeMm(model, r.pose, truth), 20.0);
+    } else {
+      EXPECT_GT(r.num_reverse_matches, 500);
+      EXPECT_LT(err, 25.0);  // 14.9 deg measured: the hand's flexion takes part of it
+      EXPECT_LT(MpjpeMm(model, r.pose, truth), 6.0);
+    }
+  }
+  TrackerOptions bad;
+  bad.reverse_weight = -1;
+  std::string err;
+  EXPECT_FALSE(bad.IsValid(&err));
+  EXPECT_NE(err.find("reverse_weight"), std::string::npos);
+  bad = TrackerOptions();
+  bad.reverse_sample_step_px = 0;
+  EXPECT_FALSE(bad.IsValid(&err));
+}
+
 // The rest prior scaled by observability (rest_prior_observed_px2): a strong uniform rest prior biases an
 // observed DOF (the abdomen's 8 deg flexion, the right elbow's 50 deg) towards 0; scaled by s / (s + H_jj), it
 // leaves them where the silhouettes put them, while an unobserved DOF (a forearm twist) keeps the full pull.
