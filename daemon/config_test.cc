@@ -135,5 +135,29 @@ TEST(Config, TrackerInitChoicesAndGroundTruthOnlyInSimulation) {
   EXPECT_EQ(LoadDefaultConfig().pipeline.queue_depth, 1);
 }
 
+TEST(Config, BacklogAndAsyncRecoveryKeys) {
+  const DaemonConfig d = LoadDefaultConfig();
+  EXPECT_TRUE(d.tracker.async_recovery);
+  EXPECT_EQ(d.tracker.recovery_buffer, 90);
+  EXPECT_EQ(d.pipeline.tracker_backlog, 90);
+  EXPECT_EQ(d.pipeline.silhouette_backlog, 8);
+  const DaemonConfig c = ParseConfig(
+      "tracker:\n  async_recovery: false\n  recovery_buffer: 7\npipeline:\n  tracker_backlog: 5\n"
+      "  silhouette_backlog: 3\n", "t.yaml");
+  EXPECT_FALSE(c.tracker.async_recovery);
+  EXPECT_EQ(c.tracker.recovery_buffer, 7);
+  EXPECT_EQ(c.pipeline.tracker_backlog, 5);
+  EXPECT_EQ(c.pipeline.silhouette_backlog, 3);
+  // Round trip (sessions store the configuration as YAML; replay reads async_recovery from it).
+  const DaemonConfig r = ParseConfig(ConfigToYaml(c), "again");
+  EXPECT_FALSE(r.tracker.async_recovery);
+  EXPECT_EQ(r.tracker.recovery_buffer, 7);
+  EXPECT_EQ(r.pipeline.tracker_backlog, 5);
+  EXPECT_EQ(r.pipeline.silhouette_backlog, 3);
+  const std::string bad = ErrorOf("pipeline:\n  tracker_backlog: 0\n");
+  EXPECT_NE(bad.find("pipeline.tracker_backlog"), std::string::npos) << bad;
+  EXPECT_NE(ErrorOf("tracker:\n  recovery_buffer: -1\n").find("tracker.recovery_buffer"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace conetrack::daemon
