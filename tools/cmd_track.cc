@@ -78,12 +78,12 @@ const char* kUsage =
     "                       neck, trunk and thighs separately\n"
     "  --bootstrap-select N choose the start among the N best posture candidates by a short bootstrap each\n"
     "                       (static objects, overall scale) scored on the raw masks (0/1: off)\n"
-    "  --hull-shape         after the subject fit, the half-axes a, b of head, neck, trunk and thighs measured\n"
-    "                       on the visual hull of the person masks (tracker/hull_shape.h), pose re-fitted\n"
-    "  --hull-parts LIST    parts of --hull-shape (default head,neck,pelvis,abdomen,thorax,l_thigh,r_thigh)\n"
+    "  --hull-shape / --no-hull-shape  after the subject fit, the half-axes a, b of --hull-parts measured on\n"
+    "                       the visual hull of the person masks (tracker/hull_shape.h), pose re-fitted (default on)\n"
+    "  --hull-parts LIST    parts of --hull-shape (default head,neck,thorax)\n"
     "  --hull-before-fit    --hull-shape before the subject fit (overall scale, part descent) instead of after\n"
     "  --hull-frames N      bootstrap frames whose hulls are used (evenly spaced; default 1: frame 0)\n"
-    "  --hull-iterations N  estimate / re-fit rounds (default 2)\n"
+    "  --hull-iterations N  estimate / re-fit rounds (default 3)\n"
     "  --hull-method M      tangents (default: ellipse fitted to the hull section's tangents from each camera)\n"
     "                       or spread (quantile of the section's spread)\n"
     "  --hull-quantile Q    quantile of the section spread (method spread; default 0.9)\n"
@@ -243,6 +243,7 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--posture-hull-weight") { if (!real0(i, "--posture-hull-weight", &posture_hull_weight)) return 2; }
     else if (a == "--posture-hull-step") { if (!real(i, "--posture-hull-step", &posture_hull_step)) return 2; }
     else if (a == "--hull-shape") hull_shape = true;
+    else if (a == "--no-hull-shape") hull_shape = false;
     else if (a == "--hull-before-fit") hull_before = hull_shape = true;
     else if (a == "--hull-parts") {
       if (i + 1 >= argc) return Fail("--hull-parts needs a comma-separated list of part names");

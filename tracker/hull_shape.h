@@ -47,7 +47,9 @@
 namespace conetrack::tracker {
 
 struct HullShapeOptions {
-  std::vector<std::string> parts = {"head", "neck", "pelvis", "abdomen", "thorax", "l_thigh", "r_thigh"};
+  // Utrecht (tracker/README.md): head, neck and thorax; with pelvis, abdomen and thighs too the trunk and thighs
+  // absorb the forearms on the lap and the chair seat (abdomen b x1.5, thigh b x1.2) and the run is worse.
+  std::vector<std::string> parts = {"head", "neck", "thorax"};
   double voxel_m = 0.01;       // carving voxel edge (rig units)
   double end_trim = 0.15;      // fraction of the axis length left out at each end
   double reach = 2.0;          // voxels farther than reach * max(a, b) from the axis are ignored

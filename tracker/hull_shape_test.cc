@@ -104,6 +104,7 @@ TEST(HullShape, CarvedHullReprojectsOntoTheMasks) {
 TEST(HullShape, EstimatesKnownHalfAxes) {
   const Scene s = MakeScene();
   HullShapeOptions o;
+  o.parts = {"head", "neck", "pelvis", "abdomen", "thorax", "l_thigh", "r_thigh"};
   o.voxel_m = 0.006;
   const VoxelHull hull = CarveVisualHullAround(s.rig, s.masks, s.pose.root_translation_m, 1.5, o.voxel_m, 0.02);
   const std::vector<PartSection> sec = EstimatePartSections(s.tracking, s.pose, hull.OccupiedCentres(), &s.rig, o);

@@ -651,6 +651,12 @@ TrackSessionOptions TrackSessionDefaults() {
   o.temporal_prior_weight = 3000;
   o.jump_reject_mm = 15;
   o.jump_min_gain_px = 0.5;
+  // Head, neck and thorax cross-sections from the visual hull after the subject fit, 3 rounds (Utrecht 426
+  // frames: 2.45 -> 2.03 px, IoU 0.845/0.769/0.842/0.814 -> 0.874/0.820/0.871/0.829 with 132 background frames;
+  // 2.06 -> 2.01 px, 0.884/0.828/0.883/0.836 -> 0.888/0.837/0.890/0.840 with 40).
+  o.hull_shape = true;
+  o.hull_shape_options.parts = {"head", "neck", "thorax"};
+  o.hull_shape_iterations = 3;
   return o;
 }
 

@@ -132,11 +132,13 @@ struct TrackSessionOptions {
   // Subject shape from the visual hull (hull_shape.h), after (or before) the subject fit of every start: the half-axes a, b
   // of hull_shape.parts are measured on the visual hull of the person masks (observed minus static objects) at
   // the fitted poses of hull_shape_frames bootstrap frames (evenly spaced), applied, and the pose re-fitted;
-  // hull_shape_iterations times. Deterministic (no re-tracking per candidate model). Off by default.
+  // hull_shape_iterations times. Deterministic (no re-tracking per candidate model). Off in this struct, on in
+  // TrackSessionDefaults() (Utrecht, head / neck / thorax, 3 rounds: 2.45 -> 2.03 px with 132 background frames,
+  // 2.06 -> 2.01 px with 40; tracker/README.md).
   bool hull_shape = false;
   HullShapeOptions hull_shape_options;
   int hull_shape_frames = 1;
-  int hull_shape_iterations = 2;
+  int hull_shape_iterations = 3;
   bool hull_shape_before_fit = false;  // run it before the subject fit (scale, part descent) instead of after
   // Temporal prior of the tracking (not of the bootstrap): when > 0, TrackerOptions::prior_weight of the
   // per-frame tracker (px^2/rad^2, the pull of every joint angle towards its value at the frame's start, i.e.
@@ -207,7 +209,7 @@ struct TrackSessionResult {
 
 // The defaults of `conetrack track` (and of its ctest) for real footage, which differ from the synthetic rig's
 // TrackerOptions where measured on Utrecht (tracker/README.md): lost_rms_px, no constant-velocity prediction,
-// the temporal prior and the jump rejection.
+// the temporal prior, the jump rejection and the hull cross-sections of head, neck and thorax (hull_shape).
 TrackSessionOptions TrackSessionDefaults();
 
 // Runs the whole session; throws std::runtime_error with a clear message on
