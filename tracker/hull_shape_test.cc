@@ -114,7 +114,7 @@ TEST(HullShape, EstimatesKnownHalfAxes) {
     ASSERT_TRUE(p.ok) << p.name << ": " << p.voxels << " voxels";
     // The hull of 8 views circumscribes the section (an octagon around the ellipse) and the voxels add
     // ~ half a voxel: the estimate is slightly large; 12 % covers both, while the model's own half-axes are
-    // 10-43 % off (15-30 % for every b).
+    // 10-30 % off (15-30 % for every b).
     EXPECT_NEAR(p.a / truth.a, 1.0, 0.12) << p.name << " a " << p.a << " true " << truth.a;
     EXPECT_NEAR(p.b / truth.b, 1.0, 0.12) << p.name << " b " << p.b << " true " << truth.b;
   }
