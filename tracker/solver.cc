@@ -210,8 +210,9 @@ void ContourFitProblem::UpdateVisibility(const Pose& pose) {
     ForEachCapPoint(false, true, false, [&](int c, int p, int idx, const Eigen::Vector2d& pixel,
                                      const Eigen::Matrix<double, 2, 6>&) {
       const bool outline = silhouettes_.PartPolygon(c, p).Depth(pixel) < 0.5;
-      const bool hidden = options.visibility && silhouettes_.Hidden(c, p, pixel, kReverseMarginPx, &occluders);
-      matcher_.SetPoint(idx, pixel, outline && !hidden);
+      matcher_.SetPoint(idx, pixel,
+                        outline && !(options.visibility &&
+                                     silhouettes_.Hidden(c, p, pixel, kReverseMarginPx, &occluders)));
     });
     matcher_.Match(*outlines_, options.reverse_max_distance_px);
     if (matcher_.num_samples() > 0 && !matcher_.matches().empty())
