@@ -124,10 +124,13 @@ TrackerStage::Output TrackerStage::Track(const std::vector<cv::Mat>& masks, cons
   // A finished recovery, caught up to the last frame fitted: start this set from its pose.
   if (async_ && have_pose_ && !seeded) {
     if (auto h = async_->TakeHandover(seq_)) {
-      ApplyPose(h->pose);
+      // Applied through the parameter vector, exactly as a replay applies the
+      // recorded event (the root rotation matrix rebuilt from its rotation
+      // vector differs from the worker's in the last bits).
+      out.handover_params = ToStd(h->pose.ToVector());
+      ApplyRecordedHandover(out.handover_params);
       waiting_ = false;
       out.handed_over = true;
-      out.handover_params = ToStd(h->pose.ToVector());
     }
   }
   uint64_t subset = 0;
