@@ -1,5 +1,7 @@
 #include "daemon/async_recovery.h"
 
+#include <pthread.h>
+#include <signal.h>
 #include <sys/resource.h>
 #include <sys/syscall.h>
 #include <unistd.h>
@@ -84,7 +86,16 @@ AsyncRecovery::AsyncRecovery(std::unique_ptr<RecoveryEngine> engine, Options opt
     : engine_(std::move(engine)), options_(options) {
   if (options_.max_buffered_frames < 1) options_.max_buffered_frames = 1;
   engine_->cancel_flag = &cancel_;
+  // The worker never takes a process signal: conetrackd waits for SIGTERM /
+  // SIGINT / SIGHUP with sigtimedwait() on its main thread and blocks them
+  // only after building the pipeline; a thread created before that with them
+  // unblocked would receive SIGTERM and die with the default action (seen:
+  // exit 143, no STOPPING=1). The new thread inherits the mask set here.
+  sigset_t all, old;
+  sigfillset(&all);
+  pthread_sigmask(SIG_BLOCK, &all, &old);
   worker_ = std::thread([this] { Loop(); });
+  pthread_sigmask(SIG_SETMASK, &old, nullptr);
 }
 
 AsyncRecovery::~AsyncRecovery() {

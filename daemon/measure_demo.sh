@@ -7,7 +7,7 @@
 set -eu
 base=$1; new=$2; runs=${3:-3}; frames=${4:-300}; out=${5:-/tmp/conetrackd-measure}
 mkdir -p "$out"; cd "$out"
-printf '| run | build | load avg (1 min) at start | acquired | tracked | dropped | tracker ms median / p99 | latency ms median / p99 | error vs truth mean / median mm |\n|---|---|---|---|---|---|---|---|---|\n'
+printf '| run | build | load avg (1 min) at start | acquired | tracked | of which status tracking | dropped | tracker ms median / p99 | latency ms median / p99 | error vs truth mean / median mm |\n|---|---|---|---|---|---|---|---|---|---|\n'
 i=1
 while [ "$i" -le "$runs" ]; do
   for which in base new; do
@@ -19,8 +19,8 @@ while [ "$i" -le "$runs" ]; do
       /^frame sets:/ { acq=$3; for (k=1;k<=NF;k++) { if ($k=="tracked,") tr=$(k-1); if ($k=="dropped") dr=$(k-1) } }
       /^latency:/ { for (k=1;k<=NF;k++) { if ($k=="median") lm=$(k+1); if ($k=="p99") lp=$(k+1) } }
       /^stage cost:/ { for (k=1;k<=NF;k++) if ($k=="tracker") { split($(k+1), a, "/"); tm=a[1]; tp=a[2] } }
-      /^accuracy:/ { for (k=1;k<=NF;k++) { if ($k=="mean") em=$(k+1); if ($k=="median") ed=$(k+1) } }
-      END { printf "| %s | %s | %s | %s | %s | %s | %s / %s | %s / %s | %s / %s |\n", run, which, load, acq, tr, dr, tm, tp, lm, lp, em, ed }' "$log"
+      /^accuracy:/ { for (k=1;k<=NF;k++) { if ($k=="mean") em=$(k+1); if ($k=="median") ed=$(k+1); if ($k=="over") ok=$(k+1) } }
+      END { printf "| %s | %s | %s | %s | %s | %s | %s | %s / %s | %s / %s | %s / %s |\n", run, which, load, acq, tr, ok, dr, tm, tp, lm, lp, em, ed }' "$log"
   done
   i=$((i + 1))
 done
