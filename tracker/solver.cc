@@ -192,9 +192,9 @@ void ContourFitProblem::UpdateVisibility(const Pose& pose) {
                                                   const Eigen::Matrix<double, 2, 6>&) {
     ruling_theta_[ri] = theta;
     ruling_theta_valid_[ri] = 1;
-    const bool hidden =
-        options.visibility && silhouettes_.Hidden(c, p, pixel, -options.visibility_margin_px, &occluders);
-    if (i >= 0 && i < S) {
+    if (i >= 0 && i < S) {  // a forward sample (k = -1, S: the ruling's ends, reverse term only)
+      const bool hidden =
+          options.visibility && silhouettes_.Hidden(c, p, pixel, -options.visibility_margin_px, &occluders);
       hidden_[ri * S + i] = hidden ? 1 : 0;
       if (reverse && !hidden && active_parts[p] && images_ && (*images_)[c].Lookup(pixel.x(), pixel.y(), &d, &grad))
         ++forward_points;
@@ -208,7 +208,7 @@ void ContourFitProblem::UpdateVisibility(const Pose& pose) {
   if (reverse) {
     // Cap points on the outer outline of the part's own polygon (not seen through it), not hidden by others.
     ForEachCapPoint(false, true, false, [&](int c, int p, int idx, const Eigen::Vector2d& pixel,
-                                     const Eigen::Matrix<double, 2, 6>&) {
+                                            const Eigen::Matrix<double, 2, 6>&) {
       const bool outline = silhouettes_.PartPolygon(c, p).Depth(pixel) < 0.5;
       matcher_.SetPoint(idx, pixel,
                         outline && !(options.visibility &&
