@@ -267,8 +267,9 @@ void Pipeline::TrackerLoop() {
   // queued behind it are kept and tracked in order ("draining") until the
   // backlog is down to queue_depth; it stops draining and drops the oldest
   // down to queue_depth when the backlog grows by more than a second of sets
-  // beyond its depth at that fit instead (the tracker cannot catch up), when
-  // it overflows, or when the pipeline stops.
+  // beyond its depth at that fit instead, or is not drained after as long as
+  // the stall lasted (the tracker cannot catch up), or when the pipeline
+  // stops. A full backlog drops its oldest set (as every queue does).
   // Otherwise each pop first drops all but the newest queue_depth sets, as a
   // queue of depth queue_depth would.
   const int depth = std::max(1, config_.pipeline.queue_depth);
@@ -280,14 +281,14 @@ void Pipeline::TrackerLoop() {
   const int grow_slack = std::max(2, static_cast<int>(config_.trigger.fps));
   bool draining = false;
   int drain_start_depth = 0;
-  uint64_t drain_start_dropped = 0;
+  int64_t drain_deadline_ns = 0;
   for (;;) {
     if (!options_.deterministic) {
       // Stopping: what is still queued is not waited for (counted as dropped).
       if (stop_) draining = false;
       const int size = q_tracker_.size();
       if (draining && (size <= depth || size > drain_start_depth + grow_slack ||
-                       q_tracker_.dropped() > drain_start_dropped)) {
+                       drivers::HostNowNs() > drain_deadline_ns)) {
         draining = false;
         if (size > depth) {
           backlog_flushes_.fetch_add(1);
@@ -338,7 +339,10 @@ void Pipeline::TrackerLoop() {
       stalls_bridged_.fetch_add(1);
       draining = true;
       drain_start_depth = q_tracker_.size();
-      drain_start_dropped = q_tracker_.dropped();
+      // A drain may last as long as the stall it follows (at least 1 s): a
+      // tracker faster than the frame rate drains the sets of a stall in a
+      // fraction of it (idle: 36 sets of a 1.2 s initialisation in ~0.35 s).
+      drain_deadline_ns = drivers::HostNowNs() + static_cast<int64_t>(std::max(track_ms, 1000.0) * 1e6);
     }
     if (trace && track_ms > 100)
       std::fprintf(stderr, "tracker: set %llu took %.0f ms (status %s, backlog %d)\n",
