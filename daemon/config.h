@@ -87,8 +87,8 @@ struct TrackerConfig {
   // Silhouette-coverage test (tracker/coverage.h): a fit leaving more than this fraction of the observed
   // foreground unexplained is taken as lost although its RMS is low (a limb folded into the torso); 0 disables.
   double coverage_lost_fraction = 0.05;
-  // On such a frame: re-fit the least supported limb chains / re-initialise (costs 0.1-1.5 s on that frame,
-  // the pipeline drops the sets that arrive meanwhile), or false: only flag it (status "lost").
+  // On such a frame: re-fit the least supported limb chains / re-initialise (0.05-1.5 s; off the tracking
+  // thread with async_recovery, else inline on that frame), or false: only flag it.
   bool coverage_recovery = true;
   // Run those recoveries off the tracking thread (daemon/async_recovery.h): the main tracker keeps tracking
   // every set from its own pose while a worker recovers the flagged frame, re-tracks the frames tracked
