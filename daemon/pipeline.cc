@@ -267,8 +267,8 @@ void Pipeline::TrackerLoop() {
   // queued behind it are kept and tracked in order ("draining") until the
   // backlog is down to queue_depth; it stops draining and drops the oldest
   // down to queue_depth when the backlog grows by more than a second of sets
-  // beyond its depth at that fit instead, or is not drained after as long as
-  // the stall lasted (the tracker cannot catch up), or when the pipeline
+  // beyond its depth at that fit instead, or is not drained after twice as
+  // long as the stall lasted (the tracker cannot catch up), or when the pipeline
   // stops. A full backlog drops its oldest set (as every queue does).
   // Otherwise each pop first drops all but the newest queue_depth sets, as a
   // queue of depth queue_depth would.
@@ -339,10 +339,11 @@ void Pipeline::TrackerLoop() {
       stalls_bridged_.fetch_add(1);
       draining = true;
       drain_start_depth = q_tracker_.size();
-      // A drain may last as long as the stall it follows (at least 1 s): a
-      // tracker faster than the frame rate drains the sets of a stall in a
-      // fraction of it (idle: 36 sets of a 1.2 s initialisation in ~0.35 s).
-      drain_deadline_ns = drivers::HostNowNs() + static_cast<int64_t>(std::max(track_ms, 1000.0) * 1e6);
+      // A drain may last twice as long as the stall it follows (at least 2 s):
+      // a tracker faster than the frame rate drains the sets of a stall in a
+      // fraction of it (idle: 36 sets of a 1.2 s initialisation in ~0.35 s),
+      // but hand-overs (their catch-up waits) and recoveries share the cores.
+      drain_deadline_ns = drivers::HostNowNs() + static_cast<int64_t>(std::max(2 * track_ms, 2000.0) * 1e6);
     }
     if (trace && track_ms > 100)
       std::fprintf(stderr, "tracker: set %llu took %.0f ms (status %s, backlog %d)\n",
