@@ -78,6 +78,9 @@ void ReverseMatcher::Match(const std::vector<std::vector<Eigen::Vector2d>>& obse
   scratch_.clear();
   num_samples_ = num_rejected_ = 0;
   along_.resize(pixel_.size());
+  chord_len2_.resize(pixel_.size());
+  chord_e_.resize(pixel_.size());
+  chord_n_.resize(pixel_.size());
   for (auto& list : camera_blocks_) list.clear();
   for (int bi = 0; bi < static_cast<int>(blocks_.size()); ++bi) {
     Block& b = blocks_[bi];
@@ -96,6 +99,19 @@ void ReverseMatcher::Match(const std::vector<std::vector<Eigen::Vector2d>>& obse
       b.box[3] = std::max(b.box[3], x.y());
     }
     if (!b.any) continue;
+    if (!b.straight)
+      for (int k = 0; k < b.size; ++k) {  // the chords from point i to the next j, for every sample of Match
+        const int i = b.first + k, j = k + 1 < b.size ? i + 1 : b.first;
+        chord_len2_[i] = 0;  // no chord
+        if (!visible_[i] || j == i || !visible_[j]) continue;
+        const Eigen::Vector2d e = pixel_[j] - pixel_[i];
+        const double len2 = e.squaredNorm();
+        if (len2 < 1e-12) continue;
+        const double len = std::sqrt(len2);
+        chord_len2_[i] = len2;
+        chord_e_[i] = e;
+        chord_n_[i] = Eigen::Vector2d(-e.y() / len, e.x() / len);
+      }
     if (b.camera >= static_cast<int>(camera_blocks_.size())) camera_blocks_.resize(b.camera + 1);
     camera_blocks_[b.camera].push_back(bi);
     const int last = b.first + b.size - 1;
@@ -109,6 +125,11 @@ void ReverseMatcher::Match(const std::vector<std::vector<Eigen::Vector2d>>& obse
         b.normal = Eigen::Vector2d(-b.u.y(), b.u.x());
         b.spacing = b.length / std::max(1, b.size - 2);
         for (int k = 0; k < b.size; ++k) along_[b.first + k] = b.u.dot(pixel_[b.first + k] - pixel_[b.first]);
+        // Largest distance of a visible point from the line (lens distortion bends the projected ruling).
+        b.deviation = 0;
+        for (int k = 0; k < b.size; ++k)
+          if (visible_[b.first + k])
+            b.deviation = std::max(b.deviation, std::abs(b.normal.dot(pixel_[b.first + k] - pixel_[b.first])));
       }
     }
   }
@@ -117,22 +138,62 @@ void ReverseMatcher::Match(const std::vector<std::vector<Eigen::Vector2d>>& obse
     const std::vector<Eigen::Vector2d>& samples = observed[c];
     const std::vector<int>& list = camera_blocks_[c];
     const int nb = static_cast<int>(list.size());
+    if (samples.empty() || nb == 0) {
+      num_rejected_ += static_cast<int>(samples.size());
+      continue;
+    }
+    // Bucket grid over the camera's blocks: a block is listed in every cell its box, grown by the cap, touches.
+    // A sample outside a block's grown box cannot match it (the box test below with best <= cap rejects it), so
+    // visiting only its cell's blocks, in the same order, gives the same matches as visiting all of them.
+    const double cap = max_distance_px;
+    double gx0 = 1e300, gy0 = 1e300, gx1 = -1e300, gy1 = -1e300;
+    for (int bi : list) {
+      const Block& b = blocks_[bi];
+      gx0 = std::min(gx0, b.box[0] - cap), gy0 = std::min(gy0, b.box[1] - cap);
+      gx1 = std::max(gx1, b.box[2] + cap), gy1 = std::max(gy1, b.box[3] + cap);
+    }
+    const double cell = std::max(4.0, cap);
+    const int gw = std::clamp(static_cast<int>((gx1 - gx0) / cell) + 1, 1, 4096);
+    const int gh = std::clamp(static_cast<int>((gy1 - gy0) / cell) + 1, 1, 4096);
+    const double inv = 1.0 / cell;
+    auto cell_x = [&](double x) { return std::clamp(static_cast<int>(std::floor((x - gx0) * inv)), 0, gw - 1); };
+    auto cell_y = [&](double y) { return std::clamp(static_cast<int>(std::floor((y - gy0) * inv)), 0, gh - 1); };
+    cell_start_.assign(static_cast<size_t>(gw) * gh + 1, 0);
+    for (int pass = 0; pass < 2; ++pass) {
+      if (pass == 1) {
+        for (size_t i = 1; i < cell_start_.size(); ++i) cell_start_[i] += cell_start_[i - 1];
+        cell_blocks_.resize(cell_start_.back());
+        cell_fill_.assign(cell_start_.begin(), cell_start_.end() - 1);
+      }
+      for (int at = 0; at < nb; ++at) {
+        const Block& b = blocks_[list[at]];
+        const int x0 = cell_x(b.box[0] - cap), x1 = cell_x(b.box[2] + cap);
+        const int y0 = cell_y(b.box[1] - cap), y1 = cell_y(b.box[3] + cap);
+        for (int y = y0; y <= y1; ++y)
+          for (int x = x0; x <= x1; ++x) {
+            const size_t ci = static_cast<size_t>(y) * gw + x;
+            if (pass == 0)
+              ++cell_start_[ci + 1];
+            else
+              cell_blocks_[cell_fill_[ci]++] = at;  // ascending positions in `list`
+          }
+      }
+    }
     int previous = 0;  // position in `list` of the block that matched the previous sample
     for (int s = 0; s < static_cast<int>(samples.size()); ++s) {
       const Eigen::Vector2d& q = samples[s];
       Candidate cand(max_distance_px);
       int matched_at = previous;
-      for (int o = 0; o < nb; ++o) {
-        // Consecutive samples are neighbours on the outline: the previous sample's block first gives a small
-        // bound early, and the box test then skips most blocks.
-        const int at = o == 0 ? previous : (o <= previous ? o - 1 : o);
+      auto visit = [&](int at) {
         const Block& b = blocks_[list[at]];
         const bool was_found = cand.found;
         const double was_best = cand.best;
         const double best = cand.best;
         if (q.x() < b.box[0] - best || q.x() > b.box[2] + best || q.y() < b.box[1] - best || q.y() > b.box[3] + best)
-          continue;
+          return;
         if (b.line) {
+          // No point of the block, and so no foot on its line, is nearer than |n . (q - z1)| - deviation.
+          if (std::abs(b.normal.dot(q - pixel_[b.first])) - b.deviation >= best + 1e-6) return;
           // The ruling's line, where q's foot is within [z1, z2] and one spacing of a visible point.
           const double t = b.u.dot(q - pixel_[b.first]);
           if (t >= 0 && t <= b.length) {
@@ -155,19 +216,26 @@ void ReverseMatcher::Match(const std::vector<std::vector<Eigen::Vector2d>>& obse
             const double dn = std::sqrt(dn2);
             cand.Offer(dn, i, dn > 1e-9 ? Eigen::Vector2d(d / dn) : Eigen::Vector2d(1, 0), true);
           }
-          if (b.straight) continue;
-          const int j = k + 1 < b.size ? i + 1 : b.first;  // closed: the last point joins the first
-          if (j == i || !visible_[j]) continue;
-          const Eigen::Vector2d e = pixel_[j] - pixel_[i];
-          const double len2 = e.squaredNorm();
-          if (len2 < 1e-12) continue;
-          const double t = d.dot(e) / len2;
+          if (b.straight || chord_len2_[i] == 0) continue;
+          // The chord to the next point (closed: the last point joins the first), when q's foot is inside it.
+          const Eigen::Vector2d& normal = chord_n_[i];
+          const double dl = std::abs(normal.dot(d));
+          if (dl >= cand.best) continue;  // Offer would reject it
+          const double t = d.dot(chord_e_[i]) / chord_len2_[i];
           if (t <= 0 || t >= 1) continue;
-          const double len = std::sqrt(len2);
-          const Eigen::Vector2d normal(-e.y() / len, e.x() / len);
-          cand.Offer(std::abs(normal.dot(d)), t < 0.5 ? i : j, normal, false);
+          const int j = k + 1 < b.size ? i + 1 : b.first;
+          cand.Offer(dl, t < 0.5 ? i : j, normal, false);
         }
         if (cand.found && (!was_found || cand.best < was_best)) matched_at = at;
+      };
+      // Consecutive samples are neighbours on the outline: the previous sample's block first gives a small bound
+      // early, and the box test then skips most blocks; then the others in ascending order.
+      const bool in_grid = q.x() >= gx0 && q.x() <= gx1 && q.y() >= gy0 && q.y() <= gy1;
+      if (in_grid) {
+        visit(previous);
+        const size_t ci = static_cast<size_t>(cell_y(q.y())) * gw + cell_x(q.x());
+        for (int k = cell_start_[ci]; k < cell_start_[ci + 1]; ++k)
+          if (cell_blocks_[k] != previous) visit(cell_blocks_[k]);
       }
       previous = matched_at;
       if (!cand.found) {
