@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 
 namespace conetrack::tracker {
 
@@ -24,7 +26,20 @@ void SampleObservedOutline(const cv::Mat& mask, cv::Rect roi, int step_px, std::
   for (int y = roi.y; y < roi.y + roi.height; ++y) {
     const unsigned char* row = mask.ptr<unsigned char>(y);
     const unsigned char* next = y + 1 < roi.y + roi.height ? mask.ptr<unsigned char>(y + 1) : nullptr;
-    for (int x = roi.x; x < roi.x + roi.width; ++x) {
+    const int end = roi.x + roi.width;
+    for (int x = roi.x; x < end; ++x) {
+      // Runs of 8 pixels equal to their right and lower neighbours (bytewise) hold no crossing: skip them.
+      while (x + 8 < end) {
+        std::uint64_t a, b, n;
+        std::memcpy(&a, row + x, 8);
+        std::memcpy(&b, row + x + 1, 8);
+        if (a != b) break;
+        if (next) {
+          std::memcpy(&n, next + x, 8);
+          if (a != n) break;
+        }
+        x += 8;
+      }
       const bool fg = row[x] != 0;
       if (x + 1 < roi.x + roi.width && fg != (row[x + 1] != 0)) keep(x + 0.5, y);
       if (next && fg != (next[x] != 0)) keep(x, y + 0.5);

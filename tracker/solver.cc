@@ -83,7 +83,7 @@ static double AngleDistance(double a, double b) {
 
 template <typename PointFn>
 void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, bool with_ends, bool all_parts,
-                                     PointFn&& fn) {
+                                     PointFn&& fn, bool ends_matched_only) {
   const int P = model_.num_parts(), Ncam = static_cast<int>(rig_.cameras.size());
   const int S = options.samples_per_ruling;
   if (static_cast<int>(hidden_.size()) != Ncam * P * 2 * S) hidden_.assign(Ncam * P * 2 * S, 0);
@@ -111,6 +111,8 @@ void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, bool 
         const Eigen::Matrix<double, 1, 6> dtheta =
             (with_jacobian && options.use_sliding) ? SlidingThetaJacobian(cone, theta, world_from_cone, C) : zero;
         for (int i = with_ends ? -1 : 0; i < (with_ends ? S + 1 : S); ++i) {
+          // A ruling's end enters the cost only through its frozen reverse matches: skip the unmatched ones.
+          if (ends_matched_only && (i < 0 || i >= S) && !matcher_.has_matches(ReverseIndex(ri + r, i))) continue;
           const double z = i < 0 ? cone.z1 : i >= S ? cone.z2 : RulingSampleZ(cone, i, S);
           if (!ContourPointJacobian(cone, world_from_cone, cam, theta, z, with_jacobian && options.use_sliding, dtheta,
                                     &pixel, &J))
@@ -257,8 +259,9 @@ double ContourFitProblem::Evaluate(const Pose& pose, bool with_jacobian, FitStat
       }
     }
   };
-  ForEachPoint(pose, with_jacobian, reverse, false, [&](int c, int p, int ri, int i, double, const Eigen::Vector2d& pixel,
-                                                        const Eigen::Matrix<double, 2, 6>& J) {
+  ForEachPoint(
+      pose, with_jacobian, reverse, false,
+      [&](int c, int p, int ri, int i, double, const Eigen::Vector2d& pixel, const Eigen::Matrix<double, 2, 6>& J) {
     if (reverse) {
       reverse_rows(p, ReverseIndex(ri, i), pixel, J);
       if (i < 0 || i >= S) return;
@@ -283,7 +286,7 @@ double ContourFitProblem::Evaluate(const Pose& pose, bool with_jacobian, FitStat
       M_[p].noalias() += (w * g.transpose()) * g;
       b_[p].noalias() += (w * d) * g.transpose();
     }
-  });
+  }, /*ends_matched_only=*/true);
   if (reverse)
     ForEachCapPoint(with_jacobian, false, true, [&](int, int p, int idx, const Eigen::Vector2d& pixel,
                                                     const Eigen::Matrix<double, 2, 6>& J) {
@@ -374,10 +377,12 @@ void ContourFitProblem::ReverseResiduals(const Pose& pose, Eigen::VectorXd* r, E
       }
     }
   };
-  ForEachPoint(pose, J != nullptr, true, false, [&](int, int p, int ri, int i, double, const Eigen::Vector2d& pixel,
-                                                    const Eigen::Matrix<double, 2, 6>& Jp) {
-    rows(p, ReverseIndex(ri, i), pixel, Jp);
-  });
+  ForEachPoint(
+      pose, J != nullptr, true, false,
+      [&](int, int p, int ri, int i, double, const Eigen::Vector2d& pixel, const Eigen::Matrix<double, 2, 6>& Jp) {
+        rows(p, ReverseIndex(ri, i), pixel, Jp);
+      },
+      /*ends_matched_only=*/true);
   ForEachCapPoint(J != nullptr, false, true, [&](int, int p, int idx, const Eigen::Vector2d& pixel,
                                                  const Eigen::Matrix<double, 2, 6>& Jp) { rows(p, idx, pixel, Jp); });
 }

@@ -130,9 +130,10 @@ class ContourFitProblem {
   int RulingIndex(int cam, int part) const { return (cam * model_.num_parts() + part) * 2; }
   // Calls fn(camera, part, ruling, k, theta, pixel, d pixel / d screw) for the contour points of the active parts
   // (all parts when all_parts), ruling = RulingIndex + r; k = 0 .. S - 1 the samples, and with ends also k = -1
-  // (z1) and k = S (z2).
+  // (z1) and k = S (z2); with ends_matched_only only the ends that have frozen reverse matches.
   template <typename PointFn>
-  void ForEachPoint(const Pose& pose, bool with_jacobian, bool with_ends, bool all_parts, PointFn&& fn);
+  void ForEachPoint(const Pose& pose, bool with_jacobian, bool with_ends, bool all_parts, PointFn&& fn,
+                    bool ends_matched_only = false);
   // Reverse point layout, per (camera, part): 2 rulings of S + 2 points (k = -1 .. S), then 2 caps of kCapPoints.
   static constexpr int kCapPoints = 16;
   static constexpr double kReverseMarginPx = 0.5;  // a reverse point is hidden when inside another part by more
