@@ -171,8 +171,11 @@ void ReverseMatcher::Match(const std::vector<std::vector<Eigen::Vector2d>>& obse
     const int gw = std::clamp(static_cast<int>((gx1 - gx0) / cell) + 1, 1, 4096);
     const int gh = std::clamp(static_cast<int>((gy1 - gy0) / cell) + 1, 1, 4096);
     const double inv = 1.0 / cell;
-    auto cell_x = [&](double x) { return std::clamp(static_cast<int>(std::floor((x - gx0) * inv)), 0, gw - 1); };
-    auto cell_y = [&](double y) { return std::clamp(static_cast<int>(std::floor((y - gy0) * inv)), 0, gh - 1); };
+    // With a clamped grid (absurd pixel extents) the last cells also hold what lies beyond them: no band test.
+    const bool exact_cells = (gx1 - gx0) / cell + 1 < 4096 && (gy1 - gy0) / cell + 1 < 4096;
+    // Only called with x >= gx0, y >= gy0 (block bounds by construction, samples inside the grid): truncation is floor.
+    auto cell_x = [&](double x) { return std::min(static_cast<int>((x - gx0) * inv), gw - 1); };
+    auto cell_y = [&](double y) { return std::min(static_cast<int>((y - gy0) * inv), gh - 1); };
     cell_start_.assign(static_cast<size_t>(gw) * gh + 1, 0);
     for (int pass = 0; pass < 2; ++pass) {
       if (pass == 1) {
@@ -184,8 +187,19 @@ void ReverseMatcher::Match(const std::vector<std::vector<Eigen::Vector2d>>& obse
         const Block& b = blocks_[list[at]];
         const int x0 = cell_x(b.box[0] - cap), x1 = cell_x(b.box[2] + cap);
         const int y0 = cell_y(b.box[1] - cap), y1 = cell_y(b.box[3] + cap);
+        // A ruling is listed only where the cell can hold a sample within cap + deviation of its line (the cull in
+        // `visit`), tested on the cell's corners with 0.01 px of slack.
+        const double band = cap + b.deviation + 0.01;
         for (int y = y0; y <= y1; ++y)
           for (int x = x0; x <= x1; ++x) {
+            if (b.line && exact_cells) {
+              const double cx0 = gx0 + x * cell - 0.01, cy0 = gy0 + y * cell - 0.01, size = cell + 0.02;
+              const double base = b.normal.dot(Eigen::Vector2d(cx0, cy0) - pixel_[b.first]);
+              const double dx = b.normal.x() * size, dy = b.normal.y() * size;
+              const double lo = base + std::min(0.0, dx) + std::min(0.0, dy);
+              const double hi = base + std::max(0.0, dx) + std::max(0.0, dy);
+              if (lo > band || hi < -band) continue;
+            }
             const size_t ci = static_cast<size_t>(y) * gw + x;
             if (pass == 0)
               ++cell_start_[ci + 1];

@@ -88,6 +88,8 @@ void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, bool 
   const int S = options.samples_per_ruling;
   if (static_cast<int>(hidden_.size()) != Ncam * P * 2 * S) hidden_.assign(Ncam * P * 2 * S, 0);
   ForwardKinematics(model_, pose, &fk_, with_jacobian);
+  world_from_cone_.resize(P);  // per part, once (not per camera)
+  for (int p = 0; p < P; ++p) world_from_cone_[p] = fk_.world_from_part[p] * model_.parts()[p].cone.part_from_cone;
   Eigen::Vector2d pixel;
   Eigen::Matrix<double, 2, 6> J;
   const Eigen::Matrix<double, 1, 6> zero = Eigen::Matrix<double, 1, 6>::Zero();
@@ -97,7 +99,7 @@ void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, bool 
     for (int p = 0; p < P; ++p) {
       if (!all_parts && !active_parts[p]) continue;
       const Cone& cone = model_.parts()[p].cone;
-      const Eigen::Isometry3d world_from_cone = fk_.world_from_part[p] * cone.part_from_cone;
+      const Eigen::Isometry3d& world_from_cone = world_from_cone_[p];
       ContourGenerator gen = SolveContourGenerator(cone, world_from_cone, C);
       if (!gen.valid) continue;
       const int ri = RulingIndex(c, p);
@@ -135,12 +137,15 @@ void ContourFitProblem::ForEachCapPoint(bool with_jacobian, bool all_parts, bool
   Eigen::Vector2d pixel;
   Eigen::Matrix<double, 2, 6> J = Eigen::Matrix<double, 2, 6>::Zero();
   Eigen::Matrix<double, 2, 3> J_I;
+  // The cap points in the world do not depend on the camera: each is computed once per call, when first needed.
+  cap_world_.resize(static_cast<size_t>(P) * 2 * kCapPoints);
+  cap_world_done_.assign(cap_world_.size(), 0);
   for (int c = 0; c < Ncam; ++c) {
     const calib::Camera& cam = rig_.cameras[c];
     for (int p = 0; p < P; ++p) {
       if (!all_parts && !active_parts[p]) continue;
       const Cone& cone = model_.parts()[p].cone;
-      const Eigen::Isometry3d world_from_cone = fk_.world_from_part[p] * cone.part_from_cone;
+      const Eigen::Isometry3d world_from_cone = fk_.world_from_part[p] * cone.part_from_cone;  // fk_ as it is
       for (int e = 0; e < 2; ++e) {
         const double z = e ? cone.z2 : cone.z1, sc = 1.0 + cone.k * z;
         for (int m = 0; m < kCapPoints; ++m) {
@@ -148,8 +153,12 @@ void ContourFitProblem::ForEachCapPoint(bool with_jacobian, bool all_parts, bool
           if (only_matched && !matcher_.has_matches(idx)) continue;
           // X(theta_m, z) at z = z1 or z2 (Cone::SurfacePoint) is a point of the end ellipse, fixed on the part:
           // d pixel / d screw = J_I A, A = [-[X]x, I] (no sliding).
-          const Eigen::Vector3d X =
-              world_from_cone * Eigen::Vector3d(cone.a * kCosSin[m].x() * sc, cone.b * kCosSin[m].y() * sc, z);
+          const size_t w = (static_cast<size_t>(p) * 2 + e) * kCapPoints + m;
+          if (!cap_world_done_[w]) {
+            cap_world_[w] = world_from_cone * Eigen::Vector3d(cone.a * kCosSin[m].x() * sc, cone.b * kCosSin[m].y() * sc, z);
+            cap_world_done_[w] = 1;
+          }
+          const Eigen::Vector3d& X = cap_world_[w];
           if (with_jacobian) {
             if (!cam.ProjectWithJacobian(X, &pixel, &J_I)) continue;
             J.leftCols<3>() = -J_I * Skew(X);

@@ -43,6 +43,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <vector>
 
 #include "calib/camera.h"
@@ -169,6 +170,9 @@ class ContourFitProblem {
   const std::vector<std::vector<Eigen::Vector2d>>* outlines_ = nullptr;
   ReverseMatcher matcher_;
   double reverse_scale_ = 0;
+  std::vector<Eigen::Vector3d> cap_world_;  // ForEachCapPoint: per (part, cap, m) its world point, when computed
+  std::vector<char> cap_world_done_;
+  std::vector<Eigen::Isometry3d> world_from_cone_;  // ForEachPoint: per part, at its pose
 };
 
 struct LmOptions {
