@@ -208,6 +208,8 @@ void ReverseMatcher::Match(const std::vector<std::vector<Eigen::Vector2d>>& obse
           }
       }
     }
+    boxes_.resize(nb);
+    for (int at = 0; at < nb; ++at) boxes_[at] = blocks_[list[at]].box;
     int previous = 0;  // position in `list` of the block that matched the previous sample
     for (int s = 0; s < static_cast<int>(samples.size()); ++s) {
       const Eigen::Vector2d& q = samples[s];
@@ -263,8 +265,15 @@ void ReverseMatcher::Match(const std::vector<std::vector<Eigen::Vector2d>>& obse
       if (in_grid) {
         visit(previous);
         const size_t ci = static_cast<size_t>(cell_y(q.y())) * gw + cell_x(q.x());
-        for (int k = cell_start_[ci]; k < cell_start_[ci + 1]; ++k)
-          if (cell_blocks_[k] != previous) visit(cell_blocks_[k]);
+        for (int k = cell_start_[ci]; k < cell_start_[ci + 1]; ++k) {
+          const int at = cell_blocks_[k];
+          if (at == previous) continue;
+          const Eigen::Vector4d& box = boxes_[at];  // visit's box test, inline (most listed blocks fail it)
+          const double best = cand.best;
+          if (q.x() < box[0] - best || q.x() > box[2] + best || q.y() < box[1] - best || q.y() > box[3] + best)
+            continue;
+          visit(at);
+        }
       }
       previous = matched_at;
       if (!cand.found) {

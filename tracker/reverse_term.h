@@ -114,6 +114,7 @@ class ReverseMatcher {
   std::vector<ReverseMatch> matches_, scratch_;
   std::vector<int> offsets_, fill_;
   std::vector<int> cell_start_, cell_blocks_, cell_fill_;  // Match's bucket grid (CSR: per cell, block positions)
+  std::vector<Eigen::Vector4d> boxes_;                     // Match: the boxes of the camera's blocks, by position
   int num_samples_ = 0, num_rejected_ = 0;
 };
 
