@@ -173,22 +173,6 @@ void ContourFitProblem::ForEachCapPoint(bool with_jacobian, bool all_parts, bool
   }
 }
 
-const std::vector<bool>* ContourFitProblem::ReverseOccluders(int c, int p, const Eigen::Vector2d& pixel) {
-  // ConvexPolygon::InsideBy(pixel, m) is false outside the box shrunk by m: when every occluder's box test fails,
-  // Hidden with no occluder (own end caps only) gives the same answer, without a call per part.
-  const double m = kReverseMarginPx;
-  const int P = model_.num_parts();
-  for (int q = 0; q < P; ++q) {
-    if (q == p || !occluders[q]) continue;
-    const ConvexPolygon& h = silhouettes_.PartPolygon(c, q);
-    if (h.num_vertices < 3) continue;
-    if (!(pixel.x() < h.min_x + m || pixel.x() > h.max_x - m || pixel.y() < h.min_y + m || pixel.y() > h.max_y - m))
-      return &occluders;
-  }
-  if (static_cast<int>(no_occluders_.size()) != P) no_occluders_.assign(P, false);
-  return &no_occluders_;
-}
-
 void ContourFitProblem::ClearVisibility() {
   std::fill(hidden_.begin(), hidden_.end(), 0);
   std::fill(ruling_theta_valid_.begin(), ruling_theta_valid_.end(), 0);
@@ -235,7 +219,7 @@ void ContourFitProblem::UpdateVisibility(const Pose& pose) {
     if (reverse)
       matcher_.SetPoint(ReverseIndex(ri, i), pixel,
                         !options.visibility || forward_visible ||
-                            !silhouettes_.Hidden(c, p, pixel, kReverseMarginPx, ReverseOccluders(c, p, pixel)));
+                            !silhouettes_.Hidden(c, p, pixel, kReverseMarginPx, &occluders));
   });
   if (reverse) {
     // Cap points on the outer outline of the part's own polygon (not seen through it), not hidden by others.
@@ -244,7 +228,7 @@ void ContourFitProblem::UpdateVisibility(const Pose& pose) {
       const bool outline = silhouettes_.PartPolygon(c, p).Depth(pixel) < 0.5;
       matcher_.SetPoint(idx, pixel,
                         outline && !(options.visibility &&
-                                     silhouettes_.Hidden(c, p, pixel, kReverseMarginPx, ReverseOccluders(c, p, pixel))));
+                                     silhouettes_.Hidden(c, p, pixel, kReverseMarginPx, &occluders)));
     });
     matcher_.Match(*outlines_, options.reverse_max_distance_px);
     if (matcher_.num_samples() > 0 && !matcher_.matches().empty())

@@ -149,9 +149,6 @@ class ContourFitProblem {
   // Calls fn(camera, part, index, pixel, d pixel / d screw) for the end-cap points (rigid: no sliding) of the active
   // parts (all when all_parts), only those with reverse matches when only_matched. Uses fk_ as it is; the
   // Jacobian is filled only with_jacobian.
-  // The occluders to pass to silhouettes_.Hidden(c, p, pixel, kReverseMarginPx, .): `occluders`, or none when no
-  // occluder's box can hold the pixel (same answer, cheaper).
-  const std::vector<bool>* ReverseOccluders(int c, int p, const Eigen::Vector2d& pixel);
   template <typename CapFn>
   void ForEachCapPoint(bool with_jacobian, bool all_parts, bool only_matched, CapFn&& fn);
 
@@ -176,7 +173,6 @@ class ContourFitProblem {
   std::vector<Eigen::Vector3d> cap_world_;  // ForEachCapPoint: per (part, cap, m) its world point, when computed
   std::vector<char> cap_world_done_;
   std::vector<Eigen::Isometry3d> world_from_cone_;  // ForEachPoint: per part, at its pose
-  std::vector<bool> no_occluders_;                   // all false (ReverseOccluders)
 };
 
 struct LmOptions {
