@@ -199,7 +199,9 @@ TEST(AsyncRecovery, AFullBufferOrACameraSubsetChangeAbandonsTheRecovery) {
     ASSERT_TRUE(r->Start(1, kAll, Masks(), PoseX(7), 0.2));
     for (uint64_t f = 2; f <= 5; ++f) r->AddFrame(f, kAll, Masks(), 0.2);  // the 4th does not fit
     ASSERT_TRUE(r->WaitSettled(kSettle));  // the engine (if it had started) saw the cancel and returned
-    if (s.recover_calls > 0) EXPECT_TRUE(s.saw_cancel);
+    if (s.recover_calls > 0) {
+      EXPECT_TRUE(s.saw_cancel);
+    }
     EXPECT_FALSE(s.gave_up);
     EXPECT_FALSE(r->TakeHandover(5));
     EXPECT_EQ(r->stats().abandoned, 1u);
