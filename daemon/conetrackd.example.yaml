@@ -60,6 +60,8 @@ tracker:
   coverage_recovery: true # re-fit limbs / re-initialise on such a frame (0.1-1.5 s); false: only flag it
   async_recovery: true    # run that recovery off the tracking thread, re-track the sets tracked meanwhile
                           # (catch-up) and hand the pose over when it explains more; false: inline (stalls)
+  async_reinitialise: false  # with async_recovery: re-initialise after a loss in the worker too (sets published
+                          # lost until it hands over); false: inline on the lost set, the tracker backlog bridges it
   recovery_buffer: 90     # frame sets kept for the catch-up (masks: 2.9 MB per set at 6 x 800x600, 260 MB);
                           # a recovery still running when they are full is abandoned (status.recovery)
   init: silhouettes       # how a track starts: silhouettes (automatic initialisation) |

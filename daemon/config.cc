@@ -267,6 +267,7 @@ DaemonConfig ParseConfig(const std::string& yaml_text, const std::string& source
     t.Read("coverage_lost_fraction", &cfg.tracker.coverage_lost_fraction, 0, 1);
     t.Read("coverage_recovery", &cfg.tracker.coverage_recovery);
     t.Read("async_recovery", &cfg.tracker.async_recovery);
+    t.Read("async_reinitialise", &cfg.tracker.async_reinitialise);
     t.Read("recovery_buffer", &cfg.tracker.recovery_buffer, 1, 100000);
     t.ReadChoice("init", &cfg.tracker.init, {"silhouettes", "ground_truth"});
     if (cfg.tracker.init == "ground_truth" && !cfg.rig.simulated)
@@ -398,6 +399,7 @@ std::string ConfigToYaml(const DaemonConfig& c) {
     << "lost_rms_px" << YAML::Value << c.tracker.lost_rms_px << YAML::Key << "coverage_lost_fraction" << YAML::Value
     << c.tracker.coverage_lost_fraction << YAML::Key << "coverage_recovery" << YAML::Value
     << c.tracker.coverage_recovery << YAML::Key << "async_recovery" << YAML::Value << c.tracker.async_recovery
+    << YAML::Key << "async_reinitialise" << YAML::Value << c.tracker.async_reinitialise
     << YAML::Key << "recovery_buffer" << YAML::Value << c.tracker.recovery_buffer << YAML::Key << "init" << YAML::Value
     << c.tracker.init << YAML::EndMap;
   e << YAML::Key << "pipeline" << YAML::Value << YAML::BeginMap << YAML::Key << "queue_depth" << YAML::Value

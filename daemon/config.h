@@ -94,6 +94,12 @@ struct TrackerConfig {
   // every set from its own pose while a worker recovers the flagged frame, re-tracks the frames tracked
   // meanwhile and hands its pose over when it explains more. false: inline, stalling the tracker thread.
   bool async_recovery = true;
+  // With async_recovery: a real loss (status lost: RMS jump) is re-initialised by the worker as well (true: the
+  // sets until its hand-over are published lost at the last good pose, not fitted), or inline on the lost set
+  // (false, the default: a 1-2 s stall that the pipeline's tracker backlog bridges, so every set is fitted).
+  // Quick-start demo, 2 runs each (daemon/README.md): true 29-32 sets published lost, error mean 6.0-12.5 /
+  // median 2.0-3.2 mm (4 runs); false 0 lost, 7.1-7.3 / 2.5-2.8 mm.
+  bool async_reinitialise = false;
   // Frame sets kept for that catch-up (one mask per camera each: 6 x 800x600 = 2.9 MB; 90 = 3 s at 30 fps,
   // 260 MB: a re-initialisation in the worker took 1.2 s on an idle machine, 3.7 s on a loaded one); a
   // recovery still running when they are full is abandoned (counted in status.recovery).

@@ -138,19 +138,22 @@ TEST(Config, TrackerInitChoicesAndGroundTruthOnlyInSimulation) {
 TEST(Config, BacklogAndAsyncRecoveryKeys) {
   const DaemonConfig d = LoadDefaultConfig();
   EXPECT_TRUE(d.tracker.async_recovery);
+  EXPECT_FALSE(d.tracker.async_reinitialise);
   EXPECT_EQ(d.tracker.recovery_buffer, 90);
   EXPECT_EQ(d.pipeline.tracker_backlog, 90);
   EXPECT_EQ(d.pipeline.silhouette_backlog, 8);
   const DaemonConfig c = ParseConfig(
-      "tracker:\n  async_recovery: false\n  recovery_buffer: 7\npipeline:\n  tracker_backlog: 5\n"
+      "tracker:\n  async_recovery: false\n  async_reinitialise: true\n  recovery_buffer: 7\npipeline:\n  tracker_backlog: 5\n"
       "  silhouette_backlog: 3\n", "t.yaml");
   EXPECT_FALSE(c.tracker.async_recovery);
+  EXPECT_TRUE(c.tracker.async_reinitialise);
   EXPECT_EQ(c.tracker.recovery_buffer, 7);
   EXPECT_EQ(c.pipeline.tracker_backlog, 5);
   EXPECT_EQ(c.pipeline.silhouette_backlog, 3);
   // Round trip (sessions store the configuration as YAML; replay reads async_recovery from it).
   const DaemonConfig r = ParseConfig(ConfigToYaml(c), "again");
   EXPECT_FALSE(r.tracker.async_recovery);
+  EXPECT_TRUE(r.tracker.async_reinitialise);
   EXPECT_EQ(r.tracker.recovery_buffer, 7);
   EXPECT_EQ(r.pipeline.tracker_backlog, 5);
   EXPECT_EQ(r.pipeline.silhouette_backlog, 3);

@@ -338,6 +338,9 @@ bool ConfigFromSession(const std::string& session_dir, DaemonConfig* config, std
     // Sessions recorded before tracker.async_recovery existed ran their
     // coverage recoveries inline: replay them so.
     if (yaml.find("async_recovery") == std::string::npos) config->tracker.async_recovery = false;
+    // ... and those recorded with async_recovery before tracker.async_reinitialise existed re-initialised
+    // in the worker.
+    else if (yaml.find("async_reinitialise") == std::string::npos) config->tracker.async_reinitialise = true;
   } catch (const std::exception& e) {
     *error = std::string(e.what());
     return false;

@@ -45,7 +45,9 @@ TrackerStage::TrackerStage(tracker::BodyModel model, calib::Rig rig, const Track
     ao.max_buffered_frames = config.recovery_buffer;
     async_ = std::make_unique<AsyncRecovery>(std::make_unique<TrackerRecoveryEngine>(model_, rig_, options_), ao);
     options_.coverage_recovery = false;
-    options_.auto_reinitialise = false;  // a loss is re-initialised by the worker (see the header)
+    // A loss is re-initialised by the worker (async_reinitialise), else inline by the main tracker.
+    async_reinitialise_ = config.async_reinitialise && !init_from_truth_;
+    if (async_reinitialise_) options_.auto_reinitialise = false;
   }
 }
 
@@ -186,7 +188,7 @@ TrackerStage::Output TrackerStage::Track(const std::vector<cv::Mat>& masks, cons
       async_->Cancel();  // the main tracker initialised: a running recovery's starting point is gone
     } else if (async_->running()) {
       async_->AddFrame(id, subset, used, score);
-    } else if (lost && !init_from_truth_) {
+    } else if (lost && async_reinitialise_) {
       out.recovery_started = async_->Start(id, subset, used, r.pose, score, /*reinitialise=*/true);
     } else if (r.coverage_lost && !lost) {
       out.recovery_started = async_->Start(id, subset, used, r.pose, score);

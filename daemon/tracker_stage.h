@@ -25,7 +25,9 @@
 // before (deterministic, but stalls the thread 0.05-1.5 s). A real loss
 // (status lost: RMS, jump): inline, the main tracker re-initialises
 // synchronously (1-2 s; the pipeline's tracker backlog keeps the sets that
-// arrive meanwhile); async, the main tracker (auto_reinitialise off) goes on
+// arrive meanwhile), also with async_recovery unless async_reinitialise is
+// set (the default is not); with async_reinitialise, the main tracker
+// (auto_reinitialise off) goes on
 // from its last good pose (status lost until it or a hand-over recovers) and
 // the worker initialises from the silhouettes of the lost set, catches up and
 // hands over as for a recovery; meanwhile the sets are not fitted (a fit from
@@ -111,6 +113,7 @@ class TrackerStage {
   tracker::Pose last_pose_;
   tracker::Pose last_good_pose_;  // the last fit with status tracking (async: where a lost track goes on from)
   bool have_good_pose_ = false;
+  bool async_reinitialise_ = false;  // config.async_reinitialise (a loss re-initialised by the worker)
   bool waiting_ = false;    // lost, waiting for the worker's re-initialisation: fits skipped
   bool skip_next_ = false;  // replay: the live tracker skipped this set's fit
   bool force_set_pose_ = false;  // a hand-over: the next Track() starts the tracker from last_pose_
