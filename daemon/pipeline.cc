@@ -527,6 +527,7 @@ nlohmann::json Pipeline::Reload(const DaemonConfig& c) {
       differs(c.tracker.coverage_lost_fraction, config_.tracker.coverage_lost_fraction) ||
       differs(c.tracker.coverage_recovery, config_.tracker.coverage_recovery) ||
       differs(c.tracker.async_recovery, config_.tracker.async_recovery) ||
+      differs(c.tracker.async_reinitialise, config_.tracker.async_reinitialise) ||
       differs(c.tracker.recovery_buffer, config_.tracker.recovery_buffer))
     restart.push_back("tracker");
   if (differs(c.pipeline.tracker_backlog, config_.pipeline.tracker_backlog) ||
