@@ -215,6 +215,15 @@ void AsyncRecovery::AbandonLocked() {
   EndLocked();
 }
 
+void AsyncRecovery::AdvanceLocked(const RecoveryStep& step, const Frame& f) {
+  pose_ = step.pose;
+  unexplained_ = step.unexplained;
+  caught_up_frame_ = f.frame;
+  caught_up_main_unexplained_ = f.main_unexplained;
+  if (buffer_.empty()) SettleLocked();
+  cv_.notify_all();
+}
+
 void AsyncRecovery::SettleLocked() {
   if (unexplained_ >= 0 && caught_up_main_unexplained_ >= 0 && unexplained_ < caught_up_main_unexplained_) {
     state_ = State::kCaughtUp;
@@ -268,13 +277,8 @@ void AsyncRecovery::Loop() {
         cv_.notify_all();
         continue;
       }
-      pose_ = step.pose;
-      unexplained_ = step.unexplained;
-      caught_up_frame_ = f.frame;
-      caught_up_main_unexplained_ = f.main_unexplained;
       state_ = State::kCatchingUp;
-      if (buffer_.empty()) SettleLocked();
-      cv_.notify_all();
+      AdvanceLocked(step, f);
       continue;
     }
     // Catch-up: one buffered frame.
@@ -307,12 +311,7 @@ void AsyncRecovery::Loop() {
       cv_.notify_all();
       continue;
     }
-    pose_ = step.pose;
-    unexplained_ = step.unexplained;
-    caught_up_frame_ = f.frame;
-    caught_up_main_unexplained_ = f.main_unexplained;
-    if (buffer_.empty()) SettleLocked();
-    cv_.notify_all();
+    AdvanceLocked(step, f);
   }
   engine_busy_ = false;
   cv_.notify_all();

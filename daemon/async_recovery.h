@@ -202,6 +202,8 @@ class AsyncRecovery {
   void EndLocked();  // back to idle: buffer cleared
   void AbandonLocked();
   // After a step with an empty buffer: better -> kCaughtUp, else end (not better).
+  // The worker's pose is now that of frame f (recovered or caught up): keep it, settle when the buffer is empty.
+  void AdvanceLocked(const RecoveryStep& step, const Frame& f);
   void SettleLocked();
 
   std::unique_ptr<RecoveryEngine> engine_;
