@@ -57,6 +57,8 @@ tracker:
   sliding_term: true      # the sliding term of section 5 (switchable for measurements)
   lost_rms_px: 4.0        # a fit with a larger RMS has status "lost" (the tracker then re-initialises)
   coverage_lost_fraction: 0.05  # a fit leaving more of the observed foreground unexplained is lost too; 0: off
+  reverse_weight: 1       # weight of the reverse term (observed outline no predicted contour explains pulls the
+                          # model, tracker/reverse_term.h; ~1.5x the tracker's cost); 0: off
   coverage_recovery: true # re-fit limbs / re-initialise on such a frame (0.1-1.5 s); false: only flag it
   async_recovery: true    # run that recovery off the tracking thread, re-track the sets tracked meanwhile
                           # (catch-up) and hand the pose over when it explains more; false: inline (stalls)

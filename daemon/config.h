@@ -87,6 +87,12 @@ struct TrackerConfig {
   // Silhouette-coverage test (tracker/coverage.h): a fit leaving more than this fraction of the observed
   // foreground unexplained is taken as lost although its RMS is low (a limb folded into the torso); 0 disables.
   double coverage_lost_fraction = 0.05;
+  // Reverse (observed-outline-to-model) term of the fits (tracker/reverse_term.h, TrackerOptions::reverse_weight):
+  // observed outline that no predicted contour explains (a raised arm the fit left folded) pulls the model. 0: off.
+  // Quick-start demo, 3 runs each (daemon/README.md): 0: error vs truth mean 5.9-13.8 / median 2.3-3.3 / p99
+  // 42-62 mm (the right arm folded for ~45 sets until a coverage recovery); 1: 2.8 / 1.2 / 24.0 mm, no recovery
+  // needed, at 9.4-10.7 instead of 6.1-7.0 ms per set (tracker median).
+  double reverse_weight = 1;
   // On such a frame: re-fit the least supported limb chains / re-initialise (0.05-1.5 s; off the tracking
   // thread with async_recovery, else inline on that frame), or false: only flag it.
   bool coverage_recovery = true;

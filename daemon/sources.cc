@@ -341,6 +341,8 @@ bool ConfigFromSession(const std::string& session_dir, DaemonConfig* config, std
     // ... and those recorded with async_recovery before tracker.async_reinitialise existed re-initialised
     // in the worker.
     else if (yaml.find("async_reinitialise") == std::string::npos) config->tracker.async_reinitialise = true;
+    // Sessions recorded before tracker.reverse_weight existed tracked without the reverse term.
+    if (yaml.find("reverse_weight") == std::string::npos) config->tracker.reverse_weight = 0;
   } catch (const std::exception& e) {
     *error = std::string(e.what());
     return false;

@@ -72,3 +72,44 @@ TEST(SimulatedSceneMotion, RealBvhClipIsRetargetedAtTheTriggerRate) {
 
 }  // namespace
 }  // namespace conetrack::daemon
+
+namespace conetrack::daemon {
+namespace {
+
+// A session replays with the tracker settings it was recorded with: keys that did not exist when it was
+// recorded take the behaviour of that time, not today's defaults.
+TEST(ConfigFromSession, OlderSessionsKeepTheirTrackerBehaviour) {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / "conetrack_config_from_session_test";
+  std::filesystem::create_directories(dir);
+  auto replay_config = [&](const std::string& yaml) {
+    std::string quoted;  // as a JSON string
+    for (char ch : yaml) {
+      if (ch == '\n') quoted += "\\n";
+      else if (ch == '"' || ch == '\\') quoted += std::string("\\") + ch;
+      else quoted += ch;
+    }
+    std::ofstream(dir / "session.json") << "{\"config_yaml\": \"" << quoted << "\"}";
+    DaemonConfig c;
+    std::string error;
+    EXPECT_TRUE(ConfigFromSession(dir.string(), &c, &error)) << error;
+    return c;
+  };
+  // Today's configuration round-trips: the reverse term as configured (default on).
+  const DaemonConfig now = replay_config(ConfigToYaml(LoadDefaultConfig()));
+  EXPECT_DOUBLE_EQ(now.tracker.reverse_weight, LoadDefaultConfig().tracker.reverse_weight);
+  EXPECT_GT(now.tracker.reverse_weight, 0);
+  EXPECT_TRUE(now.tracker.async_recovery);
+  // A session from before tracker.reverse_weight (and the recovery keys): no reverse term, inline recovery.
+  const DaemonConfig old = replay_config("tracker:\n  max_iterations: 20\n");
+  EXPECT_EQ(old.tracker.reverse_weight, 0);
+  EXPECT_FALSE(old.tracker.async_recovery);
+  // Explicitly configured: kept.
+  const DaemonConfig set = replay_config("tracker:\n  reverse_weight: 0.5\n  async_recovery: true\n");
+  EXPECT_DOUBLE_EQ(set.tracker.reverse_weight, 0.5);
+  EXPECT_TRUE(set.tracker.async_recovery);
+  EXPECT_TRUE(set.tracker.async_reinitialise);  // recorded before async_reinitialise existed: worker re-init
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace conetrack::daemon
