@@ -177,6 +177,24 @@ cv::Mat DrawOverlay(const cv::Mat& image, const cv::Mat& observed, const cv::Mat
   return out;
 }
 
+cv::Mat DrawMismatch(const cv::Mat& observed, const cv::Mat& predicted, const cv::Mat& static_objects) {
+  cv::Mat out(observed.size(), CV_8UC3, cv::Scalar(0, 0, 0));
+  for (int y = 0; y < observed.rows; ++y) {
+    const uint8_t* ob = observed.ptr<uint8_t>(y);
+    const uint8_t* pr = predicted.empty() ? nullptr : predicted.ptr<uint8_t>(y);
+    const uint8_t* st = static_objects.empty() ? nullptr : static_objects.ptr<uint8_t>(y);
+    cv::Vec3b* o = out.ptr<cv::Vec3b>(y);
+    for (int x = 0; x < observed.cols; ++x) {
+      const bool a = ob[x] != 0, b = pr && pr[x] != 0;
+      if (a && b) o[x] = cv::Vec3b(255, 255, 255);
+      else if (a) o[x] = cv::Vec3b(0, 200, 0);
+      else if (b) o[x] = cv::Vec3b(0, 0, 230);
+      else if (st && st[x]) o[x] = cv::Vec3b(120, 60, 0);
+    }
+  }
+  return out;
+}
+
 namespace {
 
 cv::Mat Tile(const std::vector<cv::Mat>& views, double scale, const std::string& label) {
@@ -715,7 +733,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
   // Report outputs.
   std::ofstream frames_csv, poses_csv;
   cv::VideoWriter video;
-  std::vector<cv::Mat> sheet_rows, body_views;
+  std::vector<cv::Mat> sheet_rows, mismatch_rows, body_views;
   std::vector<cv::Rect> crops;  // contact sheet crop per camera
   const bool report = !o.report_dir.empty();
   const auto param_names = o.model.ParamNames();
@@ -743,6 +761,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
   TrackerOptions track_options = o.tracker;
   track_options.auto_reinitialise = false;
   if (o.temporal_prior_weight > 0) track_options.prior_weight = o.temporal_prior_weight;
+  if (o.tracking_reverse_weight > 0) track_options.reverse_weight = o.tracking_reverse_weight;
   auto tracker = std::make_unique<Tracker>(result.model, o.rig, track_options);
   tracker->SetPose(start_pose);
   PostureInitOptions reinit;
@@ -904,6 +923,18 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
             cropped.push_back(v);
           }
           sheet_rows.push_back(Row(cropped, 1.0, label.str()));
+          if (rec.tracked) {
+            std::vector<cv::Mat> diffs;
+            for (size_t c = 0; c < n; ++c) {
+              cv::Mat v = DrawMismatch(person_masks[c], predicted[c],
+                                       statics.ready() ? statics.mask(static_cast<int>(c)) : cv::Mat())(crops[c]).clone();
+              const double k = 300.0 / v.rows;
+              cv::resize(v, v, cv::Size(std::max(1, static_cast<int>(std::lround(v.cols * k))), 300), 0, 0,
+                         k > 1 ? cv::INTER_NEAREST : cv::INTER_AREA);
+              diffs.push_back(v);
+            }
+            mismatch_rows.push_back(Row(diffs, 1.0, label.str()));
+          }
         }
         if (vid) {
           cv::Mat tile = Tile(views, n == 4 ? 0.5 : 1.0, label.str());
@@ -917,7 +948,11 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
       }
       if (f == 0) {
         for (size_t c = 0; c < n; ++c)
+        {
           cv::imwrite(o.report_dir + "/silhouette_" + result.camera_names[c] + "_f0.png", masks[c]);
+          if (rec.tracked)
+            cv::imwrite(o.report_dir + "/prediction_" + result.camera_names[c] + "_f0.png", predicted[c]);
+        }
       }
     }
     result.frames.push_back(std::move(rec));
@@ -953,6 +988,12 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
       cv::vconcat(sheet_rows, sheet);
       cv::imwrite(d + "/contact_sheet.png", sheet);
       result.files.push_back(d + "/contact_sheet.png");
+    }
+    if (!mismatch_rows.empty()) {
+      cv::Mat sheet;
+      cv::vconcat(mismatch_rows, sheet);
+      cv::imwrite(d + "/mismatch_sheet.png", sheet);
+      result.files.push_back(d + "/mismatch_sheet.png");
     }
     if (video.isOpened()) {
       video.release();

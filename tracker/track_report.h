@@ -144,6 +144,9 @@ struct TrackSessionOptions {
   // per-frame tracker (px^2/rad^2, the pull of every joint angle towards its value at the frame's start, i.e.
   // the previous estimate) is this. The bootstrap (initialisation, subject fit) keeps tracker.prior_weight.
   double temporal_prior_weight = 0;
+  // Reverse term of the per-frame tracking only (TrackerOptions::reverse_weight of the tracker after the
+  // bootstrap; the bootstrap keeps tracker.reverse_weight). 0: tracker.reverse_weight throughout.
+  double tracking_reverse_weight = 0;
   // Temporal stability (the tracker's LM finds a different local optimum for a limb from one frame to the
   // next although the person barely moves): a fitted pose whose largest joint-centre displacement from the
   // frame's start pose (the previous estimate) exceeds jump_reject_mm is rejected, and the start pose kept,
@@ -224,5 +227,9 @@ std::string SummaryJson(const TrackSessionResult& result);
 // Overlay of one view: the image, the observed outline (green) and the
 // outline of the rendered model (red) when fk is given.
 cv::Mat DrawOverlay(const cv::Mat& image, const cv::Mat& observed_mask, const cv::Mat& predicted_mask);
+// Agreement image of one view (same size as the masks): white = observed and predicted, green = observed
+// only (the model misses it), red = predicted only (the model sticks out), dark blue = static-object mask
+// outside both. observed: the person mask the IoU is computed on; static_objects may be empty.
+cv::Mat DrawMismatch(const cv::Mat& observed, const cv::Mat& predicted, const cv::Mat& static_objects);
 
 }  // namespace conetrack::tracker

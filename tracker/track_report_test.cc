@@ -34,6 +34,27 @@ FrameRecord Rec(int f, double rms, std::vector<double> iou, double step, TrackSt
   return r;
 }
 
+// The agreement image: one colour per case, the static-object colour only where neither mask is set.
+TEST(TrackReport, MismatchImageColoursEachCase) {
+  cv::Mat observed = cv::Mat::zeros(4, 4, CV_8UC1), predicted = observed.clone(), statics = observed.clone();
+  observed.at<uint8_t>(0, 0) = 255, predicted.at<uint8_t>(0, 0) = 255;  // both
+  observed.at<uint8_t>(0, 1) = 255;                                     // observed only
+  predicted.at<uint8_t>(0, 2) = 255;                                    // predicted only
+  statics.at<uint8_t>(0, 3) = 255;                                      // static object, neither
+  statics.at<uint8_t>(0, 2) = 255;                                      // static under a prediction: prediction wins
+  const cv::Mat m = DrawMismatch(observed, predicted, statics);
+  ASSERT_EQ(m.type(), CV_8UC3);
+  EXPECT_EQ(m.at<cv::Vec3b>(0, 0), cv::Vec3b(255, 255, 255));
+  EXPECT_EQ(m.at<cv::Vec3b>(0, 1), cv::Vec3b(0, 200, 0));
+  EXPECT_EQ(m.at<cv::Vec3b>(0, 2), cv::Vec3b(0, 0, 230));
+  EXPECT_EQ(m.at<cv::Vec3b>(0, 3), cv::Vec3b(120, 60, 0));
+  EXPECT_EQ(m.at<cv::Vec3b>(1, 1), cv::Vec3b(0, 0, 0));
+  // No static mask and no prediction: only the observed colour.
+  const cv::Mat n = DrawMismatch(observed, cv::Mat(), cv::Mat());
+  EXPECT_EQ(n.at<cv::Vec3b>(0, 0), cv::Vec3b(0, 200, 0));
+  EXPECT_EQ(n.at<cv::Vec3b>(0, 3), cv::Vec3b(0, 0, 0));
+}
+
 TEST(TrackReport, SummaryArithmetic) {
   std::vector<FrameRecord> frames;
   // 101 frames: rms = f / 10, IoU cam0 = 0.5 + f / 1000, cam1 = 0.9; joint step = f mm (frame 0's step is ignored).
@@ -155,8 +176,8 @@ TEST(TrackReport, UtrechtShortSession) {
   o.contact_sheet_every = 5;
   const TrackSessionResult r = RunTrackSession(o);
   ASSERT_EQ(r.frames.size(), 10u);
-  for (const char* f : {"summary.json", "frames.csv", "poses.csv", "contact_sheet.png", "overlays.avi",
-                        "body_views.png"})
+  for (const char* f : {"summary.json", "frames.csv", "poses.csv", "contact_sheet.png", "mismatch_sheet.png",
+                        "overlays.avi", "body_views.png", "silhouette_cam1_f0.png", "prediction_cam1_f0.png"})
     EXPECT_TRUE(fs::exists(o.report_dir + "/" + f)) << f;
   std::ifstream in(o.report_dir + "/summary.json");
   const nlohmann::json j = nlohmann::json::parse(in);
