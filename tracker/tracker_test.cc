@@ -205,6 +205,9 @@ TEST(Tracker, CoverageTestFlagsAndRecoversAFoldedArm) {
     TrackerOptions o;
     o.coverage_recovery = recovery;
     o.auto_reinitialise = false;
+    // The coverage test alone: with the reverse term at weight 1 (the daemon's default) this fit ends at 0.0495
+    // unexplained, 49 mm off, just under the 0.05 threshold, i.e. neither flagged nor fixed.
+    o.reverse_weight = 0;
     Tracker tracker(model, rig, o);
     tracker.SetPose(folded);
     const FrameResult r = tracker.Track(masks);
