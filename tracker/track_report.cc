@@ -947,8 +947,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
         }
       }
       if (f == 0) {
-        for (size_t c = 0; c < n; ++c)
-        {
+        for (size_t c = 0; c < n; ++c) {
           cv::imwrite(o.report_dir + "/silhouette_" + result.camera_names[c] + "_f0.png", masks[c]);
           if (rec.tracked)
             cv::imwrite(o.report_dir + "/prediction_" + result.camera_names[c] + "_f0.png", predicted[c]);

@@ -205,8 +205,9 @@ TEST(Tracker, CoverageTestFlagsAndRecoversAFoldedArm) {
     TrackerOptions o;
     o.coverage_recovery = recovery;
     o.auto_reinitialise = false;
-    // The coverage test alone: with the reverse term at weight 1 (the daemon's default) this fit ends at 0.0495
-    // unexplained, 49 mm off, just under the 0.05 threshold, i.e. neither flagged nor fixed.
+    // The coverage test alone, forward term only. (With the reverse term at weight 1, the daemon's default, the
+    // fit ends at 0.0511 unexplained and is flagged and recovered the same way; with the reverse term plus the
+    // extrapolating line search of tracker/BENCHMARKS.md S1 at 0.0495, 49 mm off: just under the threshold.)
     o.reverse_weight = 0;
     Tracker tracker(model, rig, o);
     tracker.SetPose(folded);
