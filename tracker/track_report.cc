@@ -197,6 +197,16 @@ cv::Mat DrawMismatch(const cv::Mat& observed, const cv::Mat& predicted, const cv
 
 namespace {
 
+// A contact-sheet cell: the crop scaled to the sheet's row height of 300 px (nearest neighbour when enlarging,
+// so that single pixels stay visible).
+cv::Mat ToSheetHeight(const cv::Mat& crop) {
+  const double k = 300.0 / crop.rows;
+  cv::Mat out;
+  cv::resize(crop, out, cv::Size(std::max(1, static_cast<int>(std::lround(crop.cols * k))), 300), 0, 0,
+             k > 1 ? cv::INTER_NEAREST : cv::INTER_AREA);
+  return out;
+}
+
 cv::Mat Tile(const std::vector<cv::Mat>& views, double scale, const std::string& label) {
   // Views side by side in a grid of 2 columns when there are 4, else one row.
   const int n = static_cast<int>(views.size());
@@ -917,21 +927,15 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
                                cv::CHAIN_APPROX_NONE);
               cv::drawContours(v, cs, -1, cv::Scalar(255, 160, 0), 1, cv::LINE_8);
             }
-            const double k = 300.0 / v.rows;
-            cv::resize(v, v, cv::Size(std::max(1, static_cast<int>(std::lround(v.cols * k))), 300), 0, 0,
-                       k > 1 ? cv::INTER_NEAREST : cv::INTER_AREA);
-            cropped.push_back(v);
+            cropped.push_back(ToSheetHeight(v));
           }
           sheet_rows.push_back(Row(cropped, 1.0, label.str()));
           if (rec.tracked) {
             std::vector<cv::Mat> diffs;
             for (size_t c = 0; c < n; ++c) {
-              cv::Mat v = DrawMismatch(person_masks[c], predicted[c],
-                                       statics.ready() ? statics.mask(static_cast<int>(c)) : cv::Mat())(crops[c]).clone();
-              const double k = 300.0 / v.rows;
-              cv::resize(v, v, cv::Size(std::max(1, static_cast<int>(std::lround(v.cols * k))), 300), 0, 0,
-                         k > 1 ? cv::INTER_NEAREST : cv::INTER_AREA);
-              diffs.push_back(v);
+              const cv::Mat v = DrawMismatch(person_masks[c], predicted[c],
+                                             statics.ready() ? statics.mask(static_cast<int>(c)) : cv::Mat());
+              diffs.push_back(ToSheetHeight(v(crops[c])));
             }
             mismatch_rows.push_back(Row(diffs, 1.0, label.str()));
           }
