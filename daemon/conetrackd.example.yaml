@@ -59,6 +59,8 @@ tracker:
   coverage_lost_fraction: 0.05  # a fit leaving more of the observed foreground unexplained is lost too; 0: off
   reverse_weight: 1       # weight of the reverse term (observed outline no predicted contour explains pulls the
                           # model, tracker/reverse_term.h; ~1.5x the tracker's cost); 0: off
+  rematch_px: 0.5         # re-match it (and the visibility test) after any LM step moving the fit more than
+                          # this RMS (px), beyond the 2 updates per set: far starts keep fresh matches; 0: off
   coverage_recovery: true # re-fit limbs / re-initialise on such a frame (0.1-1.5 s); false: only flag it
   async_recovery: true    # run that recovery off the tracking thread, re-track the sets tracked meanwhile
                           # (catch-up) and hand the pose over when it explains more; false: inline (stalls)

@@ -93,6 +93,12 @@ struct TrackerConfig {
   // 42-62 mm (the right arm folded for ~45 sets until a coverage recovery); 1: 2.8 / 1.2 / 24.0 mm, no recovery
   // needed, at 9.4-10.7 instead of 6.1-7.0 ms per set (tracker median).
   double reverse_weight = 1;
+  // An LM step that moves the residuals by more than this RMS (px) re-matches the reverse term and re-runs the
+  // visibility test even after the 2 updates per frame set (TrackerOptions::visibility_update_displacement_px):
+  // matches made far from the solution (a fast limb, a restart) are refreshed while the fit still moves. 0: off.
+  // Quick-start demo (daemon/README.md): 0.5 gives error vs truth mean / median / p99 2.1 / 1.1 / 13.9 mm instead
+  // of 2.8 / 1.2 / 24.0 at the same tracker median (p99 ~51 instead of ~26 ms per set), 0 dropped.
+  double rematch_px = 0.5;
   // On such a frame: re-fit the least supported limb chains / re-initialise (0.05-1.5 s; off the tracking
   // thread with async_recovery, else inline on that frame), or false: only flag it.
   bool coverage_recovery = true;

@@ -343,6 +343,8 @@ bool ConfigFromSession(const std::string& session_dir, DaemonConfig* config, std
     else if (yaml.find("async_reinitialise") == std::string::npos) config->tracker.async_reinitialise = true;
     // Sessions recorded before tracker.reverse_weight existed tracked without the reverse term.
     if (yaml.find("reverse_weight") == std::string::npos) config->tracker.reverse_weight = 0;
+    // ... and those recorded before tracker.rematch_px existed froze the matches after 2 updates per set.
+    if (yaml.find("rematch_px") == std::string::npos) config->tracker.rematch_px = 0;
   } catch (const std::exception& e) {
     *error = std::string(e.what());
     return false;

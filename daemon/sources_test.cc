@@ -102,6 +102,8 @@ TEST(ConfigFromSession, OlderSessionsKeepTheirTrackerBehaviour) {
   // A session from before tracker.reverse_weight (and the recovery keys): no reverse term, inline recovery.
   const DaemonConfig old = replay_config("tracker:\n  max_iterations: 20\n");
   EXPECT_EQ(old.tracker.reverse_weight, 0);
+  EXPECT_EQ(old.tracker.rematch_px, 0);
+  EXPECT_GT(now.tracker.rematch_px, 0);
   EXPECT_FALSE(old.tracker.async_recovery);
   // Explicitly configured: kept.
   const DaemonConfig set = replay_config("tracker:\n  reverse_weight: 0.5\n  async_recovery: true\n");

@@ -30,6 +30,7 @@ TrackerStage::TrackerStage(tracker::BodyModel model, calib::Rig rig, const Track
   options_.lost_rms_px = config.lost_rms_px;
   options_.coverage_lost_fraction = config.coverage_lost_fraction;
   options_.reverse_weight = config.reverse_weight;
+  options_.visibility_update_displacement_px = config.rematch_px;
   options_.coverage_recovery = config.coverage_recovery;
   init_from_truth_ = config.init == "ground_truth";
   options_.auto_reinitialise = !init_from_truth_;

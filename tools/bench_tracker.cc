@@ -17,7 +17,7 @@
 // Usage: bench_tracker [--frames N] [--bvh FILE] [--no-sliding] [--no-visibility]
 //                      [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W]
 //                      [--floor F] [--min-lambda L] [--ftol T] [--max-iterations N] [--margin PX]
-//                      [--visibility-updates N] [--no-jacobian-check] [--coverage F]
+//                      [--visibility-updates N] [--rematch-px P] [--no-jacobian-check] [--coverage F]
 //                      [--no-coverage-recovery] [--csv FILE] [--verbose]
 //                      LM / prediction experiments: [--extrapolate A] [--extrapolate-rho R] [--extrapolate-extra-deg D]
 //                      [--stop-px P] [--stop-joint-deg D] [--track-min-lambda L] [--initial-lambda L]
@@ -73,7 +73,8 @@ double Median(std::vector<double> v) {
                "bench_tracker: %s\nusage: bench_tracker [--frames N] [--bvh FILE] [--no-sliding] [--no-visibility]\n"
                "                     [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W] [--floor F]\n"
                "                     [--min-lambda L] [--ftol T] [--max-iterations N] [--margin PX]\n"
-               "                     [--visibility-updates N] [--no-jacobian-check] [--csv FILE] [--verbose]\n"
+               "                     [--visibility-updates N] [--rematch-px P] [--no-jacobian-check] [--csv FILE]\n"
+               "                     [--verbose]\n"
                "                     [--reverse-weight W] [--reverse-cap PX] [--reverse-step PX]\n",
                why);
   std::exit(2);
@@ -119,6 +120,7 @@ int main(int argc, char** argv) {
     else if (a == "--no-constant-velocity") options.constant_velocity = false;
     else if (a == "--max-iterations") options.max_iterations = std::atoi(value().c_str());
     else if (a == "--visibility-updates") options.max_visibility_updates = std::atoi(value().c_str());
+    else if (a == "--rematch-px") options.visibility_update_displacement_px = std::atof(value().c_str());
     else if (a == "--margin") options.visibility_margin_px = std::atof(value().c_str());
     else if (a == "--no-jacobian-check") jacobian_check = false;
     else if (a == "--coverage") options.coverage_lost_fraction = std::atof(value().c_str());

@@ -59,6 +59,8 @@ const char* kUsage =
     "  --extrapolate A      LM: after a step with gain ratio > 1, try the parabola's minimiser along it, up to\n"
     "                       A times the step (TrackerOptions::lm_extrapolation_max; <= 1: off)\n"
     "  --extrapolate-extra-deg D  ... adding at most D deg (or D/57.3 m) to any parameter (default: no limit)\n"
+    "  --rematch-px P       LM: also update the visibility / reverse matches after any step whose predicted RMS\n"
+    "                       effect on the residuals exceeds P px (visibility_update_displacement_px; 0: off)\n"
     "  --stop-px P          LM: stop when a step's predicted RMS effect on the residuals is below P px and no\n"
     "                       joint moved more than --stop-joint-deg (default 0.115) (replaces --ftol; 0: off)\n"
     "  --min-lambda L       LM damping floor (TrackerOptions::lm_min_lambda; initialisation and tracking)\n"
@@ -231,7 +233,7 @@ int RunEval(int argc, char** argv) {
                a == "--rest-observed" || a == "--extrapolate" || a == "--stop-px" || a == "--stop-joint-deg" ||
                a == "--min-lambda" || a == "--track-min-lambda" || a == "--acceleration" ||
                a == "--extrapolate-extra-deg" || a == "--track-ftol" || a == "--reverse-weight" ||
-               a == "--reverse-cap") {
+               a == "--reverse-cap" || a == "--rematch-px") {
       if (!ParseDouble(v, &d) || !(d >= 0)) return Fail(a + " expects a number >= 0, got '" + v + "'");
       if (a == "--extrapolate") o.tracker.lm_extrapolation_max = d;
       if (a == "--stop-px") o.tracker.lm_stop_displacement_px = d;
@@ -249,6 +251,7 @@ int RunEval(int argc, char** argv) {
       if (a == "--rest-observed") o.tracker.rest_prior_observed_px2 = d;
       if (a == "--reverse-weight") o.tracker.reverse_weight = d;
       if (a == "--reverse-cap") o.tracker.reverse_max_distance_px = d;
+      if (a == "--rematch-px") o.tracker.visibility_update_displacement_px = d;
     } else if (a == "--fps") {
       if (!ParseDouble(v, &d)) return Fail("--fps expects a number, got '" + v + "'");
       o.fps = d;

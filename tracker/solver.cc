@@ -523,10 +523,13 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
       lambda = std::max(opt.min_lambda, lambda * std::max(1.0 / 3.0, 1.0 - std::pow(2 * rho - 1, 3)));
       nu = 2;
       bool small_effect = rel < opt.function_tolerance;
-      if (opt.stop_displacement_px > 0) {
-        // Predicted RMS change of the residuals, data term only (problem->jtj() is still the linearisation's).
+      // Predicted RMS change of the residuals, data term only (problem->jtj() is still the linearisation's).
+      double rms_change = -1;
+      if (opt.stop_displacement_px > 0 || opt.visibility_update_displacement_px > 0) {
         const double q = dx_.dot(problem->jtj() * dx_);
-        const double rms_change = std::sqrt(std::max(0.0, q) / std::max(1, stats_.num_points));
+        rms_change = std::sqrt(std::max(0.0, q) / std::max(1, stats_.num_points));
+      }
+      if (opt.stop_displacement_px > 0) {
         const double joint_step = dx_.tail(n_ - BodyModel::kRootParams).cwiseAbs().maxCoeff();
         small_effect = rms_change < opt.stop_displacement_px && joint_step < opt.stop_joint_step_rad;
         if (trace)
@@ -537,8 +540,10 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
         sum.converged = true;
         break;
       }
+      const bool big_step =
+          opt.visibility_update_displacement_px > 0 && rms_change > opt.visibility_update_displacement_px;
       if (opt.update_visibility_each_step &&
-          (opt.max_visibility_updates < 0 || visibility_updates < opt.max_visibility_updates)) {
+          (opt.max_visibility_updates < 0 || visibility_updates < opt.max_visibility_updates || big_step)) {
         problem->UpdateVisibility(*pose);
         ++visibility_updates;
       }

@@ -182,6 +182,11 @@ struct LmOptions {
   double initial_lambda = 1e-4;
   bool update_visibility_each_step = true;
   int max_visibility_updates = -1;       // with the above: at most this many updates after accepted steps (-1: all)
+  // > 0: an accepted step whose predicted RMS effect on the residuals, sqrt(dx^T H dx / N) (px; H and N as for
+  // stop_displacement_px), exceeds this updates the visibility (and re-matches the reverse term) even when
+  // max_visibility_updates are used up: matches made far from the solution are refreshed while the fit still
+  // moves a lot, and frozen once the steps are small. 0: the count alone decides.
+  double visibility_update_displacement_px = 0;
   bool update_visibility_at_start = true;  // false when the caller has just called UpdateVisibility(*pose)
   // Weak prior 1/2 w |lambda - lambda_start|^2 on the joint angles (px^2 / rad^2): holds the DOFs that the
   // silhouettes do not observe (e.g. the twist of a round limb) at their previous value; negligible for the

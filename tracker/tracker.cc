@@ -46,6 +46,9 @@ bool TrackerOptions::IsValid(std::string* error) const {
     return fail("reverse_max_distance_px must be > 0, got " + std::to_string(reverse_max_distance_px));
   if (reverse_sample_step_px < 1 || reverse_sample_step_px > 64)
     return fail("reverse_sample_step_px must be in [1, 64], got " + std::to_string(reverse_sample_step_px));
+  if (!(visibility_update_displacement_px >= 0))
+    return fail("visibility_update_displacement_px must be >= 0, got " +
+                std::to_string(visibility_update_displacement_px));
   if (error) error->clear();
   return true;
 }
@@ -208,6 +211,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   lo.initial_lambda = options.initial_lambda;
   lo.update_visibility_each_step = true;
   lo.max_visibility_updates = options.max_visibility_updates;
+  lo.visibility_update_displacement_px = options.visibility_update_displacement_px;
   lo.prior_weight = options.prior_weight;
   lo.max_step_rad = options.max_step_rad;
   lo.diagonal_floor = options.lm_diagonal_floor;

@@ -85,6 +85,10 @@ struct TrackerOptions {
   double lm_stop_joint_step_rad = 0.002;
   // The visibility test is re-run after each accepted LM step, at most this many times per frame (-1: always).
   int max_visibility_updates = 2;
+  // ... and, beyond that count, after every accepted step that moves the residuals by more than this RMS (px;
+  // LmOptions::visibility_update_displacement_px): a start far from the solution keeps re-matching the reverse
+  // term while the fit moves a lot. 0: the count alone.
+  double visibility_update_displacement_px = 0;
   // Weak pull of every joint angle towards the model's zero pose, rest_prior_weight / h^2 (px^2/rad^2) with h the
   // DOF's half range in rad: bounds the drift of DOFs the silhouettes cannot see (a twist of a round limb is
   // invisible) that the frame-to-frame prior_weight alone lets random-walk. 0 disables it.

@@ -79,14 +79,20 @@ double MpjpeMm(const BodyModel& model, const Pose& a, const Pose& b) {
 // perturbations must be recovered (a silhouette cost has genuine local minima this far out: one sign pattern
 // twists the bent right forearm by 40 deg). The two ablations (no sliding term B, no visibility test) are
 // printed; without the visibility test points hidden by other parts are pulled to far edges (asserted worse).
+// Two more variants with the reverse term (weight 1): its matches frozen after the default 2 visibility updates
+// (printed), and re-matched after every step that moves the residuals by more than 0.5 px RMS
+// (visibility_update_displacement_px, the daemon's default): that one is asserted like the default.
 TEST(Tracker, RecoversPosePerturbedByFiveDegreesPerDof) {
   const BodyModel model = BodyModel::DefaultAdult();
   const calib::Rig rig = calib::MakeRingRig();
   const Pose truth = PlausiblePose(model, 0.7);
   const std::vector<cv::Mat> masks = Render(model, rig, truth);
-  double mean_rms[3] = {0, 0, 0};
-  for (int variant = 0; variant < 3; ++variant) {
+  double mean_rms[5] = {0, 0, 0, 0, 0};
+  int recovered_count[5] = {0, 0, 0, 0, 0};
+  for (int variant = 0; variant < 5; ++variant) {
     const bool sliding = variant != 1, visibility = variant != 2;
+    const double reverse = variant >= 3 ? 1.0 : 0.0;
+    const double rematch = variant == 4 ? 0.5 : 0.0;
     std::mt19937 rng(7);
     double sum_err = 0, sum_rms = 0, sum_it = 0, sum_mpjpe = 0;
     const int trials = 5;
@@ -103,6 +109,8 @@ TEST(Tracker, RecoversPosePerturbedByFiveDegreesPerDof) {
       o.visibility = visibility;
       o.max_iterations = 40;
       o.auto_reinitialise = false;
+      o.reverse_weight = reverse;
+      o.visibility_update_displacement_px = rematch;
       Tracker tracker(model, rig, o);
       tracker.SetPose(start);
       const FrameResult r = tracker.Track(masks);
@@ -125,15 +133,19 @@ TEST(Tracker, RecoversPosePerturbedByFiveDegreesPerDof) {
       sum_err += err, sum_rms += r.rms_px, sum_it += r.iterations, sum_mpjpe += mpjpe;
     }
     mean_rms[variant] = sum_rms / trials;
-    std::printf("sliding=%d visibility=%d: %d of %d recovered, mean error %.3f deg, %.2f mm, rms %.3f px, %.1f "
-                "iterations\n",
-                sliding, visibility, recovered, trials, sum_err / trials, sum_mpjpe / trials, sum_rms / trials,
+    std::printf("sliding=%d visibility=%d reverse=%.0f rematch=%.2f: %d of %d recovered, mean error %.3f deg, "
+                "%.2f mm, rms %.3f px, %.1f iterations\n",
+                sliding, visibility, reverse, rematch, recovered, trials, sum_err / trials, sum_mpjpe / trials, sum_rms / trials,
                 sum_it / trials);
-    if (variant == 0) {
+    recovered_count[variant] = recovered;
+    if (variant == 0 || variant == 4) {
       EXPECT_GE(recovered, 4);
     }
   }
   EXPECT_GT(mean_rms[2], 2 * mean_rms[0]);  // the visibility test matters
+  // The reverse term's matches, frozen after the 2 updates, are wrong correspondences this far out (measured
+  // 1 of 5); re-matched while the steps move the residuals by > 0.5 px RMS they are not (5 of 5).
+  EXPECT_GT(recovered_count[4], recovered_count[3]);
 }
 
 // A camera on the axis of a part (inside its infinite cone: eq. 13 has no real root) sees no contour from
