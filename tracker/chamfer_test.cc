@@ -8,6 +8,7 @@
 
 #include "calib/synthetic_rig.h"
 #include "tracker/motion.h"
+#include "tracker/pose_jacobian_check.h"
 #include "tracker/render.h"
 #include "tracker/solver.h"
 
@@ -143,26 +144,11 @@ TEST(Chamfer, ResidualJacobianMatchesFiniteDifferences) {
     Pose pose = motion.poses[f];
     pose.Plus(Eigen::VectorXd::Constant(n, 0.015));  // off the optimum
     problem.UpdateVisibility(pose);
-    Eigen::VectorXd r, rp, rm;
-    Eigen::MatrixXd J, fd;
-    std::vector<char> valid, vp, vm;
-    problem.Residuals(pose, &r, &J, &valid);
-    fd.setZero(r.size(), n);
-    std::vector<char> ok(valid);
-    const double e = 1e-6;
-    for (int j = 0; j < n; ++j) {
-      Pose qp = pose, qm = pose;
-      Eigen::VectorXd d = Eigen::VectorXd::Zero(n);
-      d[j] = e;
-      qp.Plus(d);
-      qm.Plus(-d);
-      problem.Residuals(qp, &rp, nullptr, &vp);
-      problem.Residuals(qm, &rm, nullptr, &vm);
-      fd.col(j) = (rp - rm) / (2 * e);
-      for (size_t i = 0; i < ok.size(); ++i) ok[i] = ok[i] && vp[i] && vm[i];
-    }
-    for (int i = 0; i < r.size(); ++i)
-      if (ok[i] && J.row(i).norm() > 1e-2) rel.push_back((J.row(i) - fd.row(i)).norm() / J.row(i).norm());
+    const std::vector<double> frame_rel = RelativeJacobianErrors(
+        pose, [&](const Pose& q, Eigen::VectorXd* r, Eigen::MatrixXd* J, std::vector<char>* valid) {
+          problem.Residuals(q, r, J, valid);
+        });
+    rel.insert(rel.end(), frame_rel.begin(), frame_rel.end());
   }
   ASSERT_GT(rel.size(), 2000u);
   std::sort(rel.begin(), rel.end());

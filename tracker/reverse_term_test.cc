@@ -11,6 +11,7 @@
 
 #include "calib/synthetic_rig.h"
 #include "tracker/motion.h"
+#include "tracker/pose_jacobian_check.h"
 #include "tracker/render.h"
 #include "tracker/solver.h"
 
@@ -160,29 +161,14 @@ TEST(ReverseTerm, JacobianMatchesFiniteDifferences) {
       pose.Plus(off);
       problem.UpdateVisibility(pose);
       ASSERT_TRUE(problem.reverse_on());
-      Eigen::VectorXd r, rp, rm;
-      Eigen::MatrixXd J, fd;
-      std::vector<char> valid, vp, vm;
-      problem.ReverseResiduals(pose, &r, &J, &valid);
-      ASSERT_GT(r.size(), 500);
-      fd.setZero(r.size(), n);
-      std::vector<char> ok(valid);
-      const double e = 1e-6;
-      for (int j = 0; j < n; ++j) {
-        Pose qp = pose, qm = pose;
-        Eigen::VectorXd d = Eigen::VectorXd::Zero(n);
-        d[j] = e;
-        qp.Plus(d);
-        qm.Plus(-d);
-        problem.ReverseResiduals(qp, &rp, nullptr, &vp);
-        problem.ReverseResiduals(qm, &rm, nullptr, &vm);
-        fd.col(j) = (rp - rm) / (2 * e);
-        for (size_t i = 0; i < ok.size(); ++i) ok[i] = ok[i] && vp[i] && vm[i];
-      }
-      for (int i = 0; i < r.size(); ++i) {
-        if (!ok[i] || J.row(i).norm() < 1e-2) continue;
-        rel.push_back((J.row(i) - fd.row(i)).norm() / J.row(i).norm());
-      }
+      int rows = 0;
+      const std::vector<double> frame_rel = RelativeJacobianErrors(
+          pose, [&](const Pose& q, Eigen::VectorXd* r, Eigen::MatrixXd* J, std::vector<char>* valid) {
+            problem.ReverseResiduals(q, r, J, valid);
+            if (J) rows = static_cast<int>(r->size());
+          });
+      ASSERT_GT(rows, 500);
+      rel.insert(rel.end(), frame_rel.begin(), frame_rel.end());
       for (const ReverseMatch& m : problem.reverse_matcher().matches()) point_to_point += m.point_to_point;
     }
     ASSERT_GT(rel.size(), 2000u);
