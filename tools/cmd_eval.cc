@@ -30,12 +30,14 @@ const char* kUsage =
     "\n"
     "Renders the motion with the synthetic ring rig (800x600 cameras, 5 m radius), tracks it with\n"
     "tracker::Tracker from automatic initialisation, compares every frame with the ground truth and\n"
-    "writes DIR/summary.json, DIR/per_frame.csv, fig5_errors.png, fig6_elbows.png, fig7_shoulders.png,\n"
-    "fig13_sliding.png and overlay_NNNN.png.\n"
+    "writes DIR/summary.json, DIR/per_frame.csv, DIR/joint_angles.csv (every joint DOF, true and estimated),\n"
+    "fig5_errors.png, fig6_elbows.png, fig7_shoulders.png, fig13_sliding.png and overlay_NNNN.png.\n"
     "\n"
     "  --motion M           a BVH file (CMU or Hips/Chest/LeftShoulder/... naming, or --map) or 'builtin'\n"
     "                       (default: builtin, the demo motion; needs nothing outside the repository)\n"
     "  --map FILE           BVH joint mapping file (conetrack-bvh-map 1; see tracker/retarget.h)\n"
+    "  --keep-bvh-roll      keep the BVH's roll of the round clavicles in the truth (invisible in every view;\n"
+    "                       the truth before 2026-12-23); default: left to the shoulders (retarget.h, step 5)\n"
     "  --bvh-scale S        metres per BVH unit (default: detected from the subject's leg length)\n"
     "  --frames N           frames to track (default: builtin: one 21 s cycle; BVH: the whole clip)\n"
     "  --start N            skip the first N frames of the (resampled) motion (default 0)\n"
@@ -199,6 +201,8 @@ int RunEval(int argc, char** argv) {
       o.tracker.use_sliding = false;
     } else if (a == "--compare-sliding") {
       o.compare_sliding = true;
+    } else if (a == "--keep-bvh-roll") {
+      o.keep_bvh_roll = true;
     } else if (a == "--quiet") {
       quiet = true;
     } else if (a.rfind("--", 0) != 0) {

@@ -245,6 +245,7 @@ LoadedMotion LoadMotion(const EvalOptions& o) {
     RetargetOptions ro;
     ro.target_fps = o.fps;
     ro.scale_m_per_unit = o.bvh_scale_m_per_unit;
+    ro.roll_free_round_parts = !o.keep_bvh_roll;
     std::optional<RetargetMapping> mapping;
     if (!o.mapping_file.empty()) mapping = LoadRetargetMapping(o.mapping_file);
     RetargetResult r = RetargetBvh(bvh, lm.model, ro, mapping ? &*mapping : nullptr);
@@ -468,6 +469,7 @@ std::string EvalSummaryJson(const EvalResult& r) {
   j.erase("use_sliding");
   const EvalOptions& o = r.options;
   j["motion"] = r.motion_name;
+  j["truth_keeps_bvh_roll"] = o.keep_bvh_roll;  // retarget.h step 5 off (the truth before 2026-12-23)
   j["fps"] = o.fps;
   j["cameras"] = static_cast<int>(r.rig.cameras.size());
   if (!r.rig.cameras.empty()) {
@@ -561,6 +563,25 @@ std::vector<std::string> WriteEvalReport(const EvalResult& r, const std::string&
       o << "\n";
     }
     const std::string path = dir + "/per_frame.csv";
+    WriteFileOrThrow(path, o.str());
+    files.push_back(path);
+  }
+  // joint_angles.csv: every joint DOF's true and estimated angle per frame (degrees), for per-DOF analysis
+  // (per_frame.csv holds only the plotted elbow and shoulder DOFs).
+  {
+    std::ostringstream o;
+    o << "frame";
+    const auto& dofs = r.tracking_model.dofs();
+    for (const auto& d : dofs) o << "," << d.name << "_true_deg," << d.name << "_est_deg";
+    o << "\n";
+    for (const EvalFrame& f : r.run.frames) {
+      o << f.frame;
+      for (size_t d = 0; d < dofs.size(); ++d)
+        o << "," << Csv(f.truth.joint_angles_rad[d] * kRadToDeg, 3) << ","
+          << Csv(f.estimate.joint_angles_rad[d] * kRadToDeg, 3);
+      o << "\n";
+    }
+    const std::string path = dir + "/joint_angles.csv";
     WriteFileOrThrow(path, o.str());
     files.push_back(path);
   }

@@ -85,6 +85,9 @@ struct EvalOptions {
   std::string mapping_file;         // BVH joint mapping (retarget.h); empty: CMU / common naming
   std::string model_file;           // body model file (BodyModel::Load); empty: BodyModel::DefaultAdult()
   double bvh_scale_m_per_unit = 0;  // 0: auto
+  // The BVH's roll of the round clavicles kept in the truth (RetargetOptions::roll_free_round_parts false): the
+  // truth of evaluations before 2026-12-23 (a constant ~10 deg no image shows). false: roll-free (default).
+  bool keep_bvh_roll = false;
   int frames = 0;                   // 0: builtin: one cycle; BVH: the whole clip
   int start_frame = 0;              // first frame of the motion used
   double fps = 30;

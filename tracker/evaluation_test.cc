@@ -296,6 +296,21 @@ TEST(EvaluationTest, ShortBuiltinClipWritesAConsistentReport) {
     over += std::stod(rows[i][cm]) > 100;
   }
   EXPECT_NEAR(sa / 20, angle, 1e-3);
+  // joint_angles.csv: every joint DOF's true and estimated angle; their mean absolute difference per frame is
+  // that frame's angle_err_deg.
+  const auto angles = ReadCsv(dir + "/joint_angles.csv");
+  ASSERT_EQ(angles.size(), 21u);
+  const int dofs = BodyModel::DefaultAdult().num_joint_dofs();
+  ASSERT_EQ(angles[0].size(), 1u + 2u * dofs);
+  EXPECT_EQ(angles[0][1], BodyModel::DefaultAdult().dofs()[0].name + "_true_deg");
+  for (size_t i = 1; i < angles.size(); ++i) {
+    ASSERT_EQ(angles[i].size(), angles[0].size());
+    EXPECT_EQ(angles[i][0], rows[i][0]);  // same frame
+    double sum = 0;
+    for (int d = 0; d < dofs; ++d)
+      sum += std::abs(std::remainder(std::stod(angles[i][2 + 2 * d]) - std::stod(angles[i][1 + 2 * d]), 360.0));
+    EXPECT_NEAR(sum / dofs, std::stod(rows[i][ca]), 2e-3) << "frame " << rows[i][0];
+  }
   EXPECT_NEAR(sm / 20, mpjpe, 1e-2);
   EXPECT_NEAR(sr / 20, rms, 1e-3);
   EXPECT_EQ(over, lost);

@@ -459,6 +459,23 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
     if ((ModelBoneDirection(model, p) - (model.parts()[c].joint_in_world_zero - model.parts()[p].joint_in_world_zero).normalized()).norm() < 1e-9)
       hinge_child[p] = c;
   }
+  // Roll-free round parts (method step 5): round cone coaxial with the bone (within 1 deg), 3 DOFs, no hinge
+  // child, every child on a ball joint.
+  std::vector<char> roll_free(model.num_parts(), 0);
+  if (options.roll_free_round_parts)
+    for (int p = 1; p < model.num_parts(); ++p) {
+      const Part& part = model.parts()[p];
+      if (part.dofs.size() != 3 || hinge_child[p] >= 0 || std::abs(part.cone.a - part.cone.b) > 1e-12) continue;
+      const Eigen::Vector3d axis = part.cone.part_from_cone.linear().col(2);
+      if (axis.dot(ModelBoneDirection(model, p)) < std::cos(M_PI / 180)) continue;
+      bool ball_children = true, any_child = false;
+      for (int c = 0; c < model.num_parts(); ++c)
+        if (model.parts()[c].parent == p) {
+          any_child = true;
+          ball_children = ball_children && model.parts()[c].dofs.size() == 3;
+        }
+      roll_free[p] = any_child && ball_children;
+    }
   std::vector<bool> solved_with_parent(model.num_parts(), false);
   auto bvh_dir = [&](int part, const std::vector<Eigen::Isometry3d>& TT) {
     const auto& r = entries[entry_of_part[part]];
@@ -528,7 +545,14 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
       }
       Eigen::VectorXd unclamped = pose.joint_angles_rad;
       if (!solved_with_parent[p]) {
-        FitJointAngles(model, p, achieved[parent].transpose() * desired, false, &unclamped);
+        Eigen::Matrix3d relative = achieved[parent].transpose() * desired;
+        if (roll_free[p]) {
+          // The swing only: the smallest rotation taking the bone (part frame = parent frame at zero) where the
+          // transferred rotation takes it.
+          const Eigen::Vector3d b = ModelBoneDirection(model, p);
+          relative = Eigen::Quaterniond::FromTwoVectors(b, relative * b).toRotationMatrix();
+        }
+        FitJointAngles(model, p, relative, false, &unclamped);
         if (hinge_child[p] >= 0) {
           const int c = hinge_child[p];
           const int ec = entry_of_part[c];

@@ -26,6 +26,17 @@
 //     (BodyModel::Scaled) and the clip is re-centred horizontally on the
 //     origin (the centre of its horizontal range), then resampled to the rig's
 //     frame rate (ResampleMotion).
+//  5. Roll-free round parts (RetargetOptions::roll_free_round_parts): a part
+//     whose cone is round (a = b) about its bone and whose children all hang
+//     on ball joints (3 DOFs) -- the clavicles -- gets only the swing of its
+//     transferred rotation (the smallest rotation taking its bone to the BVH
+//     bone's direction), not the BVH's roll about the bone. That roll changes
+//     no image (the cone is round, the children take their world orientation
+//     from the BVH anyway and their joint centres lie on the bone): a truth
+//     carrying it would score a tracker on a value no camera observes (the
+//     CMU clips hold the clavicle roll constant at ~10 deg; trackers keep it
+//     at their prior and shift the shoulder flexion by as much, so both
+//     DOFs were ~9 deg off while their sum was within ~1 deg).
 // Residuals are reported: model joint centres against the BVH joint
 // positions (mm) and model bone directions against the BVH bones (degrees).
 //
@@ -90,6 +101,7 @@ struct RetargetOptions {
   double target_fps = 30;          // 0: keep the BVH rate
   bool recentre = true;            // centre the horizontal range of the root on the origin
   bool clamp_to_limits = true;
+  bool roll_free_round_parts = true;  // method step 5; false: the BVH's roll too (exact model round trips)
   int max_frames = 0;              // 0: all (counted after resampling)
   double capture_volume_m = 3.0;   // warn when the horizontal range exceeds this
 };

@@ -2,10 +2,12 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 
 #include "calib/synthetic_rig.h"
+#include "tracker/render.h"
 
 namespace conetrack::tracker {
 namespace {
@@ -51,6 +53,7 @@ TEST(RetargetTest, RoundTripThroughBvhWithCommonNaming) {
       ro.recentre = false;
       ro.skip_frames = 0;
       ro.target_fps = 0;
+      ro.roll_free_round_parts = false;  // the exact angles back (the clavicle roll too)
       const RetargetResult r = RetargetBvh(bvh, m, ro);
       EXPECT_EQ(r.report.naming, "common");
       EXPECT_EQ(r.report.mapping.size(), 19u);
@@ -70,6 +73,7 @@ TEST(RetargetTest, RoundTripThroughBvhWithCommonNaming) {
   ro.recentre = false;
   ro.skip_frames = 0;
   ro.target_fps = 0;
+  ro.roll_free_round_parts = false;
   ExpectRoundTrip(m, truth, RetargetBvh(ParseBvh(MotionToBvh(m, truth, eo), "delta.bvh", bo), m, ro), 0.01);
 }
 
@@ -94,6 +98,7 @@ TEST(RetargetTest, RoundTripWithAUserMappingAndPrefixedNames) {
   ro.recentre = false;
   ro.skip_frames = 0;
   ro.target_fps = 0;
+  ro.roll_free_round_parts = false;
   const RetargetResult r = RetargetBvh(bvh, m, ro, &mapping);
   EXPECT_EQ(r.report.naming, "bob.map");
   EXPECT_FALSE(r.report.scale_auto_detected);
@@ -125,6 +130,72 @@ TEST(RetargetTest, RoundTripWithAUserMappingAndPrefixedNames) {
   expect_map_error("conetrack-bvh-map 1\nmap pelvis Bob_pelvis Bob_head_x\n", "bad.map:2: ", "no bone end");
   expect_map_error("conetrack-bvh-map 1\nscale -1\n", "bad.map:2: ", "scale");
   expect_map_error("conetrack-bvh-map 1\nmove pelvis Bob_pelvis\n", "bad.map:2: ", "unknown statement");
+}
+
+// Roll-free round parts (RetargetOptions::roll_free_round_parts, the default): a clavicle roll in the BVH (the
+// built-in motion with r/l_clavicle.twist set to +-12 deg) comes back as a clavicle with (almost) no twist, while
+// every joint centre and every other part's world orientation is the BVH's, the clavicle's orientation differs
+// only about its bone, and the rendered silhouettes are the same: the roll is invisible, so the truth does not
+// carry it. Only the clavicles qualify in the default model (round, coaxial with the bone, ball-joint children).
+TEST(RetargetTest, RoundPartsRollIsLeftToTheirChildren) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  Motion truth = TestMotion(m);
+  const int rc = m.PartIndex("r_clavicle"), lc = m.PartIndex("l_clavicle");
+  const int rt = m.DofIndex("r_clavicle.twist"), lt = m.DofIndex("l_clavicle.twist");
+  for (Pose& p : truth.poses) {
+    p.joint_angles_rad[rt] = 12 * M_PI / 180;
+    p.joint_angles_rad[lt] = -12 * M_PI / 180;
+  }
+  const Bvh bvh = ParseBvh(MotionToBvh(m, truth, {}), "roll.bvh");
+  RetargetOptions ro;
+  ro.recentre = false;
+  ro.skip_frames = 0;
+  ro.target_fps = 0;
+  const RetargetResult r = RetargetBvh(bvh, m, ro);
+  ASSERT_EQ(r.motion.num_frames(), truth.num_frames());
+  const calib::Rig rig = calib::MakeRingRig();
+  KinematicsData a(m), b(r.model);
+  double max_mm = 0, max_other_rad = 0, max_off_bone = 0, max_twist_deg = 0, max_changed = 0;
+  for (int f = 0; f < truth.num_frames(); ++f) {
+    ForwardKinematics(m, truth.poses[f], &a);
+    ForwardKinematics(r.model, r.motion.poses[f], &b);
+    for (int p = 0; p < m.num_parts(); ++p) {
+      max_mm = std::max(max_mm, 1000 * (a.world_from_part[p].translation() - b.world_from_part[p].translation()).norm());
+      const Eigen::Matrix3d d = b.world_from_part[p].linear().transpose() * a.world_from_part[p].linear();
+      if (p == rc || p == lc) {
+        // A rotation about the bone: the bone direction (part frame) is fixed by it.
+        const Eigen::Vector3d bone = (m.parts()[p == rc ? m.PartIndex("r_upperarm") : m.PartIndex("l_upperarm")]
+                                          .joint_in_world_zero - m.parts()[p].joint_in_world_zero).normalized();
+        max_off_bone = std::max(max_off_bone, (d * bone - bone).norm());
+      } else {
+        max_other_rad = std::max(max_other_rad, RotationVector(d).norm());
+      }
+    }
+    max_twist_deg = std::max({max_twist_deg, std::abs(r.motion.poses[f].joint_angles_rad[rt]) * 180 / M_PI,
+                              std::abs(r.motion.poses[f].joint_angles_rad[lt]) * 180 / M_PI});
+    if (f % 8 == 0) {
+      for (const calib::Camera& cam : rig.cameras) {
+        cv::Mat ma, mb;
+        RenderSilhouette(m, a, cam, &ma);
+        RenderSilhouette(r.model, b, cam, &mb);
+        const double changed = cv::countNonZero(ma != mb) / std::max(1.0, double(cv::countNonZero(ma)));
+        max_changed = std::max(max_changed, changed);
+      }
+    }
+  }
+  std::printf("roll-free clavicles: joint centres within %.4f mm, other parts within %.1e rad, clavicle axis moved "
+              "%.1e, clavicle twist at most %.2f deg (BVH: 12), silhouettes changed by at most %.5f of the area\n",
+              max_mm, max_other_rad, max_off_bone, max_twist_deg, max_changed);
+  EXPECT_LT(max_mm, 0.01);
+  EXPECT_LT(max_other_rad, 1e-6);
+  EXPECT_LT(max_off_bone, 1e-6);
+  EXPECT_LT(max_twist_deg, 3.0);  // what is left: the ZXY decomposition of a pure swing (second order)
+  EXPECT_LT(max_changed, 2e-3);
+  EXPECT_EQ(r.report.clamped_angles, 0);
+  // Off: the BVH's roll comes back.
+  ro.roll_free_round_parts = false;
+  const RetargetResult exact = RetargetBvh(bvh, m, ro);
+  EXPECT_NEAR(exact.motion.poses[0].joint_angles_rad[rt], 12 * M_PI / 180, 1e-6);
 }
 
 TEST(RetargetTest, RecentresResamplesAndWarnsWhenLeavingTheViews) {
