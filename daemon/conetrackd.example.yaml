@@ -61,6 +61,8 @@ tracker:
                           # model, tracker/reverse_term.h; ~1.5x the tracker's cost); 0: off
   rematch_px: 0.5         # re-match it (and the visibility test) after any LM step moving the fit more than
                           # this RMS (px), beyond the 2 updates per set: far starts keep fresh matches; 0: off
+  coverage_hull_l: 1      # also flag a fit whose unexplained foreground is a solid of more than this many litres
+                          # seen by every camera (a folded arm; tracker/unexplained_hull.h); 0: off
   coverage_recovery: true # re-fit limbs / re-initialise on such a frame (0.1-1.5 s); false: only flag it
   async_recovery: true    # run that recovery off the tracking thread, re-track the sets tracked meanwhile
                           # (catch-up) and hand the pose over when it explains more; false: inline (stalls)

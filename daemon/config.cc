@@ -267,6 +267,7 @@ DaemonConfig ParseConfig(const std::string& yaml_text, const std::string& source
     t.Read("coverage_lost_fraction", &cfg.tracker.coverage_lost_fraction, 0, 1);
     t.Read("reverse_weight", &cfg.tracker.reverse_weight, 0, 100);
     t.Read("rematch_px", &cfg.tracker.rematch_px, 0, 1000);
+    t.Read("coverage_hull_l", &cfg.tracker.coverage_hull_l, 0, 1000);
     t.Read("coverage_recovery", &cfg.tracker.coverage_recovery);
     t.Read("async_recovery", &cfg.tracker.async_recovery);
     t.Read("async_reinitialise", &cfg.tracker.async_reinitialise);
@@ -401,6 +402,7 @@ std::string ConfigToYaml(const DaemonConfig& c) {
     << "lost_rms_px" << YAML::Value << c.tracker.lost_rms_px << YAML::Key << "coverage_lost_fraction" << YAML::Value
     << c.tracker.coverage_lost_fraction << YAML::Key << "reverse_weight" << YAML::Value << c.tracker.reverse_weight
     << YAML::Key << "rematch_px" << YAML::Value << c.tracker.rematch_px
+    << YAML::Key << "coverage_hull_l" << YAML::Value << c.tracker.coverage_hull_l
     << YAML::Key << "coverage_recovery" << YAML::Value
     << c.tracker.coverage_recovery << YAML::Key << "async_recovery" << YAML::Value << c.tracker.async_recovery
     << YAML::Key << "async_reinitialise" << YAML::Value << c.tracker.async_reinitialise

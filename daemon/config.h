@@ -99,6 +99,10 @@ struct TrackerConfig {
   // Quick-start demo (daemon/README.md): 0.5 gives error vs truth mean / median / p99 2.1 / 1.1 / 13.9 mm instead
   // of 2.8 / 1.2 / 24.0 at the same tracker median (p99 ~51 instead of ~26 ms per set), 0 dropped.
   double rematch_px = 0.5;
+  // Multi-view lost-limb test (tracker/unexplained_hull.h, TrackerOptions::coverage_hull_lost_m3): a fit whose
+  // unexplained foreground forms a solid of more than this many litres that every camera sees is flagged like one
+  // over coverage_lost_fraction (a single folded arm leaves only 0.02-0.05 of the silhouette unexplained). 0: off.
+  double coverage_hull_l = 1.0;
   // On such a frame: re-fit the least supported limb chains / re-initialise (0.05-1.5 s; off the tracking
   // thread with async_recovery, else inline on that frame), or false: only flag it.
   bool coverage_recovery = true;

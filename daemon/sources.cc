@@ -345,6 +345,8 @@ bool ConfigFromSession(const std::string& session_dir, DaemonConfig* config, std
     if (yaml.find("reverse_weight") == std::string::npos) config->tracker.reverse_weight = 0;
     // ... and those recorded before tracker.rematch_px existed froze the matches after 2 updates per set.
     if (yaml.find("rematch_px") == std::string::npos) config->tracker.rematch_px = 0;
+    // ... and those recorded before tracker.coverage_hull_l existed had no multi-view lost-limb test.
+    if (yaml.find("coverage_hull_l") == std::string::npos) config->tracker.coverage_hull_l = 0;
   } catch (const std::exception& e) {
     *error = std::string(e.what());
     return false;

@@ -103,6 +103,8 @@ TEST(ConfigFromSession, OlderSessionsKeepTheirTrackerBehaviour) {
   const DaemonConfig old = replay_config("tracker:\n  max_iterations: 20\n");
   EXPECT_EQ(old.tracker.reverse_weight, 0);
   EXPECT_EQ(old.tracker.rematch_px, 0);
+  EXPECT_EQ(old.tracker.coverage_hull_l, 0);
+  EXPECT_GT(now.tracker.coverage_hull_l, 0);
   EXPECT_GT(now.tracker.rematch_px, 0);
   EXPECT_FALSE(old.tracker.async_recovery);
   // Explicitly configured: kept.

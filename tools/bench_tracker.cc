@@ -18,7 +18,7 @@
 //                      [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W]
 //                      [--floor F] [--min-lambda L] [--ftol T] [--max-iterations N] [--margin PX]
 //                      [--visibility-updates N] [--rematch-px P] [--no-jacobian-check] [--coverage F]
-//                      [--no-coverage-recovery] [--csv FILE] [--verbose]
+//                      [--no-coverage-recovery] [--coverage-hull-l L] [--csv FILE] [--verbose]
 //                      LM / prediction experiments: [--extrapolate A] [--extrapolate-rho R] [--extrapolate-extra-deg D]
 //                      [--stop-px P] [--stop-joint-deg D] [--track-min-lambda L] [--initial-lambda L]
 //                      [--acceleration W] [--no-constant-velocity] [--model FILE.body]
@@ -124,6 +124,7 @@ int main(int argc, char** argv) {
     else if (a == "--margin") options.visibility_margin_px = std::atof(value().c_str());
     else if (a == "--no-jacobian-check") jacobian_check = false;
     else if (a == "--coverage") options.coverage_lost_fraction = std::atof(value().c_str());
+    else if (a == "--coverage-hull-l") options.coverage_hull_lost_m3 = std::atof(value().c_str()) / 1000;
     else if (a == "--no-coverage-recovery") options.coverage_recovery = false;
     else if (a == "--reverse-weight") options.reverse_weight = std::atof(value().c_str());
     else if (a == "--reverse-cap") options.reverse_max_distance_px = std::atof(value().c_str());

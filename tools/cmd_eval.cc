@@ -54,6 +54,9 @@ const char* kUsage =
     "  --coverage F         tracker: lost-track threshold on the unexplained silhouette fraction\n"
     "                       (TrackerOptions::coverage_lost_fraction, default 0.05; 0: test off)\n"
     "  --no-coverage-recovery  only flag coverage failures, do not re-fit the chains\n"
+    "  --coverage-hull-l L  also flag a fit whose unexplained foreground forms a solid of more than L litres seen\n"
+    "                       by every camera (TrackerOptions::coverage_hull_lost_m3; default 1; 0: off), measured when the\n"
+    "                       unexplained fraction exceeds --coverage-hull-min F (default 0.02)\n"
     "  --rest W / --prior W / --ftol T  tracker rest prior weight, prior to the start pose, LM function tolerance\n"
     "  --rest-observed S    rest prior scaled by S / (S + J^T J diagonal) per DOF (0: uniform)\n"
     "  --reverse-weight W   weight of the reverse (observed-outline-to-model) term of the tracking solves\n"
@@ -237,7 +240,8 @@ int RunEval(int argc, char** argv) {
                a == "--rest-observed" || a == "--extrapolate" || a == "--stop-px" || a == "--stop-joint-deg" ||
                a == "--min-lambda" || a == "--track-min-lambda" || a == "--acceleration" ||
                a == "--extrapolate-extra-deg" || a == "--track-ftol" || a == "--reverse-weight" ||
-               a == "--reverse-cap" || a == "--rematch-px") {
+               a == "--reverse-cap" || a == "--rematch-px" || a == "--coverage-hull-l" ||
+               a == "--coverage-hull-min") {
       if (!ParseDouble(v, &d) || !(d >= 0)) return Fail(a + " expects a number >= 0, got '" + v + "'");
       if (a == "--extrapolate") o.tracker.lm_extrapolation_max = d;
       if (a == "--stop-px") o.tracker.lm_stop_displacement_px = d;
@@ -256,6 +260,8 @@ int RunEval(int argc, char** argv) {
       if (a == "--reverse-weight") o.tracker.reverse_weight = d;
       if (a == "--reverse-cap") o.tracker.reverse_max_distance_px = d;
       if (a == "--rematch-px") o.tracker.visibility_update_displacement_px = d;
+      if (a == "--coverage-hull-l") o.tracker.coverage_hull_lost_m3 = d / 1000;
+      if (a == "--coverage-hull-min") o.tracker.coverage_hull_min_fraction = d;
     } else if (a == "--fps") {
       if (!ParseDouble(v, &d)) return Fail("--fps expects a number, got '" + v + "'");
       o.fps = d;

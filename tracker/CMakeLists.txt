@@ -66,6 +66,7 @@ target_sources(conetrack_tracker PRIVATE
   tracker.cc
   initializer.cc
   coverage.cc
+  unexplained_hull.cc
   contour_draw.cc
 )
 conetrack_test(NAME tracker_extremal_contour_test SOURCES extremal_contour_test.cc LIBS conetrack_tracker)
@@ -73,5 +74,6 @@ conetrack_test(NAME tracker_chamfer_test SOURCES chamfer_test.cc LIBS conetrack_
 conetrack_test(NAME tracker_tracker_test SOURCES tracker_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_initializer_test SOURCES initializer_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_coverage_test SOURCES coverage_test.cc LIBS conetrack_tracker)
+conetrack_test(NAME tracker_unexplained_hull_test SOURCES unexplained_hull_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_solver_test SOURCES solver_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_reverse_term_test SOURCES reverse_term_test.cc LIBS conetrack_tracker)

@@ -19,6 +19,8 @@ void SilhouetteCoverage::Compute(const PredictedSilhouettes& sil, const std::vec
     kernel_ = cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * r + 1, 2 * r + 1));
   double sum_unexplained = 0, sum_iou = 0, worst = 0;
   int cams_observed = 0, cams_any = 0;
+  boxes_.assign(N, cv::Rect());
+  unexplained_.resize(N);
   for (int c = 0; c < N && c < sil.num_cameras(); ++c) {
     const cv::Mat& mask = masks[c];
     cv::Rect box = sil.BoundingBox(c, use);
@@ -36,14 +38,18 @@ void SilhouetteCoverage::Compute(const PredictedSilhouettes& sil, const std::vec
       tolerant = &dilated_;
     }
     long observed = 0, unexplained = 0, inter = 0, uni = 0;
+    boxes_[c] = box;
+    unexplained_[c].create(size, CV_8UC1);
     for (int j = 0; j < size.height; ++j) {
       const unsigned char* o = mask.ptr<unsigned char>(box.y + j * step) + box.x;
       const unsigned char* p = predicted_.ptr<unsigned char>(j);
       const unsigned char* t = tolerant->ptr<unsigned char>(j);
+      unsigned char* u = unexplained_[c].ptr<unsigned char>(j);
       for (int i = 0; i < size.width; ++i) {
         const bool ob = o[i * step] != 0, pr = p[i] != 0;
         observed += ob;
-        unexplained += ob && !t[i];
+        u[i] = ob && !t[i];
+        unexplained += u[i];
         inter += ob && pr;
         uni += ob || pr;
       }
@@ -65,6 +71,15 @@ void SilhouetteCoverage::Compute(const PredictedSilhouettes& sil, const std::vec
   out->unexplained = cams_observed ? sum_unexplained / cams_observed : 0.0;
   out->max_unexplained = worst;
   out->iou = cams_any ? sum_iou / cams_any : 0.0;
+}
+
+bool SilhouetteCoverage::Unexplained(int c, int x, int y) const {
+  if (c < 0 || c >= static_cast<int>(boxes_.size()) || boxes_[c].area() == 0) return false;  // not computed
+  const cv::Rect& box = boxes_[c];
+  const int step = std::max(1, options_.step);
+  const int i = (x - box.x + step / 2) / step, j = (y - box.y + step / 2) / step;
+  if (x < box.x || y < box.y || i >= unexplained_[c].cols || j >= unexplained_[c].rows) return false;
+  return unexplained_[c].at<unsigned char>(j, i) != 0;
 }
 
 }  // namespace conetrack::tracker

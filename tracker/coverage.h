@@ -49,10 +49,18 @@ class SilhouetteCoverage {
   void Compute(const PredictedSilhouettes& silhouettes, const std::vector<cv::Mat>& masks, CoverageStats* out,
                const std::vector<bool>* use = nullptr);
   const CoverageOptions& options() const { return options_; }
+  // After Compute: whether image pixel (x, y) of camera c was counted as unexplained (observed foreground outside
+  // the tolerant prediction), looked up on Compute's grid (nearest grid sample); false outside its box.
+  bool Unexplained(int c, int x, int y) const;
+  // The grid of camera c: its box (image pixels) and its unexplained samples (CV_8UC1, 1 = unexplained).
+  const cv::Rect& UnexplainedBox(int c) const { return boxes_[c]; }
+  const cv::Mat& UnexplainedGrid(int c) const { return unexplained_[c]; }
 
  private:
   CoverageOptions options_;
   cv::Mat predicted_, dilated_, kernel_;
+  std::vector<cv::Rect> boxes_;
+  std::vector<cv::Mat> unexplained_;
 };
 
 }  // namespace conetrack::tracker

@@ -334,6 +334,7 @@ EvalRun TrackRun(const SyntheticScene& scene, const Motion& motion, const Tracke
     ef.lm_solves = res.lm_solves;
     ef.coarse_to_fine = res.coarse_to_fine;
     ef.unexplained_fraction = res.unexplained_fraction;
+    ef.unexplained_hull_m3 = res.unexplained_hull_m3;
     ef.iou = res.iou;
     ef.coverage_lost = res.coverage_lost;
     ef.recovered = res.recovered;
@@ -538,7 +539,7 @@ std::vector<std::string> WriteEvalReport(const EvalResult& r, const std::string&
     o << "frame,status,initialised,iterations,initial_rms_px,rms_px,angle_err_before_deg,angle_err_deg,"
          "max_angle_err_deg,mpjpe_before_mm,mpjpe_mm,max_joint_err_mm,root_pos_err_mm,root_rot_err_deg,"
          "num_points,num_hidden,ms_track,ms_distance_transform,ms_fit,lm_solves,unexplained_fraction,iou,"
-         "coverage_lost,recovered";
+         "coverage_lost,recovered,unexplained_hull_l";
     for (const auto& d : r.plotted_dofs) o << "," << d.name << "_true_deg," << d.name << "_est_deg";
     if (r.ablation) o << ",ablation_iterations,ablation_rms_px,ablation_angle_err_deg,ablation_mpjpe_mm";
     o << "\n";
@@ -551,7 +552,8 @@ std::vector<std::string> WriteEvalReport(const EvalResult& r, const std::string&
         << "," << Csv(f.after.root_position_error_mm, 3) << "," << Csv(f.after.root_rotation_error_deg, 4) << ","
         << f.num_points << "," << f.num_hidden << "," << Csv(f.ms_track, 3) << "," << Csv(f.ms_distance_transform, 3)
         << "," << Csv(f.ms_fit, 3) << "," << f.lm_solves << "," << Csv(f.unexplained_fraction, 4) << ","
-        << Csv(f.iou, 4) << "," << (f.coverage_lost ? 1 : 0) << "," << (f.recovered ? 1 : 0);
+        << Csv(f.iou, 4) << "," << (f.coverage_lost ? 1 : 0) << "," << (f.recovered ? 1 : 0) << ","
+        << Csv(f.unexplained_hull_m3 >= 0 ? 1000 * f.unexplained_hull_m3 : -1.0, 3);
       for (const auto& d : r.plotted_dofs)
         o << "," << Csv(f.truth.joint_angles_rad[d.dof] * kRadToDeg, 3) << ","
           << Csv(f.estimate.joint_angles_rad[d.dof] * kRadToDeg, 3);

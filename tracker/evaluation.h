@@ -125,6 +125,7 @@ struct EvalFrame {
   int lm_solves = 0;                // FrameResult::lm_solves
   bool coarse_to_fine = false;      // FrameResult::coarse_to_fine
   double unexplained_fraction = -1; // FrameResult::unexplained_fraction (coverage.h), -1 when not computed
+  double unexplained_hull_m3 = -1;  // FrameResult::unexplained_hull_m3 (unexplained_hull.h), -1 when not measured
   double iou = -1;
   bool coverage_lost = false, recovered = false;
   Pose truth, estimate;

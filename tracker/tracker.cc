@@ -5,6 +5,7 @@
 
 #include "tracker/chamfer.h"
 #include "tracker/coverage.h"
+#include "tracker/unexplained_hull.h"
 #include "tracker/initializer.h"
 #include "tracker/reverse_term.h"
 #include "tracker/solver.h"
@@ -46,6 +47,8 @@ bool TrackerOptions::IsValid(std::string* error) const {
     return fail("reverse_max_distance_px must be > 0, got " + std::to_string(reverse_max_distance_px));
   if (reverse_sample_step_px < 1 || reverse_sample_step_px > 64)
     return fail("reverse_sample_step_px must be in [1, 64], got " + std::to_string(reverse_sample_step_px));
+  if (!(coverage_hull_lost_m3 >= 0) || !(coverage_hull_min_fraction >= 0))
+    return fail("coverage_hull_lost_m3 and coverage_hull_min_fraction must be >= 0");
   if (!(visibility_update_displacement_px >= 0))
     return fail("visibility_update_displacement_px must be >= 0, got " +
                 std::to_string(visibility_update_displacement_px));
@@ -104,7 +107,23 @@ class TrackerImpl {
     res->unexplained_fraction = coverage_stats.unexplained;
     res->iou = coverage_stats.iou;
     res->unexplained_per_camera = coverage_stats.unexplained_per_camera;
+    res->unexplained_hull_m3 = -1;
     return coverage_stats.unexplained;
+  }
+  // After MeasureCoverage at a pose (fk and coverage hold it): whether the coverage test flags it, by the
+  // unexplained fraction or (coverage_hull_lost_m3 > 0) by the multi-view unexplained volume.
+  bool CoverageFlags(const std::vector<cv::Mat>& masks, FrameResult* res) {
+    const double u = res->unexplained_fraction;
+    if (u > options.coverage_lost_fraction) return true;
+    if (!(options.coverage_hull_lost_m3 > 0) || !(u > options.coverage_hull_min_fraction)) return false;
+    // The sampled region: the joint centres' box grown by an arm's length (a missing limb lies there).
+    Eigen::AlignedBox3d bounds;
+    for (int p = 0; p < model.num_parts(); ++p) bounds.extend(fk.world_from_part[p].translation());
+    const double margin = 0.45 * model.height_m();
+    bounds.min().array() -= margin;
+    bounds.max().array() += margin;
+    res->unexplained_hull_m3 = unexplained_hull.Measure(rig, masks, coverage, bounds).volume_m3;
+    return res->unexplained_hull_m3 > options.coverage_hull_lost_m3;
   }
   bool CoverageOn() const { return options.coverage_lost_fraction > 0; }
   // The distance images (and, with the reverse term, the observed outline samples) inside the predicted body's box
@@ -129,6 +148,7 @@ class TrackerImpl {
   KinematicsData fk;
   PredictedSilhouettes roi_silhouettes;
   SilhouetteCoverage coverage;
+  UnexplainedHull unexplained_hull;
   PredictedSilhouettes coverage_silhouettes;
   CoverageStats coverage_stats;
   std::vector<DistanceImage> images;
@@ -167,7 +187,10 @@ FrameResult TrackerImpl::Initialise(const std::vector<cv::Mat>& masks, TrackStat
   res.pose = pose;
   res.rms_px = res.initial_rms_px = init.rms_px;
   res.lm_solves = 1;
-  if (CoverageOn()) res.coverage_lost = MeasureCoverage(pose, masks, &res) > options.coverage_lost_fraction;
+  if (CoverageOn()) {
+    MeasureCoverage(pose, masks, &res);
+    res.coverage_lost = CoverageFlags(masks, &res);
+  }
   res.status = init.rms_px <= options.lost_rms_px ? TrackStatus::kTracking : status;
   if (res.status != TrackStatus::kTracking) has_pose = false;  // try again next frame
   return res;
@@ -252,7 +275,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   // Silhouette coverage: observed foreground that no predicted part explains (a limb folded into the torso, a
   // wrong leg) is invisible to the model-to-image chamfer; re-fit the limb chains when it is too large.
   bool coverage_lost = false;
-  if (CoverageOn() && MeasureCoverage(fitted, masks, &res) > options.coverage_lost_fraction) {
+  if (CoverageOn() && (MeasureCoverage(fitted, masks, &res), CoverageFlags(masks, &res))) {
     res.coverage_lost = coverage_lost = true;
     if (options.coverage_recovery) {
       const InitResult rec = initializer.Recover(masks, fitted);
@@ -266,7 +289,8 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
         res.unexplained_fraction = cov.unexplained_fraction;
         res.iou = cov.iou;
         res.unexplained_per_camera = cov.unexplained_per_camera;
-        coverage_lost = u > options.coverage_lost_fraction;
+        coverage_lost = CoverageFlags(masks, &cov);
+        res.unexplained_hull_m3 = cov.unexplained_hull_m3;
         // The tracker's statistics at the recovered pose, with distance images that cover it.
         PrepareImages(fitted, masks);
         problem.UpdateVisibility(fitted);

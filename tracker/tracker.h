@@ -122,6 +122,14 @@ struct TrackerOptions {
   double coverage_lost_fraction = 0.05;
   bool coverage_recovery = true;     // false: only measure / flag (FrameResult::coverage_lost)
   double coverage_dilate_px = 2.0;   // tolerance band around the prediction (shape mismatch, jitter)
+  // Multi-view test of the unexplained foreground (unexplained_hull.h): when the unexplained fraction is above
+  // coverage_hull_min_fraction but not above coverage_lost_fraction, the volume that every camera sees as
+  // foreground and at least 3 see unexplained is measured; above coverage_hull_lost_m3 the fit is flagged as
+  // by the coverage test (a single folded limb: 0.03-0.05 unexplained, a solid of a litre or more). 0: off.
+  // Measured (tracker/BENCHMARKS.md "Session 7", T6): good noisy frames ~0 l (max 1.05 l in 275), the lost
+  // stretch of clean 05_04 1.0-2.9 l; 0.8 and 1.2 l behave alike on the CMU clips.
+  double coverage_hull_lost_m3 = 1.0e-3;
+  double coverage_hull_min_fraction = 0.02;
   // Initialisation (initializer.h).
   int init_heading_samples = 12;     // headings tried for the root
   int init_starts_per_chain = 6;     // starting poses tried per limb chain
@@ -171,6 +179,7 @@ struct FrameResult {
   double unexplained_fraction = -1;   // observed foreground no predicted part explains, mean over cameras
   double iou = -1;                    // predicted vs observed silhouette, mean over cameras
   std::vector<double> unexplained_per_camera;
+  double unexplained_hull_m3 = -1;    // TrackerOptions::coverage_hull_lost_m3: the measured volume (-1: not measured)
   bool coverage_lost = false;         // the coverage test flagged the fit (before any recovery)
   bool recovered = false;             // a chain re-fit (Initializer::Recover) was accepted this frame
 };
