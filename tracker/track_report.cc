@@ -685,6 +685,14 @@ TrackSessionOptions TrackSessionDefaults() {
   o.hull_shape = true;
   o.hull_shape_options.parts = {"head", "neck", "thorax"};
   o.hull_shape_iterations = 3;
+  // The tracker's LM settings before session 7 (no reverse term, no extrapolating line search, tracking
+  // function tolerance = function_tolerance 3e-3): with the newer library defaults Utrecht tracks worse
+  // (3.42 px in session 6; the reverse term alone 2.10-2.27 px, session 5).
+  o.tracker.reverse_weight = 0;
+  o.tracker.visibility_update_displacement_px = 0;
+  o.tracker.lm_extrapolation_max = 0;
+  o.tracker.lm_extrapolation_max_extra_rad = 1e9;
+  o.tracker.lm_tracking_function_tolerance = -1;
   return o;
 }
 

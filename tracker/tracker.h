@@ -20,6 +20,7 @@
 #pragma once
 
 #include <opencv2/core.hpp>
+#include <cmath>
 #include <memory>
 #include <string>
 #include <vector>
@@ -71,13 +72,16 @@ struct TrackerOptions {
   // same as lm_min_lambda (which the initialisation and recovery always use).
   double lm_tracking_min_lambda = -1;
   // The relative-cost tolerance of the per-frame tracking solves when > 0; <= 0: function_tolerance (which the
-  // initialisation and recovery always use).
-  double lm_tracking_function_tolerance = -1;
+  // initialisation and recovery always use). 5e-3 since session 7, with the extrapolating line search and the
+  // reverse term below (tracker/BENCHMARKS.md T7; `conetrack track` keeps -1: TrackSessionDefaults()). The
+  // initialisation must keep 3e-3: at 5e-3 the daemon demo's first fit lands ~0.2 m off and the track never
+  // recovers (2 of 2 runs, 181-190 mm mean error; with 3e-3 there and 5e-3 here: 2.2 mm).
+  double lm_tracking_function_tolerance = 5e-3;
   // Extrapolating line search after an accepted LM step with gain ratio > 1 (LmOptions::extrapolation_max):
   // the parabola's minimiser along the step, up to this many times the step; <= 1 disables it.
-  double lm_extrapolation_max = 0;
+  double lm_extrapolation_max = 2;
   double lm_extrapolation_min_rho = 1.0;
-  double lm_extrapolation_max_extra_rad = 1e9;  // the extrapolation adds at most this to any parameter (rad, m)
+  double lm_extrapolation_max_extra_rad = M_PI / 180;  // the extrapolation adds at most this to any parameter (rad, m)
   // > 0: an accepted step ends the solve when its predicted RMS effect on the residuals is below this (px) and
   // no joint angle moved more than lm_stop_joint_step_rad (LmOptions::stop_displacement_px); replaces the
   // relative-cost test function_tolerance. 0: function_tolerance.
@@ -87,8 +91,9 @@ struct TrackerOptions {
   int max_visibility_updates = 2;
   // ... and, beyond that count, after every accepted step that moves the residuals by more than this RMS (px;
   // LmOptions::visibility_update_displacement_px): a start far from the solution keeps re-matching the reverse
-  // term while the fit moves a lot. 0: the count alone.
-  double visibility_update_displacement_px = 0;
+  // term while the fit moves a lot. 0: the count alone. With the reverse term on it is needed: from 5 deg per DOF
+  // the frozen matches recover 1 of 5 starts, re-matched above 0.5 px 5 of 5 (tracker_test).
+  double visibility_update_displacement_px = 0.5;
   // Weak pull of every joint angle towards the model's zero pose, rest_prior_weight / h^2 (px^2/rad^2) with h the
   // DOF's half range in rad: bounds the drift of DOFs the silhouettes cannot see (a twist of a round limb is
   // invisible) that the frame-to-frame prior_weight alone lets random-walk. 0 disables it.
@@ -147,8 +152,9 @@ struct TrackerOptions {
   // matched to the nearest visible predicted extremal contour of its camera at each visibility update and pulls
   // it point-to-line; matches farther than reverse_max_distance_px are dropped. reverse_weight scales the
   // reverse cost against the forward chamfer cost (both normalised per point: 1 = equal weight per point);
-  // 0 (default): off. The initialisation and recovery fits never use it.
-  double reverse_weight = 0;
+  // 0: off. The initialisation and recovery fits never use it. Default 1 since session 7 (with the LM settings
+  // above; CMU clean angle sum 25.30 -> 18.95 deg, every median <= 5 iterations: tracker/BENCHMARKS.md T7).
+  double reverse_weight = 1;
   double reverse_max_distance_px = 10.0;
   int reverse_sample_step_px = 3;
 

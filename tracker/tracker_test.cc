@@ -79,9 +79,9 @@ double MpjpeMm(const BodyModel& model, const Pose& a, const Pose& b) {
 // perturbations must be recovered (a silhouette cost has genuine local minima this far out: one sign pattern
 // twists the bent right forearm by 40 deg). The two ablations (no sliding term B, no visibility test) are
 // printed; without the visibility test points hidden by other parts are pulled to far edges (asserted worse).
-// Two more variants with the reverse term (weight 1): its matches frozen after the default 2 visibility updates
-// (printed), and re-matched after every step that moves the residuals by more than 0.5 px RMS
-// (visibility_update_displacement_px, the daemon's default): that one is asserted like the default.
+// The default tracker has the reverse term (weight 1), re-matched after every step that moves the residuals by
+// more than 0.5 px RMS (visibility_update_displacement_px); two more variants: its matches frozen after the 2
+// visibility updates (asserted worse: wrong correspondences this far out), and no reverse term (printed).
 TEST(Tracker, RecoversPosePerturbedByFiveDegreesPerDof) {
   const BodyModel model = BodyModel::DefaultAdult();
   const calib::Rig rig = calib::MakeRingRig();
@@ -91,8 +91,9 @@ TEST(Tracker, RecoversPosePerturbedByFiveDegreesPerDof) {
   int recovered_count[5] = {0, 0, 0, 0, 0};
   for (int variant = 0; variant < 5; ++variant) {
     const bool sliding = variant != 1, visibility = variant != 2;
-    const double reverse = variant >= 3 ? 1.0 : 0.0;
-    const double rematch = variant == 4 ? 0.5 : 0.0;
+    const TrackerOptions defaults;
+    const double reverse = variant == 4 ? 0.0 : defaults.reverse_weight;
+    const double rematch = variant >= 3 ? 0.0 : defaults.visibility_update_displacement_px;
     std::mt19937 rng(7);
     double sum_err = 0, sum_rms = 0, sum_it = 0, sum_mpjpe = 0;
     const int trials = 5;
@@ -138,14 +139,14 @@ TEST(Tracker, RecoversPosePerturbedByFiveDegreesPerDof) {
                 sliding, visibility, reverse, rematch, recovered, trials, sum_err / trials, sum_mpjpe / trials, sum_rms / trials,
                 sum_it / trials);
     recovered_count[variant] = recovered;
-    if (variant == 0 || variant == 4) {
+    if (variant == 0) {
       EXPECT_GE(recovered, 4);
     }
   }
   EXPECT_GT(mean_rms[2], 2 * mean_rms[0]);  // the visibility test matters
   // The reverse term's matches, frozen after the 2 updates, are wrong correspondences this far out (measured
   // 1 of 5); re-matched while the steps move the residuals by > 0.5 px RMS they are not (5 of 5).
-  EXPECT_GT(recovered_count[4], recovered_count[3]);
+  EXPECT_GT(recovered_count[0], recovered_count[3]);
 }
 
 // A camera on the axis of a part (inside its infinite cone: eq. 13 has no real root) sees no contour from
