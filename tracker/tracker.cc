@@ -5,10 +5,10 @@
 
 #include "tracker/chamfer.h"
 #include "tracker/coverage.h"
-#include "tracker/unexplained_hull.h"
 #include "tracker/initializer.h"
 #include "tracker/reverse_term.h"
 #include "tracker/solver.h"
+#include "tracker/unexplained_hull.h"
 #include "tracker/visibility.h"
 
 namespace conetrack::tracker {
@@ -275,7 +275,12 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   // Silhouette coverage: observed foreground that no predicted part explains (a limb folded into the torso, a
   // wrong leg) is invisible to the model-to-image chamfer; re-fit the limb chains when it is too large.
   bool coverage_lost = false;
-  if (CoverageOn() && (MeasureCoverage(fitted, masks, &res), CoverageFlags(masks, &res))) {
+  bool flagged = false;
+  if (CoverageOn()) {
+    MeasureCoverage(fitted, masks, &res);
+    flagged = CoverageFlags(masks, &res);
+  }
+  if (flagged) {
     res.coverage_lost = coverage_lost = true;
     if (options.coverage_recovery) {
       const InitResult rec = initializer.Recover(masks, fitted);
