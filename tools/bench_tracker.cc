@@ -75,7 +75,7 @@ double Median(std::vector<double> v) {
                "                     [--min-lambda L] [--ftol T] [--max-iterations N] [--margin PX]\n"
                "                     [--visibility-updates N] [--rematch-px P] [--no-jacobian-check] [--csv FILE]\n"
                "                     [--verbose]\n"
-               "                     [--reverse-weight W] [--reverse-cap PX] [--reverse-step PX]\n",
+               "                     [--reverse-weight W] [--reverse-cap PX] [--reverse-step PX] [--coverage-hull-l L]\n",
                why);
   std::exit(2);
 }
