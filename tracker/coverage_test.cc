@@ -3,28 +3,12 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 
-#include "calib/synthetic_rig.h"
-#include "tracker/render.h"
+#include "tracker/ring_scene_test_util.h"
 
 namespace conetrack::tracker {
 namespace {
 
-struct Scene {
-  BodyModel model = BodyModel::DefaultAdult();
-  calib::Rig rig = calib::MakeRingRig();
-  KinematicsData fk{model};
-  PredictedSilhouettes sil;
-  std::vector<cv::Mat> Render(const Pose& pose) {
-    ForwardKinematics(model, pose, &fk, false);
-    std::vector<cv::Mat> masks(rig.cameras.size());
-    for (size_t c = 0; c < rig.cameras.size(); ++c) RenderSilhouette(model, fk, rig.cameras[c], &masks[c]);
-    return masks;
-  }
-  void Predict(const Pose& pose) {
-    ForwardKinematics(model, pose, &fk, false);
-    sil.Compute(model, fk, rig);
-  }
-};
+using Scene = RingScene;
 
 Pose ArmRaised(const BodyModel& m) {
   Pose p = Pose::Zero(m);

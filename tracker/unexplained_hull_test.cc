@@ -8,29 +8,17 @@
 #include <opencv2/imgproc.hpp>
 #include <random>
 
-#include "calib/synthetic_rig.h"
-#include "tracker/render.h"
+#include "tracker/ring_scene_test_util.h"
 
 namespace conetrack::tracker {
 namespace {
 
-struct Scene {
-  BodyModel model = BodyModel::DefaultAdult();
-  calib::Rig rig = calib::MakeRingRig();
-  KinematicsData fk{model};
-  PredictedSilhouettes sil;
+struct Scene : RingScene {
   SilhouetteCoverage coverage;
   UnexplainedHull hull;
-  std::vector<cv::Mat> Render(const Pose& pose) {
-    ForwardKinematics(model, pose, &fk, false);
-    std::vector<cv::Mat> masks(rig.cameras.size());
-    for (size_t c = 0; c < rig.cameras.size(); ++c) RenderSilhouette(model, fk, rig.cameras[c], &masks[c]);
-    return masks;
-  }
   // Coverage and volume of `masks` at `pose` (bounds: joint centres +- 0.45 x height, as the tracker).
   UnexplainedHullStats Measure(const Pose& pose, const std::vector<cv::Mat>& masks, CoverageStats* st) {
-    ForwardKinematics(model, pose, &fk, false);
-    sil.Compute(model, fk, rig);
+    Predict(pose);
     coverage.Compute(sil, masks, st);
     Eigen::AlignedBox3d bounds;
     for (int p = 0; p < model.num_parts(); ++p) bounds.extend(fk.world_from_part[p].translation());
