@@ -460,14 +460,16 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
       hinge_child[p] = c;
   }
   // Roll-free round parts (method step 5): round cone coaxial with the bone (within 1 deg), 3 DOFs, no hinge
-  // child, every child on a ball joint.
+  // child, every child on a ball joint. roll_free_bone[p]: its bone direction (zero pose), set for those only.
   std::vector<char> roll_free(model.num_parts(), 0);
+  std::vector<Eigen::Vector3d> roll_free_bone(model.num_parts(), Eigen::Vector3d::Zero());
   if (options.roll_free_round_parts)
     for (int p = 1; p < model.num_parts(); ++p) {
       const Part& part = model.parts()[p];
       if (part.dofs.size() != 3 || hinge_child[p] >= 0 || std::abs(part.cone.a - part.cone.b) > 1e-12) continue;
       const Eigen::Vector3d axis = part.cone.part_from_cone.linear().col(2);
-      if (axis.dot(ModelBoneDirection(model, p)) < std::cos(M_PI / 180)) continue;
+      const Eigen::Vector3d bone = ModelBoneDirection(model, p);
+      if (axis.dot(bone) < std::cos(M_PI / 180)) continue;
       bool ball_children = true, any_child = false;
       for (int c = 0; c < model.num_parts(); ++c)
         if (model.parts()[c].parent == p) {
@@ -475,6 +477,7 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
           ball_children = ball_children && model.parts()[c].dofs.size() == 3;
         }
       roll_free[p] = any_child && ball_children;
+      roll_free_bone[p] = bone;
     }
   std::vector<bool> solved_with_parent(model.num_parts(), false);
   auto bvh_dir = [&](int part, const std::vector<Eigen::Isometry3d>& TT) {
@@ -549,7 +552,7 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
         if (roll_free[p]) {
           // The swing only: the smallest rotation taking the bone (part frame = parent frame at zero) where the
           // transferred rotation takes it.
-          const Eigen::Vector3d b = ModelBoneDirection(model, p);
+          const Eigen::Vector3d& b = roll_free_bone[p];
           relative = Eigen::Quaterniond::FromTwoVectors(b, relative * b).toRotationMatrix();
         }
         FitJointAngles(model, p, relative, false, &unclamped);
