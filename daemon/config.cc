@@ -268,6 +268,7 @@ DaemonConfig ParseConfig(const std::string& yaml_text, const std::string& source
     t.Read("reverse_weight", &cfg.tracker.reverse_weight, 0, 100);
     t.Read("rematch_px", &cfg.tracker.rematch_px, 0, 1000);
     t.Read("coverage_hull_l", &cfg.tracker.coverage_hull_l, 0, 1000);
+    t.Read("twist_soft_limit", &cfg.tracker.twist_soft_limit, 0, 1e7);
     t.Read("coverage_recovery", &cfg.tracker.coverage_recovery);
     t.Read("async_recovery", &cfg.tracker.async_recovery);
     t.Read("async_reinitialise", &cfg.tracker.async_reinitialise);
@@ -403,6 +404,7 @@ std::string ConfigToYaml(const DaemonConfig& c) {
     << c.tracker.coverage_lost_fraction << YAML::Key << "reverse_weight" << YAML::Value << c.tracker.reverse_weight
     << YAML::Key << "rematch_px" << YAML::Value << c.tracker.rematch_px
     << YAML::Key << "coverage_hull_l" << YAML::Value << c.tracker.coverage_hull_l
+    << YAML::Key << "twist_soft_limit" << YAML::Value << c.tracker.twist_soft_limit
     << YAML::Key << "coverage_recovery" << YAML::Value
     << c.tracker.coverage_recovery << YAML::Key << "async_recovery" << YAML::Value << c.tracker.async_recovery
     << YAML::Key << "async_reinitialise" << YAML::Value << c.tracker.async_reinitialise

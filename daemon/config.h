@@ -103,6 +103,10 @@ struct TrackerConfig {
   // unexplained foreground forms a solid of more than this many litres that every camera sees is flagged like one
   // over coverage_lost_fraction (a single folded arm leaves only 0.02-0.05 of the silhouette unexplained). 0: off.
   double coverage_hull_l = 1.0;
+  // Soft limits on the twists of the tracking fits (TrackerOptions::twist_soft_limit_weight, px^2/rad^2): a twist
+  // in the outer fifth of its range pays 1/2 w (excess)^2, so a forearm + flat hand does not slide into the
+  // half-turn mirrored solution the silhouettes cannot tell apart. 0: off. Quick-start demo: daemon/README.md.
+  double twist_soft_limit = 1000;
   // On such a frame: re-fit the least supported limb chains / re-initialise (0.05-1.5 s; off the tracking
   // thread with async_recovery, else inline on that frame), or false: only flag it.
   bool coverage_recovery = true;

@@ -347,6 +347,8 @@ bool ConfigFromSession(const std::string& session_dir, DaemonConfig* config, std
     if (yaml.find("rematch_px") == std::string::npos) config->tracker.rematch_px = 0;
     // ... and those recorded before tracker.coverage_hull_l existed had no multi-view lost-limb test.
     if (yaml.find("coverage_hull_l") == std::string::npos) config->tracker.coverage_hull_l = 0;
+    // ... and those recorded before tracker.twist_soft_limit existed had no soft limits on the twists.
+    if (yaml.find("twist_soft_limit") == std::string::npos) config->tracker.twist_soft_limit = 0;
   } catch (const std::exception& e) {
     *error = std::string(e.what());
     return false;

@@ -105,6 +105,9 @@ TEST(ConfigFromSession, OlderSessionsKeepTheirTrackerBehaviour) {
   EXPECT_EQ(old.tracker.rematch_px, 0);
   EXPECT_EQ(old.tracker.coverage_hull_l, 0);
   EXPECT_GT(now.tracker.coverage_hull_l, 0);
+  EXPECT_EQ(old.tracker.twist_soft_limit, 0);
+  EXPECT_DOUBLE_EQ(now.tracker.twist_soft_limit, LoadDefaultConfig().tracker.twist_soft_limit);
+  EXPECT_GT(now.tracker.twist_soft_limit, 0);
   EXPECT_GT(now.tracker.rematch_px, 0);
   EXPECT_FALSE(old.tracker.async_recovery);
   // Explicitly configured: kept.

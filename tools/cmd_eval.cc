@@ -60,6 +60,14 @@ const char* kUsage =
     "  --rest W / --prior W / --ftol T  tracker rest prior weight, prior to the start pose, LM function tolerance\n"
     "                       (initialisation, recovery; default 3e-3)\n"
     "  --rest-observed S    rest prior scaled by S / (S + J^T J diagonal) per DOF (0: uniform)\n"
+    "  --twist-soft-limit W soft limits on the twists of the tracking solves: 1/2 W e^2 (px^2/rad^2) in the\n"
+    "                       outer --twist-soft-margin F (default 0.2) of each twist's range (TrackerOptions::\n"
+    "                       twist_soft_limit_weight; default 1000; 0: off)\n"
+    "  --twist-soft-init none|final|all  ... not in the initialisation (none, default), also in its fits of\n"
+    "                       all 54 parameters (final), or in every initialisation fit (all)\n"
+    "  --twist-reset N      with the soft limits: a twist ending a frame in its soft zone is re-fitted from 0 (with\n"
+    "                       the parts it carries), at most once per N frames per DOF (twist_reset_interval;\n"
+    "                       default 15; 0: off)\n"
     "  --reverse-weight W   weight of the reverse (observed-outline-to-model) term of the tracking solves\n"
     "                       (TrackerOptions::reverse_weight; default 1; 0: off); --reverse-cap PX its outlier cap\n"
     "  --extrapolate A      LM: after a step with gain ratio > 1, try the parabola's minimiser along it, up to\n"
@@ -74,7 +82,8 @@ const char* kUsage =
     "  --track-min-lambda L LM damping floor of the tracking frames only (lm_tracking_min_lambda)\n"
     "  --track-ftol T       LM function tolerance of the tracking frames only (lm_tracking_function_tolerance;\n"
     "                       default 5e-3; 0: --ftol's). The tracker before 2026-12-23: --reverse-weight 0\n"
-    "                       --rematch-px 0 --extrapolate 0 --track-ftol 0 --coverage-hull-l 0\n"
+    "                       --rematch-px 0 --extrapolate 0 --track-ftol 0 --coverage-hull-l 0; before session 8\n"
+    "                       also --twist-soft-limit 0\n"
     "  --no-constant-velocity  start each frame from the previous solution without the velocity prediction\n"
     "  --acceleration W     add W x the change of velocity to the prediction (1: constant acceleration; 0)\n"
     "  --model FILE         body model file (conetrack-body 1, as tracker/models/default_adult.body) used to\n"
@@ -231,13 +240,15 @@ int RunEval(int argc, char** argv) {
     } else if (a == "--init-candidates") {
       if (!ParseInt(v, &n) || n < 1 || n > 64) return Fail("--init-candidates expects an integer in [1, 64], got '" + v + "'");
       o.tracker.init_heading_candidates = static_cast<int>(n);
-    } else if (a == "--frames" || a == "--start" || a == "--cameras" || a == "--seed" || a == "--max-iterations") {
+    } else if (a == "--frames" || a == "--start" || a == "--cameras" || a == "--seed" || a == "--max-iterations" ||
+               a == "--twist-reset") {
       if (!ParseInt(v, &n) || n < 0 || n > 100000000) return Fail(a + " expects a non-negative integer, got '" + v + "'");
       if (a == "--frames") o.frames = static_cast<int>(n);
       if (a == "--start") o.start_frame = static_cast<int>(n);
       if (a == "--cameras") o.cameras = static_cast<int>(n);
       if (a == "--seed") o.scene.seed = static_cast<std::uint64_t>(n);
       if (a == "--max-iterations") o.tracker.max_iterations = static_cast<int>(n);
+      if (a == "--twist-reset") o.tracker.twist_reset_interval = static_cast<int>(n);
     } else if (a == "--model") {
       o.model_file = v;
     } else if (a == "--coverage" || a == "--rest" || a == "--prior" || a == "--ftol" || a == "--c2f-relative" ||
@@ -245,7 +256,7 @@ int RunEval(int argc, char** argv) {
                a == "--min-lambda" || a == "--track-min-lambda" || a == "--acceleration" ||
                a == "--extrapolate-extra-deg" || a == "--track-ftol" || a == "--reverse-weight" ||
                a == "--reverse-cap" || a == "--rematch-px" || a == "--coverage-hull-l" ||
-               a == "--coverage-hull-min") {
+               a == "--coverage-hull-min" || a == "--twist-soft-limit" || a == "--twist-soft-margin") {
       if (!ParseDouble(v, &d) || !(d >= 0)) return Fail(a + " expects a number >= 0, got '" + v + "'");
       if (a == "--extrapolate") o.tracker.lm_extrapolation_max = d;
       if (a == "--stop-px") o.tracker.lm_stop_displacement_px = d;
@@ -266,6 +277,13 @@ int RunEval(int argc, char** argv) {
       if (a == "--rematch-px") o.tracker.visibility_update_displacement_px = d;
       if (a == "--coverage-hull-l") o.tracker.coverage_hull_lost_m3 = d / 1000;
       if (a == "--coverage-hull-min") o.tracker.coverage_hull_min_fraction = d;
+      if (a == "--twist-soft-limit") o.tracker.twist_soft_limit_weight = d;
+      if (a == "--twist-soft-margin") o.tracker.twist_soft_limit_margin = d;
+    } else if (a == "--twist-soft-init") {
+      if (v == "none") o.tracker.twist_soft_limit_init = tracker::TwistSoftLimitInit::kNone;
+      else if (v == "final") o.tracker.twist_soft_limit_init = tracker::TwistSoftLimitInit::kFinalFits;
+      else if (v == "all") o.tracker.twist_soft_limit_init = tracker::TwistSoftLimitInit::kAllFits;
+      else return Fail("--twist-soft-init expects none, final or all, got '" + v + "'");
     } else if (a == "--fps") {
       if (!ParseDouble(v, &d)) return Fail("--fps expects a number, got '" + v + "'");
       o.fps = d;

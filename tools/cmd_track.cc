@@ -101,6 +101,8 @@ const char* kUsage =
     "  --track-reverse-weight W  the same for the per-frame tracking only (the bootstrap keeps --reverse-weight)\n"
     "  --rematch-px P       LM: also update the visibility / reverse matches after any step whose predicted RMS\n"
     "                       effect on the residuals exceeds P px (visibility_update_displacement_px; default 0)\n"
+    "  --twist-soft-limit W soft limits on the twists of the tracking solves, with the twist reset (TrackerOptions::\n"
+    "                       twist_soft_limit_weight, px^2/rad^2; default 0 here: off; the library's 1000)\n"
     "  --jump-reject MM     keep the previous pose when the fit moves a joint centre by more than MM (rig units\n"
     "                       x 1000) while lowering the RMS by less than --jump-gain PX (default 0.5); 0: off\n"
     "  --background-frames N  use at most N background frames (default: all)\n"
@@ -143,6 +145,7 @@ int RunTrack(int argc, char** argv) {
   double reverse_weight = defaults.tracker.reverse_weight;
   double track_reverse_weight = defaults.tracking_reverse_weight;
   double rematch_px = defaults.tracker.visibility_update_displacement_px;
+  double twist_soft_limit = defaults.tracker.twist_soft_limit_weight;
   tracker::RobustLoss robust = tracker::TrackerOptions{}.robust_loss;
   auto real = [&](int& i, const char* name, double* out) -> bool {
     if (i + 1 >= argc) return false;
@@ -283,6 +286,7 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--jump-reject") { if (!real0(i, "--jump-reject", &jump_reject)) return 2; }
     else if (a == "--reverse-weight") { if (!real0(i, "--reverse-weight", &reverse_weight)) return 2; }
     else if (a == "--rematch-px") { if (!real0(i, "--rematch-px", &rematch_px)) return 2; }
+    else if (a == "--twist-soft-limit") { if (!real0(i, "--twist-soft-limit", &twist_soft_limit)) return 2; }
     else if (a == "--track-reverse-weight") {
       if (!real0(i, "--track-reverse-weight", &track_reverse_weight)) return 2;
     }
@@ -331,6 +335,7 @@ int RunTrack(int argc, char** argv) {
   o.tracker.constant_velocity = constant_velocity;
   o.tracker.reverse_weight = reverse_weight;
   o.tracker.visibility_update_displacement_px = rematch_px;
+  o.tracker.twist_soft_limit_weight = twist_soft_limit;
   o.tracking_reverse_weight = track_reverse_weight;
   if (prior_weight > 0) o.temporal_prior_weight = prior_weight;
   if (rest_prior > 0) o.tracker.rest_prior_weight = rest_prior;

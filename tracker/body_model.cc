@@ -271,6 +271,12 @@ int BodyModel::DofIndex(const std::string& name) const {
   return -1;
 }
 
+bool BodyModel::IsTwist(int d) const {
+  const Dof& dof = dofs_.at(d);
+  const Eigen::Vector3d cone_axis = parts_[dof.part].cone.part_from_cone.linear().col(2);
+  return std::abs(dof.axis_in_part.normalized().dot(cone_axis.normalized())) >= 0.9;
+}
+
 bool BodyModel::ParamMovesPart(int param, int part) const { return param_moves_part_[param][part]; }
 
 std::vector<std::string> BodyModel::ParamNames() const {

@@ -116,6 +116,9 @@ class BodyModel {
   int root() const { return 0; }
   int PartIndex(const std::string& name) const;  // -1 when absent
   int DofIndex(const std::string& name) const;   // -1 when absent (index into dofs())
+  // Whether joint DOF d turns its part about the part's own cone axis (|cos| of the angle between the DOF's axis
+  // and the cone axis in the part frame >= 0.9): a twist, e.g. forearm pronation, as opposed to a swing.
+  bool IsTwist(int d) const;
   // Children listed after parents (parts() is in this order already).
   // For each parameter, whether it moves the given part (root params move all).
   bool ParamMovesPart(int param, int part) const;

@@ -108,6 +108,27 @@ void ExpectError(const std::string& text, const std::string& fragment) {
   }
 }
 
+// IsTwist is geometric (the DOF's axis along its part's cone axis), not by name: on the default model it finds
+// exactly the DOFs named ".twist" (16: spine, neck, head, clavicles, arms, hands, thighs, feet), and it follows
+// a cone that is turned in its part.
+TEST(BodyModel, TwistsAreTheDofsAboutTheirConeAxis) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  int twists = 0;
+  for (int d = 0; d < m.num_joint_dofs(); ++d) {
+    const bool named = m.dofs()[d].name.find(".twist") != std::string::npos;
+    EXPECT_EQ(m.IsTwist(d), named) << m.dofs()[d].name;
+    twists += m.IsTwist(d);
+  }
+  EXPECT_EQ(twists, 16);
+  const std::string text =
+      "conetrack-body 1\npart pelvis - joint 0 0 1\ncone pelvis from 0 0 0 to 0 0 0.2 radii 0.1 0.1 scale 1 xaxis 1 0 0\n"
+      "part arm pelvis joint 0.2 0 1\ndof arm flex x -90 90\ndof arm roll y -90 90\n"
+      "cone arm from 0 0 0 to 0 0.3 0 radii 0.05 0.04 scale 1 xaxis 1 0 0\n";
+  const BodyModel sideways = BodyModel::Parse(text, "sideways.body");
+  EXPECT_FALSE(sideways.IsTwist(sideways.DofIndex("arm.flex")));
+  EXPECT_TRUE(sideways.IsTwist(sideways.DofIndex("arm.roll")));
+}
+
 TEST(BodyModel, MalformedFilesNameFileAndLine) {
   const std::string head = "conetrack-body 1\npart pelvis - joint 0 0 1\ncone pelvis from 0 0 0 to 0 0 0.2 radii 0.1 0.1 scale 1 xaxis 1 0 0\n";
   ExpectError("", "bad.body: empty model file");

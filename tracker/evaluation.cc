@@ -164,6 +164,8 @@ EvalSummary SummariseEval(const std::vector<EvalFrame>& frames, double lost_thre
     if (status_flag) ++s.tracker_lost_frames;
     if (f.coverage_lost) ++s.coverage_flagged_frames;
     if (f.recovered) ++s.recovered_frames;
+    if (f.twist_reset) ++s.twist_reset_frames;
+    if (f.twist_reset_kept) ++s.twist_reset_kept_frames;
     if (status_flag || f.coverage_lost) {
       ++s.flagged_frames;
       if (f.after.mpjpe_mm > lost_threshold_mm) ++s.lost_frames_flagged;
@@ -338,6 +340,8 @@ EvalRun TrackRun(const SyntheticScene& scene, const Motion& motion, const Tracke
     ef.iou = res.iou;
     ef.coverage_lost = res.coverage_lost;
     ef.recovered = res.recovered;
+    ef.twist_reset = res.twist_reset;
+    ef.twist_reset_kept = res.twist_reset_kept;
     ef.estimate = res.pose;
     ef.after = ComparePoses(tm, res.pose, rm, truth);
 
@@ -447,6 +451,8 @@ nlohmann::json SummaryObject(const EvalRun& run, const BodyModel& model) {
   j["tracker_lost_frames"] = s.tracker_lost_frames;
   j["coverage_flagged_frames"] = s.coverage_flagged_frames;
   j["recovered_frames"] = s.recovered_frames;
+  j["twist_reset_frames"] = s.twist_reset_frames;
+  j["twist_reset_kept_frames"] = s.twist_reset_kept_frames;
   j["flagged_frames"] = s.flagged_frames;
   j["lost_frames_flagged"] = s.lost_frames_flagged;
   j["mean_unexplained_fraction"] = s.mean_unexplained_fraction;
@@ -539,7 +545,7 @@ std::vector<std::string> WriteEvalReport(const EvalResult& r, const std::string&
     o << "frame,status,initialised,iterations,initial_rms_px,rms_px,angle_err_before_deg,angle_err_deg,"
          "max_angle_err_deg,mpjpe_before_mm,mpjpe_mm,max_joint_err_mm,root_pos_err_mm,root_rot_err_deg,"
          "num_points,num_hidden,ms_track,ms_distance_transform,ms_fit,lm_solves,unexplained_fraction,iou,"
-         "coverage_lost,recovered,unexplained_hull_l";
+         "coverage_lost,recovered,unexplained_hull_l,twist_reset";
     for (const auto& d : r.plotted_dofs) o << "," << d.name << "_true_deg," << d.name << "_est_deg";
     if (r.ablation) o << ",ablation_iterations,ablation_rms_px,ablation_angle_err_deg,ablation_mpjpe_mm";
     o << "\n";
@@ -553,7 +559,8 @@ std::vector<std::string> WriteEvalReport(const EvalResult& r, const std::string&
         << f.num_points << "," << f.num_hidden << "," << Csv(f.ms_track, 3) << "," << Csv(f.ms_distance_transform, 3)
         << "," << Csv(f.ms_fit, 3) << "," << f.lm_solves << "," << Csv(f.unexplained_fraction, 4) << ","
         << Csv(f.iou, 4) << "," << (f.coverage_lost ? 1 : 0) << "," << (f.recovered ? 1 : 0) << ","
-        << Csv(f.unexplained_hull_m3 >= 0 ? 1000 * f.unexplained_hull_m3 : -1.0, 3);
+        << Csv(f.unexplained_hull_m3 >= 0 ? 1000 * f.unexplained_hull_m3 : -1.0, 3) << ","
+        << (f.twist_reset_kept ? 2 : f.twist_reset ? 1 : 0);
       for (const auto& d : r.plotted_dofs)
         o << "," << Csv(f.truth.joint_angles_rad[d.dof] * kRadToDeg, 3) << ","
           << Csv(f.estimate.joint_angles_rad[d.dof] * kRadToDeg, 3);

@@ -128,6 +128,7 @@ struct EvalFrame {
   double unexplained_hull_m3 = -1;  // FrameResult::unexplained_hull_m3 (unexplained_hull.h), -1 when not measured
   double iou = -1;
   bool coverage_lost = false, recovered = false;
+  bool twist_reset = false, twist_reset_kept = false;  // FrameResult::twist_reset / twist_reset_kept
   Pose truth, estimate;
 };
 
@@ -148,6 +149,8 @@ struct EvalSummary {
   int tracker_lost_frames = 0;      // frames the tracker itself flagged (lost / re-initialising)
   int coverage_flagged_frames = 0;  // frames whose fit the coverage test flagged (FrameResult::coverage_lost)
   int recovered_frames = 0;         // frames where a chain re-fit was accepted (FrameResult::recovered)
+  int twist_reset_frames = 0;       // frames that ran a twist reset re-fit (TrackerOptions::twist_reset_interval)
+  int twist_reset_kept_frames = 0;  // ... and kept it
   int flagged_frames = 0;           // tracker_lost or coverage-flagged
   int lost_frames_flagged = 0;      // lost frames (MPJPE > threshold) that were flagged
   double mean_unexplained_fraction = 0, max_unexplained_fraction = 0, mean_iou = 0;  // frames where computed

@@ -63,7 +63,13 @@ std::vector<std::vector<int>> LimbChains(const BodyModel& model) {
 }
 
 Initializer::Initializer(const BodyModel& model, const calib::Rig& rig, const TrackerOptions& options)
-    : model_(model), rig_(rig), options_(options), problem_(model, rig), lm_(model.num_params()), fk_(model) {
+    : model_(model),
+      rig_(rig),
+      options_(options),
+      twist_soft_limit_(TwistSoftLimitWeights(model, options)),
+      problem_(model, rig),
+      lm_(model.num_params()),
+      fk_(model) {
   problem_.options = ContourFitOptionsFrom(options);
   // Far from the solution: a wider basin than when tracking.
   problem_.options.robust_cap_px = std::max(options.robust_cap_px, 15.0);
@@ -133,6 +139,11 @@ LmSummary Initializer::Fit(const std::vector<bool>& active, const std::vector<bo
   lo.initial_lambda = 1e-2;
   lo.prior_weight = 0.1 * options_.prior_weight;
   lo.max_step_rad = options_.max_step_rad;
+  const bool all_free = std::all_of(free.begin(), free.end(), [](bool f) { return f; });
+  if (options_.twist_soft_limit_init == TwistSoftLimitInit::kAllFits ||
+      (options_.twist_soft_limit_init == TwistSoftLimitInit::kFinalFits && all_free))
+    lo.soft_limit = twist_soft_limit_;
+  lo.soft_limit_margin = options_.twist_soft_limit_margin;
   lo.diagonal_floor = options_.lm_diagonal_floor;
   lo.min_lambda = options_.lm_min_lambda;
   return lm_.Solve(&problem_, lo, free, pose);

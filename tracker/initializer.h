@@ -32,6 +32,9 @@
 //     twist moved by +-60 / +-90 degrees with the hand flexion negated
 //     (TryTwistAlternatives), kept on the same margin.
 //
+// The twist soft limits of the tracking (TrackerOptions::twist_soft_limit_weight) enter its fits only as
+// TrackerOptions::twist_soft_limit_init says (default: none).
+//
 // Units: metres, radians, pixels. Thread-safety: a per-thread workspace.
 #pragma once
 
@@ -120,6 +123,7 @@ class Initializer {
   const BodyModel& model_;
   const calib::Rig& rig_;
   TrackerOptions options_;
+  std::vector<double> twist_soft_limit_;  // LmOptions::soft_limit of every fit (TwistSoftLimitWeights)
   std::vector<DistanceImage> images_;
   std::vector<cv::Mat> observed_small_;  // subsampled observed masks (step kStep) inside rois_
   std::vector<cv::Rect> rois_;

@@ -396,6 +396,13 @@ void ContourFitProblem::ReverseResiduals(const Pose& pose, Eigen::VectorXd* r, E
                                                  const Eigen::Matrix<double, 2, 6>& Jp) { rows(p, idx, pixel, Jp); });
 }
 
+double SoftLimitExcess(const Dof& dof, double margin, double angle_rad) {
+  const double m = margin * (dof.upper_rad - dof.lower_rad);
+  if (angle_rad < dof.lower_rad + m) return angle_rad - (dof.lower_rad + m);
+  if (angle_rad > dof.upper_rad - m) return angle_rad - (dof.upper_rad - m);
+  return 0;
+}
+
 LmSolver::LmSolver(int n) : n_(n), A_(n, n), jtj_(n, n), g_(n), dx_(n), rhs_(n), llt_(n) {}
 
 LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, const std::vector<bool>& free_params,
@@ -421,9 +428,22 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
     const bool rest = static_cast<int>(opt.rest_prior.size()) == nj;
     if (rest)
       for (int i = 0; i < nj; ++i) c += 0.5 * rest_w_[i] * q.joint_angles_rad[i] * q.joint_angles_rad[i];
+    const bool soft = static_cast<int>(opt.soft_limit.size()) == nj;
+    if (soft)
+      for (int i = 0; i < nj; ++i) {
+        const double e = SoftLimitExcess(model.dofs()[i], opt.soft_limit_margin, q.joint_angles_rad[i]);
+        c += 0.5 * opt.soft_limit[i] * e * e;
+      }
     if (with_jacobian) {
       jtj_ = problem->jtj();
       g_ = problem->jtr();
+      if (soft)
+        for (int i = 0; i < nj; ++i) {
+          const double e = SoftLimitExcess(model.dofs()[i], opt.soft_limit_margin, q.joint_angles_rad[i]);
+          if (e == 0 || opt.soft_limit[i] == 0) continue;
+          jtj_(6 + i, 6 + i) += opt.soft_limit[i];
+          g_[6 + i] += opt.soft_limit[i] * e;
+        }
       for (int i = 0; i < nj; ++i) {
         jtj_(6 + i, 6 + i) += w;
         g_[6 + i] += w * (q.joint_angles_rad[i] - start_.joint_angles_rad[i]);

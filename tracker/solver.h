@@ -203,6 +203,13 @@ struct LmOptions {
   // data-term J^T J diagonal at the start pose (fixed for the solve): full strength on the DOFs the silhouettes
   // do not observe (twists of round limbs, redundant clavicle / shoulder DOFs), negligible on well observed ones.
   double rest_prior_observed_px2 = 0;
+  // Soft joint limits. Per joint DOF: weight w (px^2 / rad^2) of a penalty 1/2 w (lambda - e)^2 while the angle
+  // lambda lies in the outer soft_limit_margin fraction of its range [lo, hi] (e = lo + m (hi - lo) or
+  // hi - m (hi - lo)); 0 inside. Empty: none. The tracker puts it on the twists (TrackerOptions::
+  // twist_soft_limit_weight): their silhouettes are nearly symmetric under a half turn, and the data alone lets a
+  // forearm + hand twist slide into the mirrored solution, held only by the hard limit.
+  std::vector<double> soft_limit;
+  double soft_limit_margin = 0.2;
   // Extrapolating line search: after an accepted step dx whose gain ratio rho exceeds 1 (the true cost fell more
   // than the Gauss-Newton model predicted, i.e. the step was too short), the parabola through cost(0), the
   // slope g.dx at 0 and cost(1) along dx is minimised, alpha* = -s / (2 (f1 - f0 - s)), s = g.dx (= 1 / (2 - rho)
@@ -227,6 +234,10 @@ struct LmSummary {
   int extrapolations = 0;     // accepted extrapolated steps (LmOptions::extrapolation_max)
   bool converged = false;
 };
+
+// The signed excess of angle_rad over the soft zone of LmOptions::soft_limit: angle - (lo + m (hi - lo)) below
+// it, angle - (hi - m (hi - lo)) above it, 0 inside (rad; m = margin).
+double SoftLimitExcess(const Dof& dof, double margin, double angle_rad);
 
 class LmSolver {
  public:

@@ -73,8 +73,9 @@ struct PerturbedFrame {
   calib::Rig rig = calib::MakeRingRig();
   std::vector<DistanceImage> images;
   Pose truth, start;
-  PerturbedFrame() {
+  explicit PerturbedFrame(double l_forearm_twist_rad = 0) {
     truth = Pose::Zero(model);
+    truth.joint_angles_rad[model.DofIndex("l_forearm.twist")] = l_forearm_twist_rad;
     truth.joint_angles_rad[model.DofIndex("r_upperarm.abd")] = -0.6;
     truth.joint_angles_rad[model.DofIndex("l_forearm.flex")] = 0.8;
     truth.joint_angles_rad[model.DofIndex("r_thigh.flex")] = 0.4;
@@ -165,6 +166,51 @@ TEST(LmSolver, StepEffectStoppingRule) {
   o.stop_joint_step_rad = 1e-9;
   Pose p3 = f.start;
   EXPECT_EQ(lm.Solve(&problem, o, {}, &p3).iterations, 8);
+}
+
+// Soft joint limits (LmOptions::soft_limit): no cost inside the inner range, 1/2 w e^2 in the outer margin (the
+// solver's cost includes exactly that), and a strong one moves a twist that the truth holds deep in the margin
+// back to the margin's edge, while the same solve without it stays at the truth.
+TEST(LmSolver, SoftLimitsActOnlyInTheOuterMargin) {
+  Dof dof;
+  dof.lower_rad = -M_PI / 2;
+  dof.upper_rad = M_PI / 2;
+  const double edge = M_PI / 2 - 0.2 * M_PI;  // 54 deg
+  EXPECT_EQ(SoftLimitExcess(dof, 0.2, 0.9), 0.0);
+  EXPECT_EQ(SoftLimitExcess(dof, 0.2, -0.9), 0.0);
+  EXPECT_NEAR(SoftLimitExcess(dof, 0.2, 1.2), 1.2 - edge, 1e-15);
+  EXPECT_NEAR(SoftLimitExcess(dof, 0.2, -1.4), -1.4 + edge, 1e-15);
+  EXPECT_EQ(SoftLimitExcess(dof, 0, 1.5), 0.0);
+
+  const double twist = -80 * M_PI / 180;
+  PerturbedFrame f(twist);
+  ContourFitProblem problem(f.model, f.rig);
+  problem.SetDistanceImages(&f.images);
+  LmSolver lm(f.model.num_params());
+  const int d = f.model.DofIndex("l_forearm.twist");
+  LmOptions o = TrackingLm();
+  o.max_iterations = 30;
+  o.prior_weight = 0;
+  f.start.joint_angles_rad[d] = twist;  // start at the truth's twist, the rest perturbed
+  Pose plain = f.start, soft = f.start;
+  const LmSummary a = lm.Solve(&problem, o, {}, &plain);
+  const double w = 1e6;
+  o.soft_limit.assign(f.model.num_joint_dofs(), 0.0);
+  o.soft_limit[d] = w;
+  const LmSummary b = lm.Solve(&problem, o, {}, &soft);
+  const double e = SoftLimitExcess(f.model.dofs()[d], o.soft_limit_margin, twist);
+  std::printf("twist %.1f deg: plain %.2f deg (cost %.3f -> %.3f), soft %.2f deg (cost %.3f -> %.3f), edge %.1f\n",
+              twist * 180 / M_PI, plain.joint_angles_rad[d] * 180 / M_PI, a.initial_cost, a.final_cost,
+              soft.joint_angles_rad[d] * 180 / M_PI, b.initial_cost, b.final_cost, -edge * 180 / M_PI);
+  EXPECT_NEAR(b.initial_cost - a.initial_cost, 0.5 * w * e * e, 1e-6 * b.initial_cost);
+  EXPECT_NEAR(plain.joint_angles_rad[d], twist, 3 * M_PI / 180);
+  EXPECT_GT(soft.joint_angles_rad[d], -edge - 2 * M_PI / 180);
+  // A weight on a DOF that stays inside its inner range changes nothing.
+  o.soft_limit[d] = 0;
+  o.soft_limit[f.model.DofIndex("r_thigh.twist")] = w;
+  Pose inner = f.start;
+  const LmSummary c = lm.Solve(&problem, o, {}, &inner);
+  EXPECT_EQ(c.initial_cost, a.initial_cost);
 }
 
 }  // namespace

@@ -13,6 +13,15 @@
 
 namespace conetrack::tracker {
 
+std::vector<double> TwistSoftLimitWeights(const BodyModel& model, const TrackerOptions& options) {
+  std::vector<double> w;
+  if (!(options.twist_soft_limit_weight > 0)) return w;
+  w.assign(model.num_joint_dofs(), 0.0);
+  for (int d = 0; d < model.num_joint_dofs(); ++d)
+    if (model.IsTwist(d)) w[d] = options.twist_soft_limit_weight;
+  return w;
+}
+
 bool TrackerOptions::IsValid(std::string* error) const {
   auto fail = [&](const std::string& m) {
     if (error) *error = "TrackerOptions: " + m;
@@ -28,6 +37,10 @@ bool TrackerOptions::IsValid(std::string* error) const {
   if (!(initial_lambda > 0)) return fail("initial_lambda must be > 0");
   if (!(lm_diagonal_floor >= 0) || !(lm_min_lambda >= 0)) return fail("lm_diagonal_floor and lm_min_lambda must be >= 0");
   if (!(prior_weight >= 0) || !(rest_prior_weight >= 0)) return fail("prior_weight and rest_prior_weight must be >= 0");
+  if (!(twist_soft_limit_weight >= 0)) return fail("twist_soft_limit_weight must be >= 0");
+  if (twist_reset_interval < 0) return fail("twist_reset_interval must be >= 0");
+  if (!(twist_soft_limit_margin >= 0) || twist_soft_limit_margin >= 0.5)
+    return fail("twist_soft_limit_margin must be in [0, 0.5), got " + std::to_string(twist_soft_limit_margin));
   if (!(lost_rms_px > 0) || !(lost_jump_factor > 1)) return fail("lost_rms_px must be > 0 and lost_jump_factor > 1");
   if (min_points < 0) return fail("min_points must be >= 0");
   if (!(coverage_lost_fraction >= 0) || coverage_lost_fraction > 1)
@@ -90,9 +103,14 @@ class TrackerImpl {
       const double h = 0.5 * (model.dofs()[d].upper_rad - model.dofs()[d].lower_rad);
       rest_prior[d] = options.rest_prior_weight / std::max(h * h, 1e-4);
     }
+    twist_soft_limit = TwistSoftLimitWeights(model, options);
   }
 
   FrameResult Track(const std::vector<cv::Mat>& masks);
+  // TrackerOptions::twist_reset_interval: re-fits from *fitted with every twist that ended in its soft zone (and was
+  // not reset in the last twist_reset_interval frames) and all DOFs of the parts it carries set to 0; keeps the
+  // re-fit when its RMS is lower. Returns the LM iterations spent.
+  int TryTwistReset(const LmOptions& lo, Pose* fitted, FitStats* st, FrameResult* res);
   FrameResult Initialise(const std::vector<cv::Mat>& masks, TrackStatus status);
   static CoverageOptions CoverageFor(const TrackerOptions& o) {
     CoverageOptions c;
@@ -157,6 +175,9 @@ class TrackerImpl {
   bool has_pose = false, has_prev = false, has_prev2 = false;  // prev2: the frame before prev (acceleration)
   double running_rms = -1;
   std::vector<double> rest_prior;  // per joint DOF (px^2/rad^2)
+  std::vector<double> twist_soft_limit;  // per joint DOF (px^2/rad^2), empty when off
+  long frame_index = 0;                  // tracked frames (twist reset bookkeeping)
+  std::vector<long> twist_reset_frame;   // per joint DOF: frame_index of its last twist reset
   std::vector<int> torso_parts;    // coarse-to-fine fallback: parts and parameters of its first stage
   std::vector<bool> torso_free;
 };
@@ -164,6 +185,36 @@ class TrackerImpl {
 using Clock = std::chrono::steady_clock;
 static double Ms(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+int TrackerImpl::TryTwistReset(const LmOptions& lo, Pose* fitted, FitStats* st, FrameResult* res) {
+  const int nj = model.num_joint_dofs();
+  if (static_cast<int>(twist_reset_frame.size()) != nj) twist_reset_frame.assign(nj, -(1L << 40));
+  Pose alt = *fitted;
+  bool any = false;
+  for (int d = 0; d < nj; ++d) {
+    if (twist_soft_limit[d] <= 0 || frame_index - twist_reset_frame[d] < options.twist_reset_interval) continue;
+    if (SoftLimitExcess(model.dofs()[d], options.twist_soft_limit_margin, fitted->joint_angles_rad[d]) == 0) continue;
+    twist_reset_frame[d] = frame_index;
+    any = true;
+    const int p = model.dofs()[d].part;
+    alt.joint_angles_rad[d] = 0;
+    for (int e = 0; e < nj; ++e) {
+      const int q = model.dofs()[e].part;
+      if (q != p && model.ParamMovesPart(BodyModel::kRootParams + d, q)) alt.joint_angles_rad[e] = 0;
+    }
+  }
+  if (!any) return 0;
+  FitStats alt_st;
+  const LmSummary s = lm.Solve(&problem, lo, {}, &alt, &alt_st);
+  ++res->lm_solves;
+  res->twist_reset = true;
+  if (alt_st.rms_px < st->rms_px) {
+    *fitted = alt;
+    *st = alt_st;
+    res->twist_reset_kept = true;
+  }
+  return s.iterations;
 }
 
 FrameResult TrackerImpl::Initialise(const std::vector<cv::Mat>& masks, TrackStatus status) {
@@ -246,6 +297,8 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   lo.stop_joint_step_rad = options.lm_stop_joint_step_rad;
   lo.rest_prior = rest_prior;
   lo.rest_prior_observed_px2 = options.rest_prior_observed_px2;
+  lo.soft_limit = twist_soft_limit;
+  lo.soft_limit_margin = options.twist_soft_limit_margin;
   FitStats st;
   const LmSummary sum = lm.Solve(&problem, lo, {}, &fitted, &st);
   res.initial_rms_px = sum.initial_rms_px;
@@ -271,6 +324,10 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
       fitted = alt;
       st = alt_st;
     }
+  }
+  ++frame_index;
+  if (options.twist_reset_interval > 0 && !twist_soft_limit.empty()) {
+    iterations += TryTwistReset(lo, &fitted, &st, &res);
   }
   // Silhouette coverage: observed foreground that no predicted part explains (a limb folded into the torso, a
   // wrong leg) is invisible to the model-to-image chamfer; re-fit the limb chains when it is too large.

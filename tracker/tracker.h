@@ -39,6 +39,8 @@ enum class RobustLoss {
   kTruncated,  // min(r^2, c^2): points farther than c are ignored
 };
 
+enum class TwistSoftLimitInit { kNone, kFinalFits, kAllFits };
+
 struct TrackerOptions {
   bool use_sliding = true;           // the B term of eq. 31 (switchable for the ablation)
   bool visibility = true;            // drop predicted points inside other parts' predicted silhouettes
@@ -101,6 +103,28 @@ struct TrackerOptions {
   // > 0: the rest prior of each DOF is scaled by s / (s + H_jj) at the frame's start pose, s this value
   // (px^2/rad^2), H_jj the DOF's chamfer J^T J diagonal (LmOptions::rest_prior_observed_px2). 0: uniform.
   double rest_prior_observed_px2 = 0;
+  // Soft limits on the twists in the per-frame tracking solves (LmOptions::soft_limit; the initialisation: below):
+  // a DOF whose axis is its part's cone axis (BodyModel::IsTwist) pays 1/2 w (lambda - e)^2 in the outer
+  // twist_soft_limit_margin of its range. A flat hand rolled by half a turn with its flexion and deviation
+  // negated has nearly the same silhouettes, so a forearm + hand twist slides to that mirrored solution and
+  // stops at the hard limit (clean CMU 16_07: the right forearm at -90 deg for 60 frames, truth +30; 72 deg
+  // mean error on that DOF). Measured with twist_reset_interval (tracker/BENCHMARKS.md "Session 8"): sum of the
+  // mean angle errors over the five CMU clips 21.50 -> 18.83 deg clean, 41.93 -> 40.00 noisy. 0 disables it
+  // (and the reset). `conetrack track` keeps it off (Utrecht is worse with it: TrackSessionDefaults()).
+  double twist_soft_limit_weight = 1000.0;
+  double twist_soft_limit_margin = 0.2;
+  // Which fits of the initialisation and recovery (Initializer) carry them too: none, the fits of all 54
+  // parameters, or every fit (the chain searches included). None: in every init fit they cost the initializer
+  // test's synthetic poses 13-15 mm on two of four; in the fits of all 54 only, noisy CMU 09_01 and 115_06 start
+  // lost (BENCHMARKS.md "Session 8", U1).
+  TwistSoftLimitInit twist_soft_limit_init = TwistSoftLimitInit::kNone;
+  // Twist reset (with the soft limits on): a twist that ends a frame in its soft zone is also re-fitted from 0,
+  // with every DOF of the parts it carries at 0 too (the forearm twist with the hand's flexion, twist and
+  // deviation), and the re-fit is kept when its RMS is lower. A forearm held by the soft limit in the mirrored
+  // basin returns to the true one (tracker_test: forearm twist held at -59 deg goes to +37, forearm + hand 45
+  // deg, truth 30 / 47). Each DOF is tried at most once per this many frames (clean CMU 05_04: tried on 32 of
+  // 298 frames, kept on 9); 0 disables it.
+  int twist_reset_interval = 15;
   // Coarse-to-fine fallback: when the RMS at the start pose exceeds coarse_to_fine_rms_px and the fit ends above
   // coarse_to_fine_accept_rms_px, refit from the start pose with the root and torso first; the better fit wins.
   // 0 disables it.
@@ -161,6 +185,10 @@ struct TrackerOptions {
   bool IsValid(std::string* error) const;
 };
 
+// The per-joint-DOF weights of LmOptions::soft_limit for options.twist_soft_limit_weight: that weight on the twists
+// (BodyModel::IsTwist), 0 elsewhere; empty when the weight is 0.
+std::vector<double> TwistSoftLimitWeights(const BodyModel& model, const TrackerOptions& options);
+
 enum class TrackStatus { kInitialising, kTracking, kLost, kReinitialising };
 const char* TrackStatusName(TrackStatus status);
 
@@ -188,6 +216,8 @@ struct FrameResult {
   double unexplained_hull_m3 = -1;    // TrackerOptions::coverage_hull_lost_m3: the measured volume (-1: not measured)
   bool coverage_lost = false;         // the coverage test flagged the fit (before any recovery)
   bool recovered = false;             // a chain re-fit (Initializer::Recover) was accepted this frame
+  bool twist_reset = false;           // a twist reset re-fit ran this frame (TrackerOptions::twist_reset_interval)
+  bool twist_reset_kept = false;      // ... and was kept
 };
 
 class TrackerImpl;

@@ -149,6 +149,52 @@ TEST(Tracker, RecoversPosePerturbedByFiveDegreesPerDof) {
   EXPECT_GT(recovered_count[0], recovered_count[3]);
 }
 
+// The half-turn ambiguity of a flat hand: rolled by 180 deg with its flexion and deviation negated it has nearly
+// the same silhouettes. A frame started in that mirrored basin (forearm twist -60 deg, truth +30; clean CMU 16_07
+// showed it: -90 for 60 frames) slides to the hard limit without the soft limits; with them alone it is held at
+// the soft zone's edge (-54 deg), and the twist reset (re-fit from a neutral forearm twist and hand) brings it
+// to the true basin, where the forearm / hand split stays weakly observed but their sum, the hand's roll, is right.
+TEST(Tracker, TwistSoftLimitsAndResetLeaveTheMirroredHandBasin) {
+  const BodyModel model = BodyModel::DefaultAdult();
+  const calib::Rig rig = calib::MakeRingRig();
+  const int fa_twist = model.DofIndex("r_forearm.twist"), hand_twist = model.DofIndex("r_hand.twist");
+  auto set = [&](Pose* p, const char* n, double deg) { p->joint_angles_rad[model.DofIndex(n)] = deg * M_PI / 180; };
+  Pose truth = PlausiblePose(model, 0.7);
+  set(&truth, "r_forearm.flex", 25), set(&truth, "r_forearm.twist", 30), set(&truth, "r_hand.flex", 6);
+  set(&truth, "r_hand.twist", 17), set(&truth, "r_hand.dev", -8);
+  const std::vector<cv::Mat> masks = Render(model, rig, truth);
+  Pose start = truth;  // the mirrored basin
+  set(&start, "r_forearm.flex", 29), set(&start, "r_forearm.twist", -60), set(&start, "r_hand.flex", -7);
+  set(&start, "r_hand.twist", -18), set(&start, "r_hand.dev", 20);
+  double end_twist_deg[3], end_roll_deg[3], end_rms[3];
+  int resets_kept = 0;
+  for (int variant = 0; variant < 3; ++variant) {  // 0: no soft limits, 1: soft limits only, 2: defaults (+ reset)
+    TrackerOptions o;
+    o.auto_reinitialise = false;
+    if (variant == 0) o.twist_soft_limit_weight = 0;
+    if (variant == 1) o.twist_reset_interval = 0;
+    Tracker tracker(model, rig, o);
+    tracker.SetPose(start);
+    FrameResult r;
+    for (int f = 0; f < 20; ++f) {
+      r = tracker.Track(masks);
+      if (variant == 2) resets_kept += r.twist_reset_kept;
+      EXPECT_TRUE(variant == 2 || !r.twist_reset);
+    }
+    end_twist_deg[variant] = r.pose.joint_angles_rad[fa_twist] * 180 / M_PI;
+    end_roll_deg[variant] = (r.pose.joint_angles_rad[fa_twist] + r.pose.joint_angles_rad[hand_twist]) * 180 / M_PI;
+    end_rms[variant] = r.rms_px;
+    std::printf("variant %d: forearm twist %.1f deg, forearm + hand twist %.1f deg (truth 30 / 47), rms %.3f px\n",
+                variant, end_twist_deg[variant], end_roll_deg[variant], end_rms[variant]);
+  }
+  EXPECT_LT(end_twist_deg[0], -85);                   // slid to the hard limit (-90)
+  EXPECT_NEAR(end_twist_deg[1], -54, 8);              // held near the soft zone's edge
+  EXPECT_NEAR(end_twist_deg[2], 30, 15);              // back in the true basin
+  EXPECT_NEAR(end_roll_deg[2], 47, 6);
+  EXPECT_EQ(resets_kept, 1);
+  EXPECT_LT(end_rms[2], end_rms[1]);
+}
+
 // A camera on the axis of a part (inside its infinite cone: eq. 13 has no real root) sees no contour from
 // that part; the tracker uses the other parts and cameras and does not fail.
 TEST(Tracker, CameraInsideAConeDoesNotFail) {
