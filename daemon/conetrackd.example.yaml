@@ -64,7 +64,8 @@ tracker:
   coverage_hull_l: 1      # also flag a fit whose unexplained foreground is a solid of more than this many litres
                           # seen by every camera (a folded arm; tracker/unexplained_hull.h); 0: off
   twist_soft_limit: 1000  # soft limits on the twists: 1/2 w e^2 (px^2/rad^2) in the outer fifth of their range,
-                          # so a forearm + hand does not slide into the half-turn mirror image; 0: off
+                          # so a forearm + hand does not slide into the half-turn mirror image, with the
+                          # twist / limit re-fits from 0 that come with it (tracker/README.md); 0: all off
   coverage_recovery: true # re-fit limbs / re-initialise on such a frame (0.1-1.5 s); false: only flag it
   async_recovery: true    # run that recovery off the tracking thread, re-track the sets tracked meanwhile
                           # (catch-up) and hand the pose over when it explains more; false: inline (stalls)

@@ -105,7 +105,8 @@ struct TrackerConfig {
   double coverage_hull_l = 1.0;
   // Soft limits on the twists of the tracking fits (TrackerOptions::twist_soft_limit_weight, px^2/rad^2): a twist
   // in the outer fifth of its range pays 1/2 w (excess)^2, so a forearm + flat hand does not slide into the
-  // half-turn mirrored solution the silhouettes cannot tell apart. 0: off. Quick-start demo: daemon/README.md.
+  // half-turn mirrored solution the silhouettes cannot tell apart; with it the twist and limit resets of the tracker
+  // (TrackerOptions::twist_reset_interval, limit_reset). 0: all off. Quick-start demo: daemon/README.md.
   double twist_soft_limit = 1000;
   // On such a frame: re-fit the least supported limb chains / re-initialise (0.05-1.5 s; off the tracking
   // thread with async_recovery, else inline on that frame), or false: only flag it.

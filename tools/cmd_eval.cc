@@ -67,7 +67,8 @@ const char* kUsage =
     "                       all 54 parameters (final), or in every initialisation fit (all)\n"
     "  --twist-reset N      with the soft limits: a twist ending a frame in its soft zone is re-fitted from 0 (with\n"
     "                       the parts it carries), at most once per N frames per DOF (twist_reset_interval;\n"
-    "                       default 15; 0: off)\n"
+    "                       default 15; 0: off); a swing DOF ending at a hard limit > 30 deg from 0 likewise,\n"
+    "                       with its part (limit_reset; --no-limit-reset: off)\n"
     "  --reverse-weight W   weight of the reverse (observed-outline-to-model) term of the tracking solves\n"
     "                       (TrackerOptions::reverse_weight; default 1; 0: off); --reverse-cap PX its outlier cap\n"
     "  --extrapolate A      LM: after a step with gain ratio > 1, try the parabola's minimiser along it, up to\n"
@@ -209,6 +210,8 @@ int RunEval(int argc, char** argv) {
       o.tracker.init_refine_chains = false;
     } else if (a == "--init-twist-alternatives") {
       o.tracker.init_twist_alternatives = true;
+    } else if (a == "--no-limit-reset") {
+      o.tracker.limit_reset = false;
     } else if (a == "--no-coverage-recovery") {
       o.tracker.coverage_recovery = false;
     } else if (a == "--no-constant-velocity") {

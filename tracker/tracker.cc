@@ -107,9 +107,10 @@ class TrackerImpl {
   }
 
   FrameResult Track(const std::vector<cv::Mat>& masks);
-  // TrackerOptions::twist_reset_interval: re-fits from *fitted with every twist that ended in its soft zone (and was
-  // not reset in the last twist_reset_interval frames) and all DOFs of the parts it carries set to 0; keeps the
-  // re-fit when its RMS is lower. Returns the LM iterations spent.
+  // TrackerOptions::twist_reset_interval / limit_reset: re-fits from *fitted with every twist that ended in its soft
+  // zone set to 0 with all DOFs of the parts it carries, and every swing DOF that ended at a hard limit set to 0
+  // with all DOFs of its part and of the parts it carries (each DOF at most once per twist_reset_interval frames);
+  // keeps the re-fit when its RMS is lower. Returns the LM iterations spent.
   int TryTwistReset(const LmOptions& lo, Pose* fitted, FitStats* st, FrameResult* res);
   FrameResult Initialise(const std::vector<cv::Mat>& masks, TrackStatus status);
   static CoverageOptions CoverageFor(const TrackerOptions& o) {
@@ -193,11 +194,25 @@ int TrackerImpl::TryTwistReset(const LmOptions& lo, Pose* fitted, FitStats* st, 
   Pose alt = *fitted;
   bool any = false;
   for (int d = 0; d < nj; ++d) {
-    if (twist_soft_limit[d] <= 0 || frame_index - twist_reset_frame[d] < options.twist_reset_interval) continue;
-    if (SoftLimitExcess(model.dofs()[d], options.twist_soft_limit_margin, fitted->joint_angles_rad[d]) == 0) continue;
+    if (frame_index - twist_reset_frame[d] < options.twist_reset_interval) continue;
+    const Dof& dof = model.dofs()[d];
+    const bool twist = twist_soft_limit[d] > 0;
+    if (!twist) {
+      // A swing DOF at a hard limit far from the zero pose: its part and the parts it carries from 0.
+      const double x = fitted->joint_angles_rad[d], tol = M_PI / 180, far = M_PI / 6;
+      const bool at_limit =
+          (x < dof.lower_rad + tol && dof.lower_rad < -far) || (x > dof.upper_rad - tol && dof.upper_rad > far);
+      if (!options.limit_reset || !at_limit) continue;
+      twist_reset_frame[d] = frame_index;
+      any = true;
+      for (int e = 0; e < nj; ++e)
+        if (model.ParamMovesPart(BodyModel::kRootParams + d, model.dofs()[e].part)) alt.joint_angles_rad[e] = 0;
+      continue;
+    }
+    if (SoftLimitExcess(dof, options.twist_soft_limit_margin, fitted->joint_angles_rad[d]) == 0) continue;
     twist_reset_frame[d] = frame_index;
     any = true;
-    const int p = model.dofs()[d].part;
+    const int p = dof.part;
     alt.joint_angles_rad[d] = 0;
     for (int e = 0; e < nj; ++e) {
       const int q = model.dofs()[e].part;
@@ -326,9 +341,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
     }
   }
   ++frame_index;
-  if (options.twist_reset_interval > 0 && !twist_soft_limit.empty()) {
-    iterations += TryTwistReset(lo, &fitted, &st, &res);
-  }
+  if (options.twist_reset_interval > 0 && !twist_soft_limit.empty()) iterations += TryTwistReset(lo, &fitted, &st, &res);
   // Silhouette coverage: observed foreground that no predicted part explains (a limb folded into the torso, a
   // wrong leg) is invisible to the model-to-image chamfer; re-fit the limb chains when it is too large.
   bool coverage_lost = false;

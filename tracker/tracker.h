@@ -110,7 +110,7 @@ struct TrackerOptions {
   // stops at the hard limit (clean CMU 16_07: the right forearm at -90 deg for 60 frames, truth +30; 72 deg
   // mean error on that DOF). Measured with twist_reset_interval (tracker/BENCHMARKS.md "Session 8"): sum of the
   // mean angle errors over the five CMU clips 21.50 -> 18.83 deg clean, 41.93 -> 40.00 noisy. 0 disables it
-  // (and the reset). `conetrack track` keeps it off (Utrecht is worse with it: TrackSessionDefaults()).
+  // (and both resets below). `conetrack track` keeps it off (Utrecht is worse with it: TrackSessionDefaults()).
   double twist_soft_limit_weight = 1000.0;
   double twist_soft_limit_margin = 0.2;
   // Which fits of the initialisation and recovery (Initializer) carry them too: none, the fits of all 54
@@ -125,6 +125,12 @@ struct TrackerOptions {
   // deg, truth 30 / 47). Each DOF is tried at most once per this many frames (clean CMU 05_04: tried on 32 of
   // 298 frames, kept on 9); 0 disables it.
   int twist_reset_interval = 15;
+  // Limit reset (with the soft limits on; the same bookkeeping and interval, in the same re-fit): a swing DOF that ends a frame within 1 deg
+  // of a hard limit more than 30 deg from 0 (an upper arm at flexion 180 / abduction -170, the other Euler branch
+  // of a nearly straight arm whose roll no camera sees) has its part and the parts it carries re-fitted from 0.
+  // Limits near 0 (a straight knee or elbow) do not count. Clean CMU angle sum 18.83 -> 17.75 deg, noisy 40.00 ->
+  // 39.93 (BENCHMARKS.md "Session 8", U3).
+  bool limit_reset = true;
   // Coarse-to-fine fallback: when the RMS at the start pose exceeds coarse_to_fine_rms_px and the fit ends above
   // coarse_to_fine_accept_rms_px, refit from the start pose with the root and torso first; the better fit wins.
   // 0 disables it.

@@ -195,6 +195,49 @@ TEST(Tracker, TwistSoftLimitsAndResetLeaveTheMirroredHandBasin) {
   EXPECT_LT(end_rms[2], end_rms[1]);
 }
 
+// The limit reset (TrackerOptions::limit_reset): an upper arm that a fit left at two hard limits (flexion 180,
+// abduction -170: the other Euler branch of a hanging arm; clean CMU 05_04 frame 160) stays there for good
+// without it; with it the first frame's re-fit from 0 is kept (lower RMS) and the arm leaves the limits. It does
+// not reach the truth here: the forearm stays straight (a local minimum of its own, ~30 mm), which is why the
+// test asserts only the mechanism.
+TEST(Tracker, LimitResetLeavesAnUpperArmStuckAtItsLimits) {
+  const BodyModel model = BodyModel::DefaultAdult();
+  const calib::Rig rig = calib::MakeRingRig();
+  auto set = [&](Pose* p, const char* n, double deg) { p->joint_angles_rad[model.DofIndex(n)] = deg * M_PI / 180; };
+  auto get = [&](const Pose& p, const char* n) { return p.joint_angles_rad[model.DofIndex(n)] * 180 / M_PI; };
+  Pose truth = PlausiblePose(model, 0.7);
+  set(&truth, "r_upperarm.flex", 26), set(&truth, "r_upperarm.abd", 24), set(&truth, "r_upperarm.twist", 42);
+  set(&truth, "r_forearm.flex", 44), set(&truth, "r_forearm.twist", 32);
+  const std::vector<cv::Mat> masks = Render(model, rig, truth);
+  Pose start = truth;
+  set(&start, "r_upperarm.flex", 180), set(&start, "r_upperarm.abd", -170), set(&start, "r_upperarm.twist", -58);
+  set(&start, "r_forearm.flex", -5), set(&start, "r_forearm.twist", -56);
+  double first_mpjpe[2], first_rms[2], end_flex[2], end_abd[2];
+  int kept[2] = {0, 0};
+  for (int with = 0; with < 2; ++with) {
+    TrackerOptions o;
+    o.auto_reinitialise = false;
+    o.limit_reset = with;
+    Tracker tracker(model, rig, o);
+    tracker.SetPose(start);
+    for (int f = 0; f < 10; ++f) {
+      const FrameResult r = tracker.Track(masks);
+      if (f == 0) first_mpjpe[with] = MpjpeMm(model, r.pose, truth), first_rms[with] = r.rms_px;
+      kept[with] += r.twist_reset_kept;
+      end_flex[with] = get(r.pose, "r_upperarm.flex"), end_abd[with] = get(r.pose, "r_upperarm.abd");
+    }
+    std::printf("limit_reset %d: frame 0 %.1f mm %.3f px; after 10 frames flexion %.0f abduction %.0f deg (truth 26 / "
+                "24), %d re-fits kept\n",
+                with, first_mpjpe[with], first_rms[with], end_flex[with], end_abd[with], kept[with]);
+  }
+  EXPECT_GT(end_flex[0], 175);
+  EXPECT_LT(end_abd[0], -165);
+  EXPECT_LT(end_flex[1], 90);
+  EXPECT_GT(end_abd[1], -90);
+  EXPECT_LT(first_rms[1], first_rms[0]);
+  EXPECT_LT(first_mpjpe[1], first_mpjpe[0]);
+}
+
 // A camera on the axis of a part (inside its infinite cone: eq. 13 has no real root) sees no contour from
 // that part; the tracker uses the other parts and cameras and does not fail.
 TEST(Tracker, CameraInsideAConeDoesNotFail) {
