@@ -111,7 +111,7 @@ class TrackerImpl {
   // zone set to 0 with all DOFs of the parts it carries, and every swing DOF that ended at a hard limit set to 0
   // with all DOFs of its part and of the parts it carries (each DOF at most once per twist_reset_interval frames);
   // keeps the re-fit when its RMS is lower. Returns the LM iterations spent.
-  int TryTwistReset(const LmOptions& lo, Pose* fitted, FitStats* st, FrameResult* res);
+  int TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, FrameResult* res);
   FrameResult Initialise(const std::vector<cv::Mat>& masks, TrackStatus status);
   static CoverageOptions CoverageFor(const TrackerOptions& o) {
     CoverageOptions c;
@@ -188,7 +188,7 @@ static double Ms(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
 }
 
-int TrackerImpl::TryTwistReset(const LmOptions& lo, Pose* fitted, FitStats* st, FrameResult* res) {
+int TrackerImpl::TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, FrameResult* res) {
   const int nj = model.num_joint_dofs();
   if (static_cast<int>(twist_reset_frame.size()) != nj) twist_reset_frame.assign(nj, -(1L << 40));
   Pose alt = *fitted;
@@ -341,7 +341,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
     }
   }
   ++frame_index;
-  if (options.twist_reset_interval > 0 && !twist_soft_limit.empty()) iterations += TryTwistReset(lo, &fitted, &st, &res);
+  if (options.twist_reset_interval > 0 && !twist_soft_limit.empty()) iterations += TryResetRefit(lo, &fitted, &st, &res);
   // Silhouette coverage: observed foreground that no predicted part explains (a limb folded into the torso, a
   // wrong leg) is invisible to the model-to-image chamfer; re-fit the limb chains when it is too large.
   bool coverage_lost = false;

@@ -12,6 +12,10 @@
 // (initializer.h, paper Fig. 9). A lost track is a residual jump: the RMS
 // after fitting exceeds options.lost_rms_px, or lost_jump_factor times the
 // running RMS of the previous frames; the tracker then re-initialises.
+// Silhouette ambiguities the data cannot settle are handled by priors:
+// towards the previous frame and the zero pose, and soft limits on the
+// twists (a flat hand rolled by half a turn looks the same) with a re-fit
+// from 0 of a twist in its soft zone or a swing DOF at a hard limit.
 //
 // Units: metres, radians, pixels, milliseconds (FrameResult timings).
 // Frames: world of the rig (calib::Rig), z up.
@@ -222,7 +226,9 @@ struct FrameResult {
   double unexplained_hull_m3 = -1;    // TrackerOptions::coverage_hull_lost_m3: the measured volume (-1: not measured)
   bool coverage_lost = false;         // the coverage test flagged the fit (before any recovery)
   bool recovered = false;             // a chain re-fit (Initializer::Recover) was accepted this frame
-  bool twist_reset = false;           // a twist reset re-fit ran this frame (TrackerOptions::twist_reset_interval)
+  // A reset re-fit ran this frame (TrackerOptions::twist_reset_interval: a twist in its soft zone, or with
+  // limit_reset a swing DOF at a hard limit, re-fitted from 0) ...
+  bool twist_reset = false;
   bool twist_reset_kept = false;      // ... and was kept
 };
 
