@@ -191,35 +191,33 @@ static double Ms(Clock::time_point a, Clock::time_point b) {
 int TrackerImpl::TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, FrameResult* res) {
   const int nj = model.num_joint_dofs();
   if (static_cast<int>(twist_reset_frame.size()) != nj) twist_reset_frame.assign(nj, -(1L << 40));
-  Pose alt = *fitted;
-  bool any = false;
-  for (int d = 0; d < nj; ++d) {
-    if (frame_index - twist_reset_frame[d] < options.twist_reset_interval) continue;
+  // Which DOFs trigger (no copy of the pose on the frames where none does, i.e. almost all).
+  auto triggers = [&](int d) {
+    if (frame_index - twist_reset_frame[d] < options.twist_reset_interval) return false;
     const Dof& dof = model.dofs()[d];
-    const bool twist = twist_soft_limit[d] > 0;
-    if (!twist) {
-      // A swing DOF at a hard limit far from the zero pose: its part and the parts it carries from 0.
-      const double x = fitted->joint_angles_rad[d], tol = M_PI / 180, far = M_PI / 6;
-      const bool at_limit =
-          (x < dof.lower_rad + tol && dof.lower_rad < -far) || (x > dof.upper_rad - tol && dof.upper_rad > far);
-      if (!options.limit_reset || !at_limit) continue;
-      twist_reset_frame[d] = frame_index;
-      any = true;
-      for (int e = 0; e < nj; ++e)
-        if (model.ParamMovesPart(BodyModel::kRootParams + d, model.dofs()[e].part)) alt.joint_angles_rad[e] = 0;
-      continue;
-    }
-    if (SoftLimitExcess(dof, options.twist_soft_limit_margin, fitted->joint_angles_rad[d]) == 0) continue;
+    const double x = fitted->joint_angles_rad[d];
+    if (twist_soft_limit[d] > 0) return SoftLimitExcess(dof, options.twist_soft_limit_margin, x) != 0;
+    // A swing DOF at a hard limit far from the zero pose.
+    const double tol = M_PI / 180, far = M_PI / 6;
+    return options.limit_reset &&
+           ((x < dof.lower_rad + tol && dof.lower_rad < -far) || (x > dof.upper_rad - tol && dof.upper_rad > far));
+  };
+  int first = 0;
+  while (first < nj && !triggers(first)) ++first;
+  if (first == nj) return 0;
+  Pose alt = *fitted;
+  for (int d = first; d < nj; ++d) {
+    if (d > first && !triggers(d)) continue;
     twist_reset_frame[d] = frame_index;
-    any = true;
-    const int p = dof.part;
-    alt.joint_angles_rad[d] = 0;
+    // 0 for the DOFs of the parts d carries; for a twist its own part keeps its other DOFs (the forearm its
+    // flexion), for a swing DOF its whole part starts from 0.
+    const int p = model.dofs()[d].part;
+    const bool twist = twist_soft_limit[d] > 0;
     for (int e = 0; e < nj; ++e) {
       const int q = model.dofs()[e].part;
-      if (q != p && model.ParamMovesPart(BodyModel::kRootParams + d, q)) alt.joint_angles_rad[e] = 0;
+      if (model.ParamMovesPart(BodyModel::kRootParams + d, q) && (q != p || !twist || e == d)) alt.joint_angles_rad[e] = 0;
     }
   }
-  if (!any) return 0;
   FitStats alt_st;
   const LmSummary s = lm.Solve(&problem, lo, {}, &alt, &alt_st);
   ++res->lm_solves;
