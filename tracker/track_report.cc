@@ -693,7 +693,8 @@ TrackSessionOptions TrackSessionDefaults() {
   o.tracker.lm_extrapolation_max = 0;
   o.tracker.lm_extrapolation_max_extra_rad = 1e9;
   o.tracker.lm_tracking_function_tolerance = -1;
-  // ... and no twist soft limits (session 8; Utrecht with them: tracker/README.md "Twist soft limits").
+  // ... and no twist soft limits, hence no reset re-fits (session 8; Utrecht with them 2.44 instead of 2.035 px:
+  // tracker/BENCHMARKS.md "Session 8", U2).
   o.tracker.twist_soft_limit_weight = 0;
   return o;
 }

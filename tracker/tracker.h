@@ -129,11 +129,11 @@ struct TrackerOptions {
   // deg, truth 30 / 47). Each DOF is tried at most once per this many frames (clean CMU 05_04: tried on 32 of
   // 298 frames, kept on 9); 0 disables it.
   int twist_reset_interval = 15;
-  // Limit reset (with the soft limits on; the same bookkeeping and interval, in the same re-fit): a swing DOF that ends a frame within 1 deg
-  // of a hard limit more than 30 deg from 0 (an upper arm at flexion 180 / abduction -170, the other Euler branch
-  // of a nearly straight arm whose roll no camera sees) has its part and the parts it carries re-fitted from 0.
-  // Limits near 0 (a straight knee or elbow) do not count. Clean CMU angle sum 18.83 -> 17.75 deg, noisy 40.00 ->
-  // 39.93 (BENCHMARKS.md "Session 8", U3).
+  // Limit reset (with the soft limits on; the same interval, in the same re-fit): a swing DOF that ends a frame
+  // within 1 deg of a hard limit more than 30 deg from 0 (an upper arm at flexion 180 / abduction -170, the other
+  // Euler branch of a nearly straight arm whose roll no camera sees) has its part and the parts it carries
+  // re-fitted from 0. Limits near 0 (a straight knee or elbow) do not count. Clean CMU angle sum 18.83 -> 17.75
+  // deg, noisy 40.00 -> 39.93 (BENCHMARKS.md "Session 8", U3).
   bool limit_reset = true;
   // Coarse-to-fine fallback: when the RMS at the start pose exceeds coarse_to_fine_rms_px and the fit ends above
   // coarse_to_fine_accept_rms_px, refit from the start pose with the root and torso first; the better fit wins.
