@@ -215,7 +215,8 @@ int TrackerImpl::TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, 
     const bool twist = twist_soft_limit[d] > 0;
     for (int e = 0; e < nj; ++e) {
       const int q = model.dofs()[e].part;
-      if (model.ParamMovesPart(BodyModel::kRootParams + d, q) && (q != p || !twist || e == d)) alt.joint_angles_rad[e] = 0;
+      if (model.ParamMovesPart(BodyModel::kRootParams + d, q) && (q != p || !twist || e == d))
+        alt.joint_angles_rad[e] = 0;
     }
   }
   FitStats alt_st;
@@ -339,7 +340,8 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
     }
   }
   ++frame_index;
-  if (options.twist_reset_interval > 0 && !twist_soft_limit.empty()) iterations += TryResetRefit(lo, &fitted, &st, &res);
+  if (options.twist_reset_interval > 0 && !twist_soft_limit.empty())
+    iterations += TryResetRefit(lo, &fitted, &st, &res);
   // Silhouette coverage: observed foreground that no predicted part explains (a limb folded into the torso, a
   // wrong leg) is invisible to the model-to-image chamfer; re-fit the limb chains when it is too large.
   bool coverage_lost = false;
