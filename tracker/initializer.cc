@@ -139,9 +139,9 @@ LmSummary Initializer::Fit(const std::vector<bool>& active, const std::vector<bo
   lo.initial_lambda = 1e-2;
   lo.prior_weight = 0.1 * options_.prior_weight;
   lo.max_step_rad = options_.max_step_rad;
-  const bool all_free = std::all_of(free.begin(), free.end(), [](bool f) { return f; });
   if (options_.twist_soft_limit_init == TwistSoftLimitInit::kAllFits ||
-      (options_.twist_soft_limit_init == TwistSoftLimitInit::kFinalFits && all_free))
+      (options_.twist_soft_limit_init == TwistSoftLimitInit::kFinalFits &&
+       std::all_of(free.begin(), free.end(), [](bool f) { return f; })))
     lo.soft_limit = twist_soft_limit_;
   lo.soft_limit_margin = options_.twist_soft_limit_margin;
   lo.diagonal_floor = options_.lm_diagonal_floor;

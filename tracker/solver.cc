@@ -428,22 +428,22 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
     const bool rest = static_cast<int>(opt.rest_prior.size()) == nj;
     if (rest)
       for (int i = 0; i < nj; ++i) c += 0.5 * rest_w_[i] * q.joint_angles_rad[i] * q.joint_angles_rad[i];
-    const bool soft = static_cast<int>(opt.soft_limit.size()) == nj;
-    if (soft)
-      for (int i = 0; i < nj; ++i) {
-        const double e = SoftLimitExcess(model.dofs()[i], opt.soft_limit_margin, q.joint_angles_rad[i]);
-        c += 0.5 * opt.soft_limit[i] * e * e;
-      }
     if (with_jacobian) {
       jtj_ = problem->jtj();
       g_ = problem->jtr();
-      if (soft)
-        for (int i = 0; i < nj; ++i) {
-          const double e = SoftLimitExcess(model.dofs()[i], opt.soft_limit_margin, q.joint_angles_rad[i]);
-          if (e == 0 || opt.soft_limit[i] == 0) continue;
-          jtj_(6 + i, 6 + i) += opt.soft_limit[i];
-          g_[6 + i] += opt.soft_limit[i] * e;
+    }
+    if (static_cast<int>(opt.soft_limit.size()) == nj)
+      for (int i = 0; i < nj; ++i) {
+        const double w_i = opt.soft_limit[i];
+        const double e = w_i > 0 ? SoftLimitExcess(model.dofs()[i], opt.soft_limit_margin, q.joint_angles_rad[i]) : 0;
+        if (e == 0) continue;
+        c += 0.5 * w_i * e * e;
+        if (with_jacobian) {
+          jtj_(6 + i, 6 + i) += w_i;
+          g_[6 + i] += w_i * e;
         }
+      }
+    if (with_jacobian) {
       for (int i = 0; i < nj; ++i) {
         jtj_(6 + i, 6 + i) += w;
         g_[6 + i] += w * (q.joint_angles_rad[i] - start_.joint_angles_rad[i]);

@@ -104,6 +104,7 @@ class TrackerImpl {
       rest_prior[d] = options.rest_prior_weight / std::max(h * h, 1e-4);
     }
     twist_soft_limit = TwistSoftLimitWeights(model, options);
+    twist_reset_frame.assign(model.num_joint_dofs(), -(1L << 40));
   }
 
   FrameResult Track(const std::vector<cv::Mat>& masks);
@@ -190,7 +191,6 @@ static double Ms(Clock::time_point a, Clock::time_point b) {
 
 int TrackerImpl::TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, FrameResult* res) {
   const int nj = model.num_joint_dofs();
-  if (static_cast<int>(twist_reset_frame.size()) != nj) twist_reset_frame.assign(nj, -(1L << 40));
   // Which DOFs trigger (no copy of the pose on the frames where none does, i.e. almost all).
   auto triggers = [&](int d) {
     if (frame_index - twist_reset_frame[d] < options.twist_reset_interval) return false;
