@@ -38,6 +38,8 @@ const char* kUsage =
     "  --map FILE           BVH joint mapping file (conetrack-bvh-map 1; see tracker/retarget.h)\n"
     "  --keep-bvh-roll      keep the BVH's roll of the round clavicles in the truth (invisible in every view;\n"
     "                       the truth before 2026-12-23); default: left to the shoulders (retarget.h, step 5)\n"
+    "  --keep-wrist-roll    keep the CMU wrist roll (pronation) in the hand twist of the truth (the truth of\n"
+    "                       sessions 1-8); default: it is the forearm twist (retarget.h, step 6)\n"
     "  --bvh-scale S        metres per BVH unit (default: detected from the subject's leg length)\n"
     "  --frames N           frames to track (default: builtin: one 21 s cycle; BVH: the whole clip)\n"
     "  --start N            skip the first N frames of the (resampled) motion (default 0)\n"
@@ -222,6 +224,8 @@ int RunEval(int argc, char** argv) {
       o.compare_sliding = true;
     } else if (a == "--keep-bvh-roll") {
       o.keep_bvh_roll = true;
+    } else if (a == "--keep-wrist-roll") {
+      o.keep_wrist_roll = true;
     } else if (a == "--quiet") {
       quiet = true;
     } else if (a.rfind("--", 0) != 0) {

@@ -88,6 +88,9 @@ struct EvalOptions {
   // The BVH's roll of the round clavicles kept in the truth (RetargetOptions::roll_free_round_parts false): the
   // truth of evaluations before 2026-12-23 (a constant ~10 deg no image shows). false: roll-free (default).
   bool keep_bvh_roll = false;
+  // The CMU wrist roll kept in the hand twist (RetargetOptions::roll_joints false): the truth of sessions 1-8.
+  // false: it is the forearm twist (pronation, retarget.h step 6; default).
+  bool keep_wrist_roll = false;
   int frames = 0;                   // 0: builtin: one cycle; BVH: the whole clip
   int start_frame = 0;              // first frame of the motion used
   double fps = 30;

@@ -96,6 +96,7 @@ struct ResolvedEntry {
   int joint = -1;
   int end_joint = -1;       // -1 with use_end_site: End Site
   bool use_end_site = false;
+  int roll_joint = -1;      // method step 6 (-1: none)
   Eigen::Matrix3d correction = Eigen::Matrix3d::Identity();  // C_p
 };
 
@@ -105,25 +106,25 @@ RetargetMapping CmuMapping() {
   RetargetMapping m;
   m.source = "cmu";
   m.entries = {
-      {"pelvis", "Hips", "LowerBack|Spine", 0},
-      {"abdomen", "LowerBack|Spine", "Spine|Spine1", 0},
-      {"thorax", "Spine1|Spine2|Spine", "Neck|Neck1|Head", 0},
-      {"neck", "Neck1|Neck", "Head", 0},
-      {"head", "Head", "end|HeadTop_End", 0},
-      {"l_clavicle", "LeftShoulder", "LeftArm", 0},
-      {"l_upperarm", "LeftArm", "LeftForeArm", 0},
-      {"l_forearm", "LeftForeArm", "LeftHand", 0},
-      {"l_hand", "LeftFingerBase|LeftHand", "LeftHandIndex1|LeftHandMiddle1|end", 0},
-      {"r_clavicle", "RightShoulder", "RightArm", 0},
-      {"r_upperarm", "RightArm", "RightForeArm", 0},
-      {"r_forearm", "RightForeArm", "RightHand", 0},
-      {"r_hand", "RightFingerBase|RightHand", "RightHandIndex1|RightHandMiddle1|end", 0},
-      {"l_thigh", "LeftUpLeg", "LeftLeg", 0},
-      {"l_shin", "LeftLeg", "LeftFoot", 0},
-      {"l_foot", "LeftFoot", "LeftToeBase|LeftToe|end", 0},
-      {"r_thigh", "RightUpLeg", "RightLeg", 0},
-      {"r_shin", "RightLeg", "RightFoot", 0},
-      {"r_foot", "RightFoot", "RightToeBase|RightToe|end", 0},
+      {"pelvis", "Hips", "LowerBack|Spine", 0, ""},
+      {"abdomen", "LowerBack|Spine", "Spine|Spine1", 0, ""},
+      {"thorax", "Spine1|Spine2|Spine", "Neck|Neck1|Head", 0, ""},
+      {"neck", "Neck1|Neck", "Head", 0, ""},
+      {"head", "Head", "end|HeadTop_End", 0, ""},
+      {"l_clavicle", "LeftShoulder", "LeftArm", 0, ""},
+      {"l_upperarm", "LeftArm", "LeftForeArm", 0, ""},
+      {"l_forearm", "LeftForeArm", "LeftHand", 0, "LeftHand"},
+      {"l_hand", "LeftFingerBase|LeftHand", "LeftHandIndex1|LeftHandMiddle1|end", 0, ""},
+      {"r_clavicle", "RightShoulder", "RightArm", 0, ""},
+      {"r_upperarm", "RightArm", "RightForeArm", 0, ""},
+      {"r_forearm", "RightForeArm", "RightHand", 0, "RightHand"},
+      {"r_hand", "RightFingerBase|RightHand", "RightHandIndex1|RightHandMiddle1|end", 0, ""},
+      {"l_thigh", "LeftUpLeg", "LeftLeg", 0, ""},
+      {"l_shin", "LeftLeg", "LeftFoot", 0, ""},
+      {"l_foot", "LeftFoot", "LeftToeBase|LeftToe|end", 0, ""},
+      {"r_thigh", "RightUpLeg", "RightLeg", 0, ""},
+      {"r_shin", "RightLeg", "RightFoot", 0, ""},
+      {"r_foot", "RightFoot", "RightToeBase|RightToe|end", 0, ""},
   };
   return m;
 }
@@ -132,25 +133,25 @@ RetargetMapping CommonMapping() {
   RetargetMapping m;
   m.source = "common";
   m.entries = {
-      {"pelvis", "Hips", "Abdomen|Spine|Chest", 0},
-      {"abdomen", "Abdomen|Spine|Chest", "Chest|Chest2|Neck", 0},
-      {"thorax", "Chest2|Chest|Spine1", "Neck|Head", 0},
-      {"neck", "Neck", "Head", 0},
-      {"head", "Head", "end", 0},
-      {"l_clavicle", "LeftCollar|LeftClavicle", "LeftShoulder", 0},
-      {"l_upperarm", "LeftShoulder", "LeftElbow", 0},
-      {"l_forearm", "LeftElbow", "LeftWrist", 0},
-      {"l_hand", "LeftWrist", "", 0},
-      {"r_clavicle", "RightCollar|RightClavicle", "RightShoulder", 0},
-      {"r_upperarm", "RightShoulder", "RightElbow", 0},
-      {"r_forearm", "RightElbow", "RightWrist", 0},
-      {"r_hand", "RightWrist", "", 0},
-      {"l_thigh", "LeftHip", "LeftKnee", 0},
-      {"l_shin", "LeftKnee", "LeftAnkle", 0},
-      {"l_foot", "LeftAnkle", "", 0},
-      {"r_thigh", "RightHip", "RightKnee", 0},
-      {"r_shin", "RightKnee", "RightAnkle", 0},
-      {"r_foot", "RightAnkle", "", 0},
+      {"pelvis", "Hips", "Abdomen|Spine|Chest", 0, ""},
+      {"abdomen", "Abdomen|Spine|Chest", "Chest|Chest2|Neck", 0, ""},
+      {"thorax", "Chest2|Chest|Spine1", "Neck|Head", 0, ""},
+      {"neck", "Neck", "Head", 0, ""},
+      {"head", "Head", "end", 0, ""},
+      {"l_clavicle", "LeftCollar|LeftClavicle", "LeftShoulder", 0, ""},
+      {"l_upperarm", "LeftShoulder", "LeftElbow", 0, ""},
+      {"l_forearm", "LeftElbow", "LeftWrist", 0, ""},
+      {"l_hand", "LeftWrist", "", 0, ""},
+      {"r_clavicle", "RightCollar|RightClavicle", "RightShoulder", 0, ""},
+      {"r_upperarm", "RightShoulder", "RightElbow", 0, ""},
+      {"r_forearm", "RightElbow", "RightWrist", 0, ""},
+      {"r_hand", "RightWrist", "", 0, ""},
+      {"l_thigh", "LeftHip", "LeftKnee", 0, ""},
+      {"l_shin", "LeftKnee", "LeftAnkle", 0, ""},
+      {"l_foot", "LeftAnkle", "", 0, ""},
+      {"r_thigh", "RightHip", "RightKnee", 0, ""},
+      {"r_shin", "RightKnee", "RightAnkle", 0, ""},
+      {"r_foot", "RightAnkle", "", 0, ""},
   };
   return m;
 }
@@ -176,7 +177,12 @@ RetargetMapping ParseRetargetMapping(const std::string& text, const std::string&
     }
     if (w[0] == "map") {
       if (w.size() < 3 || w.size() > 4) fail("expected 'map <model part> <bvh joint> [<bone end joint>|end]'");
-      m.entries.push_back({w[1], w[2], w.size() == 4 ? w[3] : "", n});
+      m.entries.push_back({w[1], w[2], w.size() == 4 ? w[3] : "", n, ""});
+    } else if (w[0] == "roll") {
+      if (w.size() != 3) fail("expected 'roll <model part> <bvh joint>'");
+      auto it = std::find_if(m.entries.begin(), m.entries.end(), [&](const auto& e) { return e.part == w[1]; });
+      if (it == m.entries.end()) fail("'roll " + w[1] + "' before the part's 'map' line");
+      it->roll_joint = w[2];
     } else if (w[0] == "scale") {
       char* end = nullptr;
       const double v = w.size() == 2 ? std::strtod(w[1].c_str(), &end) : 0;
@@ -186,7 +192,7 @@ RetargetMapping ParseRetargetMapping(const std::string& text, const std::string&
       if (w.size() != 2 || (w[1] != "y" && w[1] != "z")) fail("expected 'up y' or 'up z'");
       m.up_axis = w[1][0];
     } else {
-      fail("unknown statement '" + w[0] + "' (expected map, scale or up)");
+      fail("unknown statement '" + w[0] + "' (expected map, roll, scale or up)");
     }
   }
   if (!header) throw BvhError(source + ":1: empty mapping file (expected 'conetrack-bvh-map 1')");
@@ -325,6 +331,17 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
         throw BvhError(where + "joint '" + j.name + "' (line " + std::to_string(j.line) +
                        ") has neither a child nor an End Site to give the bone direction of part " + e.part);
       }
+    }
+    if (options.roll_joints && !e.roll_joint.empty()) {
+      for (const auto& alt : SplitAlternatives(e.roll_joint)) {
+        const int k = FindJoint(bvh, alt);
+        if (k >= 0 && IsDescendant(bvh, k, r.joint)) {
+          r.roll_joint = k;
+          break;
+        }
+      }
+      if (r.roll_joint < 0 && e.line > 0)
+        throw BvhError(at + "no roll joint '" + e.roll_joint + "' below joint '" + j.name + "'");
     }
     entry_of_part[r.part] = static_cast<int>(entries.size());
     entries.push_back(r);
@@ -479,6 +496,20 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
       roll_free[p] = any_child && ball_children;
       roll_free_bone[p] = bone;
     }
+  // Orientation transfer (method step 3) of entry r's part: W R W^T C_p, where R is the BVH joint's world rotation,
+  // turned by the roll of r's roll joint about the bone (method step 6): the twist part (about the bone axis a) of
+  // the roll joint's rotation relative to the joint, q -> (q_w, (q_v . a) a) normalised.
+  auto transferred = [&](const ResolvedEntry& r, const std::vector<Eigen::Isometry3d>& TT) {
+    Eigen::Matrix3d R = TT[r.joint].linear();
+    if (r.roll_joint >= 0) {
+      const Eigen::Vector3d a = (bone_end(r, TT) - TT[r.joint].translation()).normalized();
+      const Eigen::Quaterniond q(Eigen::Matrix3d(TT[r.roll_joint].linear() * R.transpose()));
+      Eigen::Quaterniond twist(q.w(), 0, 0, 0);
+      twist.vec() = q.vec().dot(a) * a;
+      if (twist.norm() > 1e-9) R = twist.normalized().toRotationMatrix() * R;
+    }
+    return Eigen::Matrix3d(W * R * W.transpose() * r.correction);
+  };
   std::vector<bool> solved_with_parent(model.num_parts(), false);
   auto bvh_dir = [&](int part, const std::vector<Eigen::Isometry3d>& TT) {
     const auto& r = entries[entry_of_part[part]];
@@ -539,7 +570,7 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
         achieved[p] = parent < 0 ? Eigen::Matrix3d::Identity() : achieved[parent];
         continue;
       }
-      const Eigen::Matrix3d desired = W * T[entries[e].joint].linear() * W.transpose() * entries[e].correction;
+      const Eigen::Matrix3d desired = transferred(entries[e], T);
       if (parent < 0) {
         pose.root_rotation = desired;
         achieved[p] = desired;
@@ -559,7 +590,7 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
         if (hinge_child[p] >= 0) {
           const int c = hinge_child[p];
           const int ec = entry_of_part[c];
-          const Eigen::Matrix3d desired_c = W * T[entries[ec].joint].linear() * W.transpose() * entries[ec].correction;
+          const Eigen::Matrix3d desired_c = transferred(entries[ec], T);
           FitJointAngles(model, c, (achieved[parent] * JointRotation(model, p, unclamped)).transpose() * desired_c, false,
                          &unclamped);
           solve_hinge_pair(p, c, achieved[parent], desired, desired_c, bvh_dir(p, T), bvh_dir(c, T), &unclamped);

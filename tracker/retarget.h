@@ -37,6 +37,23 @@
 //     CMU clips hold the clavicle roll constant at ~10 deg; trackers keep it
 //     at their prior and shift the shoulder flexion by as much, so both
 //     DOFs were ~9 deg off while their sum was within ~1 deg).
+//  6. Roll joints (RetargetMapEntry::roll_joint, RetargetOptions::roll_joints):
+//     a part may take, on top of its own joint's rotation, the roll about its
+//     bone of a BVH joint at the bone's end (the twist of that joint's local
+//     rotation about the bone; its swing is left to the part below). The CMU
+//     conversion models pronation / supination as a roll of the wrist
+//     segment: its LeftHand / RightHand rotation is a pure roll about the
+//     forearm bone (the ASF's lwrist has the single DOF ry; the cgspeed
+//     clips hold its other two channels at 0), and LeftFingerBase carries
+//     the hand's flexion and deviation. Anatomically that roll is the
+//     forearm's (the wrist has no axial rotation), and it is the model's
+//     forearm twist (+-90 deg, pronation's range). Without this step it
+//     lands in the hand twist (+-30 deg; 13-18 deg mean magnitude on the CMU
+//     clips), which the tracker can tell from the forearm twist only through
+//     the forearm's slight ellipticity: the two were 8-15 deg off each while
+//     their sum was within 6-12 deg. The CMU table maps the forearms' roll
+//     to LeftHand / RightHand; the common naming's wrist is the hand itself
+//     and has no such entry.
 // Residuals are reported: model joint centres against the BVH joint
 // positions (mm) and model bone directions against the BVH bones (degrees).
 //
@@ -55,6 +72,7 @@
 // Mapping file format (one statement per line, '#' comments):
 //   conetrack-bvh-map 1
 //   map <model part> <bvh joint> [<bvh bone-end joint> | end]
+//   roll <model part> <bvh joint>        (optional, after the part's map: step 6)
 //   scale <metres per BVH unit>          (optional)
 //   up y|z                               (optional, BVH up axis; default y)
 // Parts not mapped keep zero joint angles. Errors name the file and line.
@@ -78,6 +96,9 @@ struct RetargetMapEntry {
   std::string joint;      // BVH joint (alternatives separated by '|', first present wins)
   std::string end_joint;  // BVH bone end ('|' alternatives), "end" for the End Site, "" = first child
   int line = 0;           // line in the mapping file (0 for built-in tables)
+  // Method step 6: a BVH joint below `joint` ('|' alternatives, first present wins; "" none) whose roll about the
+  // part's bone the part takes. Not found in the BVH: ignored for built-in tables, an error for mapping files.
+  std::string roll_joint;
 };
 
 struct RetargetMapping {
@@ -102,6 +123,8 @@ struct RetargetOptions {
   bool recentre = true;            // centre the horizontal range of the root on the origin
   bool clamp_to_limits = true;
   bool roll_free_round_parts = true;  // method step 5; false: the BVH's roll too (exact model round trips)
+  bool roll_joints = true;         // method step 6; false: the mapping's roll joints are ignored (the truth of sessions
+                                   // 1-8: the CMU wrist roll in the hand twist)
   int max_frames = 0;              // 0: all (counted after resampling)
   double capture_volume_m = 3.0;   // warn when the horizontal range exceeds this
 };

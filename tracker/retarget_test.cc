@@ -198,6 +198,102 @@ TEST(RetargetTest, RoundPartsRollIsLeftToTheirChildren) {
   EXPECT_NEAR(exact.motion.poses[0].joint_angles_rad[rt], 12 * M_PI / 180, 1e-6);
 }
 
+// Roll joints (method step 6): a mapping's `roll l_forearm <wrist joint>` moves a wrist roll (here the hand twist
+// of the exported BVH, +-20 deg, hand flexion and deviation 0) into the forearm twist: every joint centre and the
+// hands' world orientations stay the BVH's, the forearm turns about its bone only, and the hand twist is (almost)
+// gone. Mapping errors name file and line.
+TEST(RetargetTest, RollJointsMoveTheWristRollIntoTheForearm) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  Motion truth = TestMotion(m);
+  const int lh = m.PartIndex("l_hand"), rh = m.PartIndex("r_hand");
+  const int lf = m.PartIndex("l_forearm"), rf = m.PartIndex("r_forearm");
+  for (Pose& p : truth.poses) {
+    for (int part : {lh, rh})
+      for (int d : m.parts()[part].dofs) p.joint_angles_rad[d] = 0;
+    p.joint_angles_rad[m.DofIndex("l_hand.twist")] = 20 * M_PI / 180;
+    p.joint_angles_rad[m.DofIndex("r_hand.twist")] = -20 * M_PI / 180;
+  }
+  BvhExportOptions eo;
+  eo.common_naming = false;
+  eo.name_prefix = "Bob_";
+  const Bvh bvh = ParseBvh(MotionToBvh(m, truth, eo), "wrist.bvh");
+  std::string text = "conetrack-bvh-map 1\n";
+  for (const auto& p : m.parts()) {
+    std::string end;
+    if (p.name == "pelvis") end = " Bob_abdomen";
+    if (p.name == "thorax") end = " Bob_neck";
+    text += "map " + p.name + " Bob_" + p.name + end + "\n";
+  }
+  text += "roll l_forearm Bob_l_hand\nroll r_forearm Bob_r_hand\n";
+  const RetargetMapping mapping = ParseRetargetMapping(text, "wrist.map");
+  RetargetOptions ro;
+  ro.recentre = false;
+  ro.skip_frames = 0;
+  ro.target_fps = 0;
+  ro.roll_free_round_parts = false;
+  const RetargetResult r = RetargetBvh(bvh, m, ro, &mapping);
+  ASSERT_EQ(r.motion.num_frames(), truth.num_frames());
+  KinematicsData a(m), b(r.model);
+  double max_mm = 0, max_hand_rad = 0, max_off_bone = 0, max_hand_twist_deg = 0, min_forearm_change_deg = 1e9;
+  for (int f = 0; f < truth.num_frames(); ++f) {
+    ForwardKinematics(m, truth.poses[f], &a);
+    ForwardKinematics(r.model, r.motion.poses[f], &b);
+    for (int p = 0; p < m.num_parts(); ++p)
+      max_mm = std::max(max_mm, 1000 * (a.world_from_part[p].translation() - b.world_from_part[p].translation()).norm());
+    for (int p : {lh, rh}) {
+      const Eigen::Matrix3d d = b.world_from_part[p].linear().transpose() * a.world_from_part[p].linear();
+      max_hand_rad = std::max(max_hand_rad, RotationVector(d).norm());
+      max_hand_twist_deg = std::max(max_hand_twist_deg,
+                                    std::abs(r.motion.poses[f].joint_angles_rad[m.parts()[p].dofs[1]]) * 180 / M_PI);
+    }
+    for (int p : {lf, rf}) {
+      const Eigen::Matrix3d d = b.world_from_part[p].linear().transpose() * a.world_from_part[p].linear();
+      const Eigen::Vector3d bone = (m.parts()[p == lf ? lh : rh].joint_in_world_zero - m.parts()[p].joint_in_world_zero)
+                                       .normalized();
+      max_off_bone = std::max(max_off_bone, (d * bone - bone).norm());
+      min_forearm_change_deg = std::min(min_forearm_change_deg, RotationVector(d).norm() * 180 / M_PI);
+    }
+  }
+  std::printf("roll joints: joint centres within %.4f mm, hands within %.1e rad, forearm axis moved %.1e, forearms "
+              "turned by at least %.2f deg, hand twist at most %.2f deg (BVH: 20)\n",
+              max_mm, max_hand_rad, max_off_bone, min_forearm_change_deg, max_hand_twist_deg);
+  // The model's forearm twist turns about the forearm's z axis, 6.8 deg off its bone (0.03, 0, -0.25): the elbow's
+  // two DOFs reach a roll about the bone only to ~1e-3 rad (measured 1.2e-3, 0.32 mm at the wrist); the hand's three
+  // DOFs take the rest exactly.
+  EXPECT_LT(max_mm, 0.5);
+  EXPECT_LT(max_hand_rad, 1e-6);
+  EXPECT_LT(max_off_bone, 2e-3);
+  EXPECT_GT(min_forearm_change_deg, 18.0);
+  EXPECT_LT(max_hand_twist_deg, 2.0);
+  // Off: the hand twist comes back.
+  ro.roll_joints = false;
+  const RetargetResult off = RetargetBvh(bvh, m, ro, &mapping);
+  EXPECT_NEAR(off.motion.poses[0].joint_angles_rad[m.DofIndex("l_hand.twist")], 20 * M_PI / 180, 1e-6);
+  ro.roll_joints = true;
+  auto expect_map_error = [&](const std::string& extra, const std::string& where, const std::string& what) {
+    try {
+      const RetargetMapping bad = ParseRetargetMapping(text + extra, "bad.map");
+      RetargetBvh(bvh, m, ro, &bad);
+      FAIL() << what;
+    } catch (const BvhError& e) {
+      EXPECT_EQ(std::string(e.what()).rfind(where, 0), 0u) << e.what();
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  const std::string line = "bad.map:" + std::to_string(m.num_parts() + 4) + ": ";
+  expect_map_error("roll l_forearm\n", line, "expected 'roll");
+  expect_map_error("roll torso Bob_l_hand\n", line, "before the part's 'map' line");
+  // A roll joint that is not below the part's joint (reported at the part's map line).
+  const RetargetMapping no_joint = ParseRetargetMapping(
+      "conetrack-bvh-map 1\nmap pelvis Bob_pelvis Bob_abdomen\nroll pelvis Bob_nothing\n", "bad.map");
+  try {
+    RetargetBvh(bvh, m, ro, &no_joint);
+    FAIL();
+  } catch (const BvhError& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.map:2: no roll joint 'Bob_nothing'"), std::string::npos) << e.what();
+  }
+}
+
 TEST(RetargetTest, RecentresResamplesAndWarnsWhenLeavingTheViews) {
   const BodyModel m = BodyModel::DefaultAdult();
   Motion truth = BuiltinMotion(m, 120, 241);  // 2 s at 120 fps
@@ -261,6 +357,27 @@ TEST(RetargetTest, CmuClipsRetargetWithSmallResiduals) {
     // The subject faces the model's way at the start (+-90 degrees of +y is
     // not required, only that the pelvis is upright).
     EXPECT_GT(r.motion.poses[0].root_rotation(2, 2), 0.7);
+    // Method step 6: the wrist roll (pronation) is the forearm twist, not the hand's; the bones follow the capture
+    // as closely as without it.
+    RetargetOptions keep;
+    keep.roll_joints = false;
+    const RetargetResult old = RetargetBvh(bvh, m, keep);
+    double hand_twist = 0, hand_twist_old = 0;
+    for (int f = 0; f < r.motion.num_frames(); ++f)
+      for (const char* dof : {"l_hand.twist", "r_hand.twist"}) {
+        hand_twist += std::abs(r.motion.poses[f].joint_angles_rad[m.DofIndex(dof)]) * 180 / M_PI;
+        hand_twist_old += std::abs(old.motion.poses[f].joint_angles_rad[m.DofIndex(dof)]) * 180 / M_PI;
+      }
+    hand_twist /= 2 * r.motion.num_frames();
+    hand_twist_old /= 2 * r.motion.num_frames();
+    std::printf("%s: mean |hand twist| %.2f deg (wrist roll in the hand: %.2f); bone directions %.3f deg (%.3f), "
+                "%d clamped (%d)\n",
+                name, hand_twist, hand_twist_old, r.report.mean_bone_direction_error_deg,
+                old.report.mean_bone_direction_error_deg, r.report.clamped_angles, old.report.clamped_angles);
+    // Measured: 2.6-6.4 deg against 7.7-16.7 (05_04's hand twists sat at their +-30 deg limits in 191 of 600
+    // values, now 21); bone directions 1.9-3.1 deg either way (at most 0.24 deg apart).
+    EXPECT_LT(hand_twist, 0.5 * hand_twist_old);
+    EXPECT_LT(r.report.mean_bone_direction_error_deg, old.report.mean_bone_direction_error_deg + 0.5);
   }
 }
 
