@@ -132,6 +132,7 @@ struct EvalFrame {
   double iou = -1;
   bool coverage_lost = false, recovered = false;
   bool twist_reset = false, twist_reset_kept = false;  // FrameResult::twist_reset / twist_reset_kept
+  bool rms_jump = false;                               // FrameResult::rms_jump
   Pose truth, estimate;
 };
 
@@ -154,6 +155,7 @@ struct EvalSummary {
   int recovered_frames = 0;         // frames where a chain re-fit was accepted (FrameResult::recovered)
   int twist_reset_frames = 0;       // frames that ran a twist reset re-fit (TrackerOptions::twist_reset_interval)
   int twist_reset_kept_frames = 0;  // ... and kept it
+  int rms_jump_frames = 0;          // frames where the residual-jump recovery ran (FrameResult::rms_jump)
   int flagged_frames = 0;           // tracker_lost or coverage-flagged
   int lost_frames_flagged = 0;      // lost frames (MPJPE > threshold) that were flagged
   double mean_unexplained_fraction = 0, max_unexplained_fraction = 0, mean_iou = 0;  // frames where computed

@@ -42,6 +42,8 @@ bool TrackerOptions::IsValid(std::string* error) const {
   if (!(twist_soft_limit_margin >= 0) || twist_soft_limit_margin >= 0.5)
     return fail("twist_soft_limit_margin must be in [0, 0.5), got " + std::to_string(twist_soft_limit_margin));
   if (!(lost_rms_px > 0) || !(lost_jump_factor > 1)) return fail("lost_rms_px must be > 0 and lost_jump_factor > 1");
+  if (!(rms_jump_recovery_factor >= 0) || !(rms_jump_recovery_floor_px >= 0))
+    return fail("rms_jump_recovery_factor and rms_jump_recovery_floor_px must be >= 0");
   if (min_points < 0) return fail("min_points must be >= 0");
   if (!(coverage_lost_fraction >= 0) || coverage_lost_fraction > 1)
     return fail("coverage_lost_fraction must be in [0, 1], got " + std::to_string(coverage_lost_fraction));
@@ -113,6 +115,10 @@ class TrackerImpl {
   // with all DOFs of its part and of the parts it carries (each DOF at most once per twist_reset_interval frames);
   // keeps the re-fit when its RMS is lower. Returns the LM iterations spent.
   int TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, FrameResult* res);
+  // TrackerOptions::rms_jump_recovery_factor: chain re-fits, then the tracking solve; returns the LM iterations.
+  // The distance images afterwards are those around the recovered pose.
+  int TryJumpRecovery(const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
+                      FrameResult* res);
   FrameResult Initialise(const std::vector<cv::Mat>& masks, TrackStatus status);
   static CoverageOptions CoverageFor(const TrackerOptions& o) {
     CoverageOptions c;
@@ -231,6 +237,29 @@ int TrackerImpl::TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, 
   return s.iterations;
 }
 
+int TrackerImpl::TryJumpRecovery(const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
+                                 FrameResult* res) {
+  res->rms_jump = true;
+  const InitResult rec = initializer.Recover(masks, *fitted);
+  ++res->lm_solves;
+  int iterations = rec.iterations;
+  if (!rec.ok || !(rec.disagreement < rec.swap_disagreement)) return iterations;
+  // Both candidates on the distance images around the recovered pose (it may lie outside the start's box).
+  Pose alt = rec.pose;
+  PrepareImages(alt, masks);
+  FitStats alt_st, cur_st;
+  iterations += lm.Solve(&problem, lo, {}, &alt, &alt_st).iterations;
+  ++res->lm_solves;
+  problem.UpdateVisibility(*fitted);
+  problem.Evaluate(*fitted, false, &cur_st);
+  if (alt_st.rms_px < cur_st.rms_px) {
+    *fitted = alt;
+    *st = alt_st;
+    res->recovered = true;
+  }
+  return iterations;
+}
+
 FrameResult TrackerImpl::Initialise(const std::vector<cv::Mat>& masks, TrackStatus status) {
   FrameResult res;
   const auto t0 = Clock::now();
@@ -342,6 +371,13 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   ++frame_index;
   if (options.twist_reset_interval > 0 && !twist_soft_limit.empty())
     iterations += TryResetRefit(lo, &fitted, &st, &res);
+  if (options.rms_jump_recovery_factor > 0 && running_rms > 0 &&
+      st.rms_px > options.rms_jump_recovery_factor * std::max(running_rms, options.rms_jump_recovery_floor_px)) {
+    if (options.coverage_recovery)
+      iterations += TryJumpRecovery(masks, lo, &fitted, &st, &res);
+    else
+      res.rms_jump = true;  // only flagged, as the coverage test without recovery
+  }
   // Silhouette coverage: observed foreground that no predicted part explains (a limb folded into the torso, a
   // wrong leg) is invisible to the model-to-image chamfer; re-fit the limb chains when it is too large.
   bool coverage_lost = false;

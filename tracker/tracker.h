@@ -149,6 +149,19 @@ struct TrackerOptions {
   // Lost-track detection (residual jump).
   double lost_rms_px = 4.0;
   double lost_jump_factor = 3.0;
+  // Recovery on a residual jump below the loss: when the RMS after the fit (and any reset re-fit) exceeds
+  // rms_jump_recovery_factor times max(running RMS, rms_jump_recovery_floor_px) -- on clean frames at ~0.27 px,
+  // 0.68 px, where the loss needs 1.5 px -- the limb chains are re-fitted as after a coverage failure
+  // (Initializer::Recover), then the whole body by the tracking solve from there; kept when that recovery lowers
+  // the silhouette disagreement AND the tracking solve ends at a lower RMS than the current fit (on the same
+  // distance images). The case: a fast arm stretch the prediction misses (clean CMU 05_04 frames 156-172: 1.1-1.7
+  // px, 20-76 mm for 17 frames before the coverage test fired). 0 (default) disables it: measured with 2.5 on the
+  // 15 clean initialisation runs (BENCHMARKS.md "Session 9", V2) it fires on 05_04 only and is neutral in sum
+  // (angle 53.60 -> 53.64 deg, MPJPE 88.4 -> 88.1 mm; 05_04 from frame 0 4.44 -> 3.99 deg, from frame 30 4.18 ->
+  // 4.68), never on the noisy clips (running RMS ~1 px); tracker_test shows the mechanism. With coverage_recovery
+  // false the jump is only flagged (FrameResult::rms_jump). The daemon has no key for it (off there).
+  double rms_jump_recovery_factor = 0;
+  double rms_jump_recovery_floor_px = 0.2;
   int min_points = 60;               // fewer visible contour points than this: lost
   bool auto_reinitialise = true;     // re-initialise from the silhouettes after a loss
   // Silhouette-coverage test (coverage.h): after the fit, the fraction of observed foreground that no predicted
@@ -226,6 +239,8 @@ struct FrameResult {
   double unexplained_hull_m3 = -1;    // TrackerOptions::coverage_hull_lost_m3: the measured volume (-1: not measured)
   bool coverage_lost = false;         // the coverage test flagged the fit (before any recovery)
   bool recovered = false;             // a chain re-fit (Initializer::Recover) was accepted this frame
+  bool rms_jump = false;              // TrackerOptions::rms_jump_recovery_factor: a residual jump (recovery tried
+                                      // when coverage_recovery is on; FrameResult::recovered when kept)
   // A reset re-fit ran this frame (TrackerOptions::twist_reset_interval: a twist in its soft zone, or with
   // limit_reset a swing DOF at a hard limit, re-fitted from 0) ...
   bool twist_reset = false;

@@ -54,6 +54,12 @@ TEST(TrackerOptions, Validation) {
   o.coverage_lost_fraction = 1.5;
   EXPECT_FALSE(o.IsValid(&err));
   EXPECT_NE(err.find("coverage_lost_fraction"), std::string::npos);
+  o = TrackerOptions();
+  o.rms_jump_recovery_factor = -1;
+  EXPECT_FALSE(o.IsValid(&err));
+  EXPECT_NE(err.find("rms_jump_recovery_factor"), std::string::npos);
+  o = TrackerOptions();
+  o.coverage_lost_fraction = 1.5;
   EXPECT_THROW(Tracker(BodyModel::DefaultAdult(), calib::MakeRingRig(), o), std::invalid_argument);
 }
 
@@ -236,6 +242,43 @@ TEST(Tracker, LimitResetLeavesAnUpperArmStuckAtItsLimits) {
   EXPECT_GT(end_abd[1], -90);
   EXPECT_LT(first_rms[1], first_rms[0]);
   EXPECT_LT(first_mpjpe[1], first_mpjpe[0]);
+}
+
+// Recovery on a residual jump (TrackerOptions::rms_jump_recovery_factor): a static pose tracked for 3 frames, then
+// the right arm swung up by 100 deg in one frame (the fast stretch of CMU 05_04 frames 156-172, which the
+// prediction misses). The coverage test is off, so only the jump sees it: without the recovery the fit stays in a
+// wrong minimum above 2.5 x the running RMS but below the loss (1.5 px); with it the chains are re-fitted and the
+// arm is found.
+TEST(Tracker, ResidualJumpRecoveryFindsAnArmThatMovedTooFast) {
+  const BodyModel model = BodyModel::DefaultAdult();
+  const calib::Rig rig = calib::MakeRingRig();
+  auto set = [&](Pose* p, const char* n, double deg) { p->joint_angles_rad[model.DofIndex(n)] = deg * M_PI / 180; };
+  const Pose before = PlausiblePose(model, 0.7);
+  Pose after = before;
+  set(&after, "r_upperarm.flex", 140), set(&after, "r_upperarm.abd", -60), set(&after, "r_forearm.flex", 20);
+  const auto masks_before = Render(model, rig, before), masks_after = Render(model, rig, after);
+  double mpjpe[2], rms[2];
+  bool jump[2], recovered[2];
+  for (int with = 0; with < 2; ++with) {
+    TrackerOptions o;
+    o.auto_reinitialise = false;
+    o.coverage_lost_fraction = 0;
+    o.rms_jump_recovery_factor = with ? 2.5 : 0;
+    Tracker tracker(model, rig, o);
+    tracker.SetPose(before);
+    for (int f = 0; f < 3; ++f) ASSERT_EQ(tracker.Track(masks_before).status, TrackStatus::kTracking);
+    const FrameResult r = tracker.Track(masks_after);
+    mpjpe[with] = MpjpeMm(model, r.pose, after), rms[with] = r.rms_px;
+    jump[with] = r.rms_jump, recovered[with] = r.recovered;
+    std::printf("jump recovery %d: %s, %.3f px, %.1f mm, rms_jump %d, recovered %d, %d iterations in %d solves\n", with,
+                TrackStatusName(r.status), r.rms_px, mpjpe[with], r.rms_jump, r.recovered, r.iterations, r.lm_solves);
+  }
+  EXPECT_FALSE(jump[0]);
+  EXPECT_GT(mpjpe[0], 30.0);
+  EXPECT_TRUE(jump[1]);
+  EXPECT_TRUE(recovered[1]);
+  EXPECT_LT(mpjpe[1], 10.0);
+  EXPECT_LT(rms[1], rms[0]);
 }
 
 // A camera on the axis of a part (inside its infinite cone: eq. 13 has no real root) sees no contour from
