@@ -40,6 +40,8 @@ const char* kUsage =
     "                       the truth before 2026-12-23); default: left to the shoulders (retarget.h, step 5)\n"
     "  --keep-wrist-roll    keep the CMU wrist roll (pronation) in the hand twist of the truth (the truth of\n"
     "                       sessions 1-8); default: it is the forearm twist (retarget.h, step 6)\n"
+    "  --keep-foot-roll     keep the CMU feet's roll (inherited from the legs' splayed rest pose) in the truth (the\n"
+    "                       truth of sessions 1-8); default: the feet take the swing only (retarget.h, step 7)\n"
     "  --bvh-scale S        metres per BVH unit (default: detected from the subject's leg length)\n"
     "  --frames N           frames to track (default: builtin: one 21 s cycle; BVH: the whole clip)\n"
     "  --start N            skip the first N frames of the (resampled) motion (default 0)\n"
@@ -229,6 +231,8 @@ int RunEval(int argc, char** argv) {
       o.keep_bvh_roll = true;
     } else if (a == "--keep-wrist-roll") {
       o.keep_wrist_roll = true;
+    } else if (a == "--keep-foot-roll") {
+      o.keep_foot_roll = true;
     } else if (a == "--quiet") {
       quiet = true;
     } else if (a.rfind("--", 0) != 0) {

@@ -91,6 +91,9 @@ struct EvalOptions {
   // The CMU wrist roll kept in the hand twist (RetargetOptions::roll_joints false): the truth of sessions 1-8.
   // false: it is the forearm twist (pronation, retarget.h step 6; default).
   bool keep_wrist_roll = false;
+  // The CMU feet's inherited roll kept in the truth (RetargetOptions::swing_only_parts false): the truth of
+  // sessions 1-8. false: the feet take the swing only (retarget.h step 7; default).
+  bool keep_foot_roll = false;
   int frames = 0;                   // 0: builtin: one cycle; BVH: the whole clip
   int start_frame = 0;              // first frame of the motion used
   double fps = 30;

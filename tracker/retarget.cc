@@ -97,6 +97,7 @@ struct ResolvedEntry {
   int end_joint = -1;       // -1 with use_end_site: End Site
   bool use_end_site = false;
   int roll_joint = -1;      // method step 6 (-1: none)
+  bool swing_only = false;  // method step 7 (and RetargetOptions::swing_only_parts)
   Eigen::Matrix3d correction = Eigen::Matrix3d::Identity();  // C_p
 };
 
@@ -106,25 +107,25 @@ RetargetMapping CmuMapping() {
   RetargetMapping m;
   m.source = "cmu";
   m.entries = {
-      {"pelvis", "Hips", "LowerBack|Spine", 0, ""},
-      {"abdomen", "LowerBack|Spine", "Spine|Spine1", 0, ""},
-      {"thorax", "Spine1|Spine2|Spine", "Neck|Neck1|Head", 0, ""},
-      {"neck", "Neck1|Neck", "Head", 0, ""},
-      {"head", "Head", "end|HeadTop_End", 0, ""},
-      {"l_clavicle", "LeftShoulder", "LeftArm", 0, ""},
-      {"l_upperarm", "LeftArm", "LeftForeArm", 0, ""},
-      {"l_forearm", "LeftForeArm", "LeftHand", 0, "LeftHand"},
-      {"l_hand", "LeftFingerBase|LeftHand", "LeftHandIndex1|LeftHandMiddle1|end", 0, ""},
-      {"r_clavicle", "RightShoulder", "RightArm", 0, ""},
-      {"r_upperarm", "RightArm", "RightForeArm", 0, ""},
-      {"r_forearm", "RightForeArm", "RightHand", 0, "RightHand"},
-      {"r_hand", "RightFingerBase|RightHand", "RightHandIndex1|RightHandMiddle1|end", 0, ""},
-      {"l_thigh", "LeftUpLeg", "LeftLeg", 0, ""},
-      {"l_shin", "LeftLeg", "LeftFoot", 0, ""},
-      {"l_foot", "LeftFoot", "LeftToeBase|LeftToe|end", 0, ""},
-      {"r_thigh", "RightUpLeg", "RightLeg", 0, ""},
-      {"r_shin", "RightLeg", "RightFoot", 0, ""},
-      {"r_foot", "RightFoot", "RightToeBase|RightToe|end", 0, ""},
+      {"pelvis", "Hips", "LowerBack|Spine", 0, "", false},
+      {"abdomen", "LowerBack|Spine", "Spine|Spine1", 0, "", false},
+      {"thorax", "Spine1|Spine2|Spine", "Neck|Neck1|Head", 0, "", false},
+      {"neck", "Neck1|Neck", "Head", 0, "", false},
+      {"head", "Head", "end|HeadTop_End", 0, "", false},
+      {"l_clavicle", "LeftShoulder", "LeftArm", 0, "", false},
+      {"l_upperarm", "LeftArm", "LeftForeArm", 0, "", false},
+      {"l_forearm", "LeftForeArm", "LeftHand", 0, "LeftHand", false},
+      {"l_hand", "LeftFingerBase|LeftHand", "LeftHandIndex1|LeftHandMiddle1|end", 0, "", false},
+      {"r_clavicle", "RightShoulder", "RightArm", 0, "", false},
+      {"r_upperarm", "RightArm", "RightForeArm", 0, "", false},
+      {"r_forearm", "RightForeArm", "RightHand", 0, "RightHand", false},
+      {"r_hand", "RightFingerBase|RightHand", "RightHandIndex1|RightHandMiddle1|end", 0, "", false},
+      {"l_thigh", "LeftUpLeg", "LeftLeg", 0, "", false},
+      {"l_shin", "LeftLeg", "LeftFoot", 0, "", false},
+      {"l_foot", "LeftFoot", "LeftToeBase|LeftToe|end", 0, "", true},
+      {"r_thigh", "RightUpLeg", "RightLeg", 0, "", false},
+      {"r_shin", "RightLeg", "RightFoot", 0, "", false},
+      {"r_foot", "RightFoot", "RightToeBase|RightToe|end", 0, "", true},
   };
   return m;
 }
@@ -133,25 +134,25 @@ RetargetMapping CommonMapping() {
   RetargetMapping m;
   m.source = "common";
   m.entries = {
-      {"pelvis", "Hips", "Abdomen|Spine|Chest", 0, ""},
-      {"abdomen", "Abdomen|Spine|Chest", "Chest|Chest2|Neck", 0, ""},
-      {"thorax", "Chest2|Chest|Spine1", "Neck|Head", 0, ""},
-      {"neck", "Neck", "Head", 0, ""},
-      {"head", "Head", "end", 0, ""},
-      {"l_clavicle", "LeftCollar|LeftClavicle", "LeftShoulder", 0, ""},
-      {"l_upperarm", "LeftShoulder", "LeftElbow", 0, ""},
-      {"l_forearm", "LeftElbow", "LeftWrist", 0, ""},
-      {"l_hand", "LeftWrist", "", 0, ""},
-      {"r_clavicle", "RightCollar|RightClavicle", "RightShoulder", 0, ""},
-      {"r_upperarm", "RightShoulder", "RightElbow", 0, ""},
-      {"r_forearm", "RightElbow", "RightWrist", 0, ""},
-      {"r_hand", "RightWrist", "", 0, ""},
-      {"l_thigh", "LeftHip", "LeftKnee", 0, ""},
-      {"l_shin", "LeftKnee", "LeftAnkle", 0, ""},
-      {"l_foot", "LeftAnkle", "", 0, ""},
-      {"r_thigh", "RightHip", "RightKnee", 0, ""},
-      {"r_shin", "RightKnee", "RightAnkle", 0, ""},
-      {"r_foot", "RightAnkle", "", 0, ""},
+      {"pelvis", "Hips", "Abdomen|Spine|Chest", 0, "", false},
+      {"abdomen", "Abdomen|Spine|Chest", "Chest|Chest2|Neck", 0, "", false},
+      {"thorax", "Chest2|Chest|Spine1", "Neck|Head", 0, "", false},
+      {"neck", "Neck", "Head", 0, "", false},
+      {"head", "Head", "end", 0, "", false},
+      {"l_clavicle", "LeftCollar|LeftClavicle", "LeftShoulder", 0, "", false},
+      {"l_upperarm", "LeftShoulder", "LeftElbow", 0, "", false},
+      {"l_forearm", "LeftElbow", "LeftWrist", 0, "", false},
+      {"l_hand", "LeftWrist", "", 0, "", false},
+      {"r_clavicle", "RightCollar|RightClavicle", "RightShoulder", 0, "", false},
+      {"r_upperarm", "RightShoulder", "RightElbow", 0, "", false},
+      {"r_forearm", "RightElbow", "RightWrist", 0, "", false},
+      {"r_hand", "RightWrist", "", 0, "", false},
+      {"l_thigh", "LeftHip", "LeftKnee", 0, "", false},
+      {"l_shin", "LeftKnee", "LeftAnkle", 0, "", false},
+      {"l_foot", "LeftAnkle", "", 0, "", false},
+      {"r_thigh", "RightHip", "RightKnee", 0, "", false},
+      {"r_shin", "RightKnee", "RightAnkle", 0, "", false},
+      {"r_foot", "RightAnkle", "", 0, "", false},
   };
   return m;
 }
@@ -177,12 +178,17 @@ RetargetMapping ParseRetargetMapping(const std::string& text, const std::string&
     }
     if (w[0] == "map") {
       if (w.size() < 3 || w.size() > 4) fail("expected 'map <model part> <bvh joint> [<bone end joint>|end]'");
-      m.entries.push_back({w[1], w[2], w.size() == 4 ? w[3] : "", n, ""});
+      m.entries.push_back({w[1], w[2], w.size() == 4 ? w[3] : "", n, "", false});
     } else if (w[0] == "roll") {
       if (w.size() != 3) fail("expected 'roll <model part> <bvh joint>'");
       auto it = std::find_if(m.entries.begin(), m.entries.end(), [&](const auto& e) { return e.part == w[1]; });
       if (it == m.entries.end()) fail("'roll " + w[1] + "' before the part's 'map' line");
       it->roll_joint = w[2];
+    } else if (w[0] == "swing") {
+      if (w.size() != 2) fail("expected 'swing <model part>'");
+      auto it = std::find_if(m.entries.begin(), m.entries.end(), [&](const auto& e) { return e.part == w[1]; });
+      if (it == m.entries.end()) fail("'swing " + w[1] + "' before the part's 'map' line");
+      it->swing_only = true;
     } else if (w[0] == "scale") {
       char* end = nullptr;
       const double v = w.size() == 2 ? std::strtod(w[1].c_str(), &end) : 0;
@@ -192,7 +198,7 @@ RetargetMapping ParseRetargetMapping(const std::string& text, const std::string&
       if (w.size() != 2 || (w[1] != "y" && w[1] != "z")) fail("expected 'up y' or 'up z'");
       m.up_axis = w[1][0];
     } else {
-      fail("unknown statement '" + w[0] + "' (expected map, roll, scale or up)");
+      fail("unknown statement '" + w[0] + "' (expected map, roll, swing, scale or up)");
     }
   }
   if (!header) throw BvhError(source + ":1: empty mapping file (expected 'conetrack-bvh-map 1')");
@@ -343,6 +349,7 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
       if (r.roll_joint < 0 && e.line > 0)
         throw BvhError(at + "no roll joint '" + e.roll_joint + "' below joint '" + j.name + "'");
     }
+    r.swing_only = e.swing_only && options.swing_only_parts;
     entry_of_part[r.part] = static_cast<int>(entries.size());
     entries.push_back(r);
     rep.mapping.emplace_back(e.part, j.name);
@@ -495,6 +502,13 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
         }
       roll_free[p] = any_child && ball_children;
       roll_free_bone[p] = bone;
+    }
+  // Swing-only parts (method step 7): the same swing, for the mapping's choice (no hinge child: its roll is the
+  // hinge's).
+  for (int p = 1; p < model.num_parts(); ++p)
+    if (entry_of_part[p] >= 0 && entries[entry_of_part[p]].swing_only && hinge_child[p] < 0) {
+      roll_free[p] = 1;
+      roll_free_bone[p] = ModelBoneDirection(model, p);
     }
   // Orientation transfer (method step 3) of entry r's part: W R W^T C_p, where R is the BVH joint's world rotation,
   // turned by the roll of r's roll joint about the bone (method step 6): the twist part (about the bone axis a) of

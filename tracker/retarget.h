@@ -54,6 +54,18 @@
 //     their sum was within 6-12 deg. The CMU table maps the forearms' roll
 //     to LeftHand / RightHand; the common naming's wrist is the hand itself
 //     and has no such entry.
+//  7. Swing-only parts (RetargetMapEntry::swing_only, RetargetOptions::
+//     swing_only_parts): like step 5, the part gets only the swing of its
+//     transferred rotation relative to its parent (the smallest rotation
+//     taking its bone where the BVH's goes), for a BVH joint that has no roll
+//     DOF of its own. The CMU feet: the ASF's lfoot has rx rz only, so the
+//     foot's roll about its bone is inherited, and the cgspeed skeleton's
+//     rest pose has the legs splayed 20 deg (LHipJoint -> LeftUpLeg offset
+//     2.53, -6.96, 0): bringing a leg vertical (LeftUpLeg Z ~ -18 deg in
+//     every clip) rolls the foot by as much. Transferred, that gave a
+//     constant foot twist of +-17 deg (sd 1.5 on 07_01 and 16_07, mirrored
+//     between the feet) that no capture measured, on a nearly round section
+//     (0.045 x 0.040 m) that the tracker's rest prior holds at about half.
 // Residuals are reported: model joint centres against the BVH joint
 // positions (mm) and model bone directions against the BVH bones (degrees).
 //
@@ -73,6 +85,7 @@
 //   conetrack-bvh-map 1
 //   map <model part> <bvh joint> [<bvh bone-end joint> | end]
 //   roll <model part> <bvh joint>        (optional, after the part's map: step 6)
+//   swing <model part>                   (optional, after the part's map: step 7)
 //   scale <metres per BVH unit>          (optional)
 //   up y|z                               (optional, BVH up axis; default y)
 // Parts not mapped keep zero joint angles. Errors name the file and line.
@@ -99,6 +112,8 @@ struct RetargetMapEntry {
   // Method step 6: a BVH joint below `joint` ('|' alternatives, first present wins; "" none) whose roll about the
   // part's bone the part takes. Not found in the BVH: ignored for built-in tables, an error for mapping files.
   std::string roll_joint;
+  // Method step 7: the part takes only the swing of its transferred rotation (its BVH joint has no roll DOF).
+  bool swing_only = false;
 };
 
 struct RetargetMapping {
@@ -125,6 +140,8 @@ struct RetargetOptions {
   bool roll_free_round_parts = true;  // method step 5; false: the BVH's roll too (exact model round trips)
   bool roll_joints = true;         // method step 6; false: the mapping's roll joints are ignored (the truth of sessions
                                    // 1-8: the CMU wrist roll in the hand twist)
+  bool swing_only_parts = true;    // method step 7; false: the mapping's swing-only parts take the BVH's roll too
+                                   // (the truth of sessions 1-8: the CMU feet rolled by the legs' rest splay)
   int max_frames = 0;              // 0: all (counted after resampling)
   double capture_volume_m = 3.0;   // warn when the horizontal range exceeds this
 };

@@ -294,6 +294,73 @@ TEST(RetargetTest, RollJointsMoveTheWristRollIntoTheForearm) {
   }
 }
 
+// Swing-only parts (method step 7): a mapping's `swing l_foot` drops a foot roll (here a +-15 deg foot twist in the
+// exported BVH): every joint centre and every other part's world orientation stay the BVH's, the foot's bone
+// keeps its direction and the twist is (almost) gone. Off, the twist comes back.
+TEST(RetargetTest, SwingOnlyPartsDropTheRollAboutTheirBone) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  Motion truth = TestMotion(m);
+  const int lf = m.PartIndex("l_foot"), rf = m.PartIndex("r_foot");
+  for (Pose& p : truth.poses) {
+    p.joint_angles_rad[m.DofIndex("l_foot.twist")] = 15 * M_PI / 180;
+    p.joint_angles_rad[m.DofIndex("r_foot.twist")] = -15 * M_PI / 180;
+  }
+  BvhExportOptions eo;
+  eo.common_naming = false;
+  eo.name_prefix = "Bob_";
+  const Bvh bvh = ParseBvh(MotionToBvh(m, truth, eo), "feet.bvh");
+  std::string text = "conetrack-bvh-map 1\n";
+  for (const auto& p : m.parts()) {
+    std::string end;
+    if (p.name == "pelvis") end = " Bob_abdomen";
+    if (p.name == "thorax") end = " Bob_neck";
+    text += "map " + p.name + " Bob_" + p.name + end + "\n";
+  }
+  text += "swing l_foot\nswing r_foot\n";
+  const RetargetMapping mapping = ParseRetargetMapping(text, "feet.map");
+  RetargetOptions ro;
+  ro.recentre = false;
+  ro.skip_frames = 0;
+  ro.target_fps = 0;
+  ro.roll_free_round_parts = false;
+  const RetargetResult r = RetargetBvh(bvh, m, ro, &mapping);
+  ASSERT_EQ(r.motion.num_frames(), truth.num_frames());
+  KinematicsData a(m), b(r.model);
+  double max_mm = 0, max_other_rad = 0, max_bone = 0, max_twist_deg = 0;
+  for (int f = 0; f < truth.num_frames(); ++f) {
+    ForwardKinematics(m, truth.poses[f], &a);
+    ForwardKinematics(r.model, r.motion.poses[f], &b);
+    for (int p = 0; p < m.num_parts(); ++p) {
+      max_mm = std::max(max_mm, 1000 * (a.world_from_part[p].translation() - b.world_from_part[p].translation()).norm());
+      const Eigen::Matrix3d d = b.world_from_part[p].linear().transpose() * a.world_from_part[p].linear();
+      if (p != lf && p != rf) {
+        max_other_rad = std::max(max_other_rad, RotationVector(d).norm());
+        continue;
+      }
+      const Eigen::Vector3d tip = m.parts()[p].cone.part_from_cone * Eigen::Vector3d(0, 0, m.parts()[p].cone.z2);
+      max_bone = std::max(max_bone, (d * tip.normalized() - tip.normalized()).norm());
+      const double twist = r.motion.poses[f].joint_angles_rad[m.parts()[p].dofs[1]];
+      max_twist_deg = std::max(max_twist_deg, std::abs(twist) * 180 / M_PI);
+    }
+  }
+  std::printf("swing-only feet: joint centres within %.4f mm, other parts within %.1e rad, foot bones moved %.1e, "
+              "foot twist at most %.2f deg (BVH: 15)\n", max_mm, max_other_rad, max_bone, max_twist_deg);
+  EXPECT_LT(max_mm, 0.01);
+  EXPECT_LT(max_other_rad, 1e-6);
+  EXPECT_LT(max_bone, 1e-6);
+  EXPECT_LT(max_twist_deg, 3.0);  // the x-y-z decomposition of a pure swing (second order)
+  ro.swing_only_parts = false;
+  EXPECT_NEAR(RetargetBvh(bvh, m, ro, &mapping).motion.poses[0].joint_angles_rad[m.DofIndex("l_foot.twist")],
+              15 * M_PI / 180, 1e-6);
+  try {
+    ParseRetargetMapping("conetrack-bvh-map 1\nswing l_foot\n", "bad.map");
+    FAIL();
+  } catch (const BvhError& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.map:2: 'swing l_foot' before the part's 'map' line"), std::string::npos)
+        << e.what();
+  }
+}
+
 TEST(RetargetTest, RecentresResamplesAndWarnsWhenLeavingTheViews) {
   const BodyModel m = BodyModel::DefaultAdult();
   Motion truth = BuiltinMotion(m, 120, 241);  // 2 s at 120 fps
@@ -359,24 +426,32 @@ TEST(RetargetTest, CmuClipsRetargetWithSmallResiduals) {
     EXPECT_GT(r.motion.poses[0].root_rotation(2, 2), 0.7);
     // Method step 6: the wrist roll (pronation) is the forearm twist, not the hand's; the bones follow the capture
     // as closely as without it.
+    // Method step 7: the feet without the roll the legs' rest splay gives them.
     RetargetOptions keep;
     keep.roll_joints = false;
+    keep.swing_only_parts = false;
     const RetargetResult old = RetargetBvh(bvh, m, keep);
-    double hand_twist = 0, hand_twist_old = 0;
-    for (int f = 0; f < r.motion.num_frames(); ++f)
-      for (const char* dof : {"l_hand.twist", "r_hand.twist"}) {
-        hand_twist += std::abs(r.motion.poses[f].joint_angles_rad[m.DofIndex(dof)]) * 180 / M_PI;
-        hand_twist_old += std::abs(old.motion.poses[f].joint_angles_rad[m.DofIndex(dof)]) * 180 / M_PI;
-      }
-    hand_twist /= 2 * r.motion.num_frames();
-    hand_twist_old /= 2 * r.motion.num_frames();
-    std::printf("%s: mean |hand twist| %.2f deg (wrist roll in the hand: %.2f); bone directions %.3f deg (%.3f), "
-                "%d clamped (%d)\n",
-                name, hand_twist, hand_twist_old, r.report.mean_bone_direction_error_deg,
+    auto mean_abs_deg = [&](const Motion& motion, const char* a, const char* b) {
+      double sum = 0;
+      for (const Pose& p : motion.poses)
+        sum += std::abs(p.joint_angles_rad[m.DofIndex(a)]) + std::abs(p.joint_angles_rad[m.DofIndex(b)]);
+      return sum / (2 * motion.num_frames()) * 180 / M_PI;
+    };
+    const double hand_twist = mean_abs_deg(r.motion, "l_hand.twist", "r_hand.twist");
+    const double hand_twist_old = mean_abs_deg(old.motion, "l_hand.twist", "r_hand.twist");
+    const double foot_twist = mean_abs_deg(r.motion, "l_foot.twist", "r_foot.twist");
+    const double foot_twist_old = mean_abs_deg(old.motion, "l_foot.twist", "r_foot.twist");
+    std::printf("%s: mean |hand twist| %.2f deg (wrist roll in the hand: %.2f), |foot twist| %.2f (with the roll: "
+                "%.2f); bone directions %.3f deg (%.3f), %d clamped (%d)\n",
+                name, hand_twist, hand_twist_old, foot_twist, foot_twist_old, r.report.mean_bone_direction_error_deg,
                 old.report.mean_bone_direction_error_deg, r.report.clamped_angles, old.report.clamped_angles);
     // Measured: 2.6-6.4 deg against 7.7-16.7 (05_04's hand twists sat at their +-30 deg limits in 191 of 600
     // values, now 21); bone directions 1.9-3.1 deg either way (at most 0.24 deg apart).
     EXPECT_LT(hand_twist, 0.5 * hand_twist_old);
+    // Feet: 0.9-2.1 deg on the walk, run and jump (16.8-18.5 with the roll), 5.6 on 115_06 (15.9); on the dance
+    // 05_04 12.9 (8.7): its feet swing far (pointed and turned out: the right flexion at its limit ~70 % of the
+    // time), and the x-y-z decomposition of such a swing has a twist of its own.
+    EXPECT_LT(foot_twist, std::string(name) == "05_04.bvh" ? 15.0 : 0.4 * foot_twist_old);
     EXPECT_LT(r.report.mean_bone_direction_error_deg, old.report.mean_bone_direction_error_deg + 0.5);
   }
 }
