@@ -48,7 +48,7 @@
 //     the hand's flexion and deviation. Anatomically that roll is the
 //     forearm's (the wrist has no axial rotation), and it is the model's
 //     forearm twist (+-90 deg, pronation's range). Without this step it
-//     lands in the hand twist (+-30 deg; 13-18 deg mean magnitude on the CMU
+//     lands in the hand twist (+-30 deg; 8-17 deg mean magnitude on the CMU
 //     clips), which the tracker can tell from the forearm twist only through
 //     the forearm's slight ellipticity: the two were 8-15 deg off each while
 //     their sum was within 6-12 deg. The CMU table maps the forearms' roll
