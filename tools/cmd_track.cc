@@ -55,6 +55,7 @@ const char* kUsage =
     "                       previous pose; on Utrecht 8 instead of 53 losses, see tracker/README.md)\n"
     "  --no-constant-velocity  (the default) start each frame at the previous pose\n"
     "  --robust LOSS        robust loss of the chamfer residuals: huber (default), cauchy, truncated, none\n"
+    "  --track-robust LOSS  the same for the per-frame tracking only (the bootstrap keeps --robust's)\n"
     "  --lost-rms PX        a frame whose RMS after fitting exceeds this is lost (default 6; the tracker's\n"
     "                       synthetic default of 4 px is below what a cone model reaches on 644x486 footage)\n"
     "  --no-static-model    do not model static foreground objects (e.g. a chair)\n"
@@ -147,6 +148,7 @@ int RunTrack(int argc, char** argv) {
   double rematch_px = defaults.tracker.visibility_update_displacement_px;
   double twist_soft_limit = defaults.tracker.twist_soft_limit_weight;
   tracker::RobustLoss robust = tracker::TrackerOptions{}.robust_loss;
+  std::optional<tracker::RobustLoss> track_robust = defaults.tracking_robust_loss;
   auto real = [&](int& i, const char* name, double* out) -> bool {
     if (i + 1 >= argc) return false;
     char* end = nullptr;
@@ -206,13 +208,16 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--constant-velocity") constant_velocity = true;
     else if (a == "--height") { if (!real(i, "--height", &height)) return 2; }
     else if (a == "--lost-rms") { if (!real(i, "--lost-rms", &lost_rms)) return 2; }
-    else if (a == "--robust" && i + 1 < argc) {
+    else if ((a == "--robust" || a == "--track-robust") && i + 1 < argc) {
       const std::string l = argv[++i];
-      if (l == "huber") robust = tracker::RobustLoss::kHuber;
-      else if (l == "cauchy") robust = tracker::RobustLoss::kCauchy;
-      else if (l == "truncated") robust = tracker::RobustLoss::kTruncated;
-      else if (l == "none") robust = tracker::RobustLoss::kNone;
-      else return Fail("--robust: expected huber, cauchy, truncated or none, got '" + l + "'");
+      tracker::RobustLoss loss;
+      if (l == "huber") loss = tracker::RobustLoss::kHuber;
+      else if (l == "cauchy") loss = tracker::RobustLoss::kCauchy;
+      else if (l == "truncated") loss = tracker::RobustLoss::kTruncated;
+      else if (l == "none") loss = tracker::RobustLoss::kNone;
+      else return Fail(a + ": expected huber, cauchy, truncated or none, got '" + l + "'");
+      if (a == "--robust") robust = loss;
+      else track_robust = loss;
     }
     else if (a == "--scale-range") {
       if (!real(i, "--scale-range", &scale_min) || !real(i, "--scale-range", &scale_max)) return 2;
@@ -332,6 +337,7 @@ int RunTrack(int argc, char** argv) {
   o.estimate_parts = part_fit;
   o.tracker.lost_rms_px = lost_rms;
   o.tracker.robust_loss = robust;
+  o.tracking_robust_loss = track_robust;
   o.tracker.constant_velocity = constant_velocity;
   o.tracker.reverse_weight = reverse_weight;
   o.tracker.visibility_update_displacement_px = rematch_px;

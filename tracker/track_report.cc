@@ -783,6 +783,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
   track_options.auto_reinitialise = false;
   if (o.temporal_prior_weight > 0) track_options.prior_weight = o.temporal_prior_weight;
   if (o.tracking_reverse_weight > 0) track_options.reverse_weight = o.tracking_reverse_weight;
+  if (o.tracking_robust_loss) track_options.robust_loss = *o.tracking_robust_loss;
   auto tracker = std::make_unique<Tracker>(result.model, o.rig, track_options);
   tracker->SetPose(start_pose);
   PostureInitOptions reinit;

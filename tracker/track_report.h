@@ -30,6 +30,7 @@
 
 #include <Eigen/Core>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -147,6 +148,9 @@ struct TrackSessionOptions {
   // Reverse term of the per-frame tracking only (TrackerOptions::reverse_weight of the tracker after the
   // bootstrap; the bootstrap keeps tracker.reverse_weight). 0: tracker.reverse_weight throughout.
   double tracking_reverse_weight = 0;
+  // Robust loss of the per-frame tracking only (TrackerOptions::robust_loss of the tracker after the bootstrap);
+  // unset: tracker.robust_loss throughout.
+  std::optional<RobustLoss> tracking_robust_loss;
   // Temporal stability (the tracker's LM finds a different local optimum for a limb from one frame to the
   // next although the person barely moves): a fitted pose whose largest joint-centre displacement from the
   // frame's start pose (the previous estimate) exceeds jump_reject_mm is rejected, and the start pose kept,
