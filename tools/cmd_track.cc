@@ -56,6 +56,8 @@ const char* kUsage =
     "  --no-constant-velocity  (the default) start each frame at the previous pose\n"
     "  --robust LOSS        robust loss of the chamfer residuals: huber (default), cauchy, truncated, none\n"
     "  --track-robust LOSS  the same for the per-frame tracking only (the bootstrap keeps --robust's)\n"
+    "  --bootstrap-losses LIST  one whole bootstrap per loss (e.g. huber,cauchy), scored alike on the raw\n"
+    "                       bootstrap masks; the best is kept and its loss tracks the frames (default: --robust's)\n"
     "  --lost-rms PX        a frame whose RMS after fitting exceeds this is lost (default 6; the tracker's\n"
     "                       synthetic default of 4 px is below what a cone model reaches on 644x486 footage)\n"
     "  --no-static-model    do not model static foreground objects (e.g. a chair)\n"
@@ -149,6 +151,7 @@ int RunTrack(int argc, char** argv) {
   double twist_soft_limit = defaults.tracker.twist_soft_limit_weight;
   tracker::RobustLoss robust = tracker::TrackerOptions{}.robust_loss;
   std::optional<tracker::RobustLoss> track_robust = defaults.tracking_robust_loss;
+  std::vector<tracker::RobustLoss> bootstrap_losses = defaults.bootstrap_losses;
   auto real = [&](int& i, const char* name, double* out) -> bool {
     if (i + 1 >= argc) return false;
     char* end = nullptr;
@@ -208,16 +211,24 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--constant-velocity") constant_velocity = true;
     else if (a == "--height") { if (!real(i, "--height", &height)) return 2; }
     else if (a == "--lost-rms") { if (!real(i, "--lost-rms", &lost_rms)) return 2; }
-    else if ((a == "--robust" || a == "--track-robust") && i + 1 < argc) {
-      const std::string l = argv[++i];
-      tracker::RobustLoss loss;
-      if (l == "huber") loss = tracker::RobustLoss::kHuber;
-      else if (l == "cauchy") loss = tracker::RobustLoss::kCauchy;
-      else if (l == "truncated") loss = tracker::RobustLoss::kTruncated;
-      else if (l == "none") loss = tracker::RobustLoss::kNone;
-      else return Fail(a + ": expected huber, cauchy, truncated or none, got '" + l + "'");
-      if (a == "--robust") robust = loss;
-      else track_robust = loss;
+    else if ((a == "--robust" || a == "--track-robust" || a == "--bootstrap-losses") && i + 1 < argc) {
+      const std::string list = argv[++i];
+      std::vector<tracker::RobustLoss> losses;
+      std::stringstream ss(list);
+      std::string l;
+      while (std::getline(ss, l, ',')) {
+        if (l == "huber") losses.push_back(tracker::RobustLoss::kHuber);
+        else if (l == "cauchy") losses.push_back(tracker::RobustLoss::kCauchy);
+        else if (l == "truncated") losses.push_back(tracker::RobustLoss::kTruncated);
+        else if (l == "none") losses.push_back(tracker::RobustLoss::kNone);
+        else return Fail(a + ": expected huber, cauchy, truncated or none, got '" + l + "'");
+      }
+      if (losses.empty() || (a != "--bootstrap-losses" && losses.size() != 1))
+        return Fail(a + ": expected " + (a == "--bootstrap-losses" ? "a comma-separated list of losses" : "one loss") +
+                    ", got '" + list + "'");
+      if (a == "--robust") robust = losses[0];
+      else if (a == "--track-robust") track_robust = losses[0];
+      else bootstrap_losses = losses;
     }
     else if (a == "--scale-range") {
       if (!real(i, "--scale-range", &scale_min) || !real(i, "--scale-range", &scale_max)) return 2;
@@ -338,6 +349,7 @@ int RunTrack(int argc, char** argv) {
   o.tracker.lost_rms_px = lost_rms;
   o.tracker.robust_loss = robust;
   o.tracking_robust_loss = track_robust;
+  o.bootstrap_losses = bootstrap_losses;
   o.tracker.constant_velocity = constant_velocity;
   o.tracker.reverse_weight = reverse_weight;
   o.tracker.visibility_update_displacement_px = rematch_px;

@@ -444,8 +444,9 @@ FitStats EvaluatePose(const BodyModel& model, const calib::Rig& rig, const Track
 
 // Bootstrap on the first frames: initialisation (tracker initializer vs posture templates),
 // static-object mask, subject fit. Sets result->model, *start (pose of frame 0) and *statics.
+// *end_score (when not null): the chosen result's end score on the raw bootstrap masks.
 void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSessionResult* result,
-               StaticObjectMask* statics, Pose* start, const ProgressFn& progress) {
+               StaticObjectMask* statics, Pose* start, const ProgressFn& progress, double* end_score) {
   TrackSessionOptions o = session;  // the bootstrap's tracker options
   if (!o.bootstrap_coverage) o.tracker.coverage_lost_fraction = 0;
   const calib::Rig& rig = o.rig;
@@ -665,6 +666,7 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
   }
   result->model = best.model;
   *start = best.pose;
+  if (end_score) *end_score = best.score;
   result->summary.notes += log.str();
 }
 
@@ -696,6 +698,11 @@ TrackSessionOptions TrackSessionDefaults() {
   // ... and no twist soft limits, hence no reset re-fits (session 8; Utrecht with them 2.44 instead of 2.035 px:
   // tracker/BENCHMARKS.md "Session 8", U2).
   o.tracker.twist_soft_limit_weight = 0;
+  // Two whole bootstraps, Huber and Cauchy, the better end score kept (session 9: Utrecht 426 frames 2.035 ->
+  // 1.85 px, IoU 0.874/0.820/0.871/0.829 -> 0.887/0.835/0.887/0.847, p99 step 14.2 -> 8.9 mm; over 4 bootstrap
+  // inputs mean 2.49 -> 2.24 px, the better of the two losses' runs in 3 of 4 and equal in the fourth;
+  // tracker/README.md).
+  o.bootstrap_losses = {RobustLoss::kHuber, RobustLoss::kCauchy};
   return o;
 }
 
@@ -771,15 +778,51 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
   // Bootstrap: initialisation, static objects, subject fit on the first frames.
   StaticObjectMask statics(static_cast<int>(n), o.static_objects);
   Pose start_pose;
+  RobustLoss track_loss = o.tracker.robust_loss;
   {
     const double tb = NowMs();
-    Bootstrap(o, seg, &result, &statics, &start_pose, progress);
+    if (o.bootstrap_losses.size() <= 1) {
+      TrackSessionOptions b = o;
+      if (!o.bootstrap_losses.empty()) b.tracker.robust_loss = track_loss = o.bootstrap_losses.front();
+      Bootstrap(b, seg, &result, &statics, &start_pose, progress, nullptr);
+    } else {
+      // One whole bootstrap per loss; the best end score wins (the same measure, (1 - IoU) + w RMS on the raw
+      // masks, each at the pose its own loss refines: as that loss will track).
+      double best_score = 0;
+      std::string notes;
+      const TrackSessionResult base = result;
+      for (size_t k = 0; k < o.bootstrap_losses.size(); ++k) {
+        TrackSessionOptions b = o;
+        b.tracker.robust_loss = o.bootstrap_losses[k];
+        TrackSessionResult r = base;
+        r.summary.notes.clear();
+        StaticObjectMask s(static_cast<int>(n), o.static_objects);
+        Pose p;
+        double score = 0;
+        Bootstrap(b, seg, &r, &s, &p, progress, &score);
+        notes += std::string("bootstrap with the ") + RobustLossName(o.bootstrap_losses[k]) + " loss: " + r.summary.notes;
+        progress(std::string("bootstrap with the ") + RobustLossName(o.bootstrap_losses[k]) + " loss: end score " +
+                     std::to_string(score),
+                 true);
+        if (k == 0 || score < best_score) {
+          best_score = score;
+          track_loss = o.bootstrap_losses[k];
+          const std::string kept = result.summary.notes;
+          result = std::move(r);
+          result.summary.notes = kept;
+          statics = std::move(s);
+          start_pose = p;
+        }
+      }
+      result.summary.notes += notes + "chosen: the " + RobustLossName(track_loss) + " loss's bootstrap. ";
+    }
     result.summary.notes += "bootstrap " + std::to_string(static_cast<int>(NowMs() - tb)) + " ms. ";
   }
   // Losses are handled here: the tracker's own re-initialisation is replaced by the posture
   // templates at the fitted scale (the incremental initializer fails on the seated, chair-merged
   // silhouettes), so that the re-initialised pose is one of the fitted model.
   TrackerOptions track_options = o.tracker;
+  track_options.robust_loss = track_loss;
   track_options.auto_reinitialise = false;
   if (o.temporal_prior_weight > 0) track_options.prior_weight = o.temporal_prior_weight;
   if (o.tracking_reverse_weight > 0) track_options.reverse_weight = o.tracking_reverse_weight;

@@ -101,6 +101,13 @@ struct TrackSessionOptions {
   // wins. Each one costs a subject fit (~15-20 s). Default 1: on Utrecht (426 frames) 2 and 3 starts chose the
   // same start as 1 (end scores 0.387 vs 0.543 / 0.452), at 44 / 56 s instead of ~30 s of bootstrap.
   int bootstrap_candidates = 1;
+  // Robust losses of whole bootstraps to compare (TrackerOptions::robust_loss; empty: tracker.robust_loss only).
+  // The bootstrap runs once per loss; the result with the lowest end score on the raw bootstrap masks ((1 - IoU)
+  // + w RMS at the pose its own loss refines) is kept, and its loss also tracks the frames (unless
+  // tracking_robust_loss is set). The chosen start and model swing with small changes of the bootstrap's inputs
+  // (Utrecht: 1.85-3.39 px median RMS over 4 inputs x 3 losses, tracker/README.md), and the end score follows
+  // the outcome; each loss costs one bootstrap (~18 s on Utrecht).
+  std::vector<RobustLoss> bootstrap_losses;
   // Screening before that: the best bootstrap_screen posture candidates of frame 0 are re-ranked by the score
   // over all bootstrap frames (tracked from each candidate, raw masks). 0/1: off.
   int bootstrap_screen = 0;

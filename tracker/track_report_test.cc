@@ -174,8 +174,13 @@ TEST(TrackReport, UtrechtShortSession) {
   o.report_dir = (fs::temp_directory_path() / "conetrack_utrecht_test").string();
   fs::remove_all(o.report_dir);
   o.contact_sheet_every = 5;
+  o.bootstrap_losses = {RobustLoss::kHuber, RobustLoss::kCauchy};  // the selection of `conetrack track`
   const TrackSessionResult r = RunTrackSession(o);
   ASSERT_EQ(r.frames.size(), 10u);
+  // Both bootstraps ran and one was chosen; its notes say which.
+  EXPECT_NE(r.summary.notes.find("bootstrap with the huber loss: "), std::string::npos) << r.summary.notes;
+  EXPECT_NE(r.summary.notes.find("bootstrap with the cauchy loss: "), std::string::npos) << r.summary.notes;
+  EXPECT_NE(r.summary.notes.find("loss's bootstrap."), std::string::npos) << r.summary.notes;
   for (const char* f : {"summary.json", "frames.csv", "poses.csv", "contact_sheet.png", "mismatch_sheet.png",
                         "overlays.avi", "body_views.png", "silhouette_cam1_f0.png", "prediction_cam1_f0.png"})
     EXPECT_TRUE(fs::exists(o.report_dir + "/" + f)) << f;

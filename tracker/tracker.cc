@@ -71,6 +71,16 @@ bool TrackerOptions::IsValid(std::string* error) const {
   return true;
 }
 
+const char* RobustLossName(RobustLoss loss) {
+  switch (loss) {
+    case RobustLoss::kNone: return "none";
+    case RobustLoss::kHuber: return "huber";
+    case RobustLoss::kCauchy: return "cauchy";
+    case RobustLoss::kTruncated: return "truncated";
+  }
+  return "?";
+}
+
 const char* TrackStatusName(TrackStatus s) {
   switch (s) {
     case TrackStatus::kInitialising: return "initialising";

@@ -43,6 +43,8 @@ enum class RobustLoss {
   kTruncated,  // min(r^2, c^2): points farther than c are ignored
 };
 
+const char* RobustLossName(RobustLoss loss);  // "none", "huber", "cauchy", "truncated"
+
 enum class TwistSoftLimitInit { kNone, kFinalFits, kAllFits };
 
 struct TrackerOptions {
