@@ -54,7 +54,8 @@ const char* kUsage =
     "  --constant-velocity  predict each frame's start pose by constant velocity (default: start at the\n"
     "                       previous pose; on Utrecht 8 instead of 53 losses, see tracker/README.md)\n"
     "  --no-constant-velocity  (the default) start each frame at the previous pose\n"
-    "  --robust LOSS        robust loss of the chamfer residuals: huber (default), cauchy, truncated, none\n"
+    "  --robust LOSS        robust loss of the chamfer residuals, one bootstrap with it: huber, cauchy, truncated,\n"
+    "                       none (default: --bootstrap-losses huber,cauchy)\n"
     "  --track-robust LOSS  the same for the per-frame tracking only (the bootstrap keeps --robust's)\n"
     "  --bootstrap-losses LIST  one whole bootstrap per loss (e.g. huber,cauchy), scored alike on the raw\n"
     "                       bootstrap masks; the best is kept and its loss tracks the frames (default: --robust's)\n"
@@ -152,6 +153,7 @@ int RunTrack(int argc, char** argv) {
   tracker::RobustLoss robust = tracker::TrackerOptions{}.robust_loss;
   std::optional<tracker::RobustLoss> track_robust = defaults.tracking_robust_loss;
   std::vector<tracker::RobustLoss> bootstrap_losses = defaults.bootstrap_losses;
+  bool robust_given = false, bootstrap_losses_given = false;
   auto real = [&](int& i, const char* name, double* out) -> bool {
     if (i + 1 >= argc) return false;
     char* end = nullptr;
@@ -226,9 +228,9 @@ int RunTrack(int argc, char** argv) {
       if (losses.empty() || (a != "--bootstrap-losses" && losses.size() != 1))
         return Fail(a + ": expected " + (a == "--bootstrap-losses" ? "a comma-separated list of losses" : "one loss") +
                     ", got '" + list + "'");
-      if (a == "--robust") robust = losses[0];
+      if (a == "--robust") robust = losses[0], robust_given = true;
       else if (a == "--track-robust") track_robust = losses[0];
-      else bootstrap_losses = losses;
+      else bootstrap_losses = losses, bootstrap_losses_given = true;
     }
     else if (a == "--scale-range") {
       if (!real(i, "--scale-range", &scale_min) || !real(i, "--scale-range", &scale_max)) return 2;
@@ -349,7 +351,9 @@ int RunTrack(int argc, char** argv) {
   o.tracker.lost_rms_px = lost_rms;
   o.tracker.robust_loss = robust;
   o.tracking_robust_loss = track_robust;
+  // An explicit --robust is the loss of the whole session (one bootstrap) unless --bootstrap-losses is given too.
   o.bootstrap_losses = bootstrap_losses;
+  if (robust_given && !bootstrap_losses_given) o.bootstrap_losses = {robust};
   o.tracker.constant_velocity = constant_velocity;
   o.tracker.reverse_weight = reverse_weight;
   o.tracker.visibility_update_displacement_px = rematch_px;

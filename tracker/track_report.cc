@@ -800,10 +800,9 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
         Pose p;
         double score = 0;
         Bootstrap(b, seg, &r, &s, &p, progress, &score);
-        notes += std::string("bootstrap with the ") + RobustLossName(o.bootstrap_losses[k]) + " loss: " + r.summary.notes;
-        progress(std::string("bootstrap with the ") + RobustLossName(o.bootstrap_losses[k]) + " loss: end score " +
-                     std::to_string(score),
-                 true);
+        const std::string with = std::string("bootstrap with the ") + RobustLossName(o.bootstrap_losses[k]) + " loss";
+        notes += with + ": " + r.summary.notes;
+        progress(with + ": end score " + std::to_string(score), true);
         if (k == 0 || score < best_score) {
           best_score = score;
           track_loss = o.bootstrap_losses[k];
