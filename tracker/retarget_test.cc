@@ -21,6 +21,32 @@ Motion TestMotion(const BodyModel& m) {
   return out;
 }
 
+// The BVH of `truth` with the model's own part names prefixed "Bob_" (not a built-in naming), and the mapping
+// file text (header and one `map` line per part) that retargets it back.
+Bvh BobBvh(const BodyModel& m, const Motion& truth, const std::string& name, std::string* mapping_text) {
+  BvhExportOptions eo;
+  eo.common_naming = false;
+  eo.name_prefix = "Bob_";
+  *mapping_text = "conetrack-bvh-map 1\n";
+  for (const auto& p : m.parts()) {
+    std::string end;
+    if (p.name == "pelvis") end = " Bob_abdomen";
+    if (p.name == "thorax") end = " Bob_neck";
+    *mapping_text += "map " + p.name + " Bob_" + p.name + end + "\n";
+  }
+  return ParseBvh(MotionToBvh(m, truth, eo), name);
+}
+
+// Retarget options for exact comparisons with the exported motion (no re-centring, resampling or step 5).
+RetargetOptions ExactOptions() {
+  RetargetOptions ro;
+  ro.recentre = false;
+  ro.skip_frames = 0;
+  ro.target_fps = 0;
+  ro.roll_free_round_parts = false;
+  return ro;
+}
+
 void ExpectRoundTrip(const BodyModel& m, const Motion& truth, const RetargetResult& r, double tol_mm) {
   ASSERT_EQ(r.motion.num_frames(), truth.num_frames());
   KinematicsData a(m), b(r.model);
@@ -213,24 +239,11 @@ TEST(RetargetTest, RollJointsMoveTheWristRollIntoTheForearm) {
     p.joint_angles_rad[m.DofIndex("l_hand.twist")] = 20 * M_PI / 180;
     p.joint_angles_rad[m.DofIndex("r_hand.twist")] = -20 * M_PI / 180;
   }
-  BvhExportOptions eo;
-  eo.common_naming = false;
-  eo.name_prefix = "Bob_";
-  const Bvh bvh = ParseBvh(MotionToBvh(m, truth, eo), "wrist.bvh");
-  std::string text = "conetrack-bvh-map 1\n";
-  for (const auto& p : m.parts()) {
-    std::string end;
-    if (p.name == "pelvis") end = " Bob_abdomen";
-    if (p.name == "thorax") end = " Bob_neck";
-    text += "map " + p.name + " Bob_" + p.name + end + "\n";
-  }
+  std::string text;
+  const Bvh bvh = BobBvh(m, truth, "wrist.bvh", &text);
   text += "roll l_forearm Bob_l_hand\nroll r_forearm Bob_r_hand\n";
   const RetargetMapping mapping = ParseRetargetMapping(text, "wrist.map");
-  RetargetOptions ro;
-  ro.recentre = false;
-  ro.skip_frames = 0;
-  ro.target_fps = 0;
-  ro.roll_free_round_parts = false;
+  RetargetOptions ro = ExactOptions();
   const RetargetResult r = RetargetBvh(bvh, m, ro, &mapping);
   ASSERT_EQ(r.motion.num_frames(), truth.num_frames());
   KinematicsData a(m), b(r.model);
@@ -305,24 +318,11 @@ TEST(RetargetTest, SwingOnlyPartsDropTheRollAboutTheirBone) {
     p.joint_angles_rad[m.DofIndex("l_foot.twist")] = 15 * M_PI / 180;
     p.joint_angles_rad[m.DofIndex("r_foot.twist")] = -15 * M_PI / 180;
   }
-  BvhExportOptions eo;
-  eo.common_naming = false;
-  eo.name_prefix = "Bob_";
-  const Bvh bvh = ParseBvh(MotionToBvh(m, truth, eo), "feet.bvh");
-  std::string text = "conetrack-bvh-map 1\n";
-  for (const auto& p : m.parts()) {
-    std::string end;
-    if (p.name == "pelvis") end = " Bob_abdomen";
-    if (p.name == "thorax") end = " Bob_neck";
-    text += "map " + p.name + " Bob_" + p.name + end + "\n";
-  }
+  std::string text;
+  const Bvh bvh = BobBvh(m, truth, "feet.bvh", &text);
   text += "swing l_foot\nswing r_foot\n";
   const RetargetMapping mapping = ParseRetargetMapping(text, "feet.map");
-  RetargetOptions ro;
-  ro.recentre = false;
-  ro.skip_frames = 0;
-  ro.target_fps = 0;
-  ro.roll_free_round_parts = false;
+  RetargetOptions ro = ExactOptions();
   const RetargetResult r = RetargetBvh(bvh, m, ro, &mapping);
   ASSERT_EQ(r.motion.num_frames(), truth.num_frames());
   KinematicsData a(m), b(r.model);
