@@ -219,11 +219,11 @@ int RunTrack(int argc, char** argv) {
       std::stringstream ss(list);
       std::string l;
       while (std::getline(ss, l, ',')) {
-        if (l == "huber") losses.push_back(tracker::RobustLoss::kHuber);
-        else if (l == "cauchy") losses.push_back(tracker::RobustLoss::kCauchy);
-        else if (l == "truncated") losses.push_back(tracker::RobustLoss::kTruncated);
-        else if (l == "none") losses.push_back(tracker::RobustLoss::kNone);
-        else return Fail(a + ": expected huber, cauchy, truncated or none, got '" + l + "'");
+        using tracker::RobustLoss;
+        const size_t before = losses.size();
+        for (RobustLoss x : {RobustLoss::kHuber, RobustLoss::kCauchy, RobustLoss::kTruncated, RobustLoss::kNone})
+          if (l == tracker::RobustLossName(x)) losses.push_back(x);
+        if (losses.size() == before) return Fail(a + ": expected huber, cauchy, truncated or none, got '" + l + "'");
       }
       if (losses.empty() || (a != "--bootstrap-losses" && losses.size() != 1))
         return Fail(a + ": expected " + (a == "--bootstrap-losses" ? "a comma-separated list of losses" : "one loss") +
