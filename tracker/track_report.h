@@ -105,8 +105,8 @@ struct TrackSessionOptions {
   // The bootstrap runs once per loss; the result with the lowest end score on the raw bootstrap masks ((1 - IoU)
   // + w RMS at the pose its own loss refines) is kept, and its loss also tracks the frames (unless
   // tracking_robust_loss is set). The chosen start and model swing with small changes of the bootstrap's inputs
-  // (Utrecht: 1.85-3.39 px median RMS over 4 inputs x 3 losses, tracker/README.md), and the end score follows
-  // the outcome; each loss costs one bootstrap (~18 s on Utrecht).
+  // (Utrecht: 1.85-3.39 px median RMS over 4 inputs x 3 losses, tracker/README.md); for Huber against Cauchy the
+  // end score followed the outcome (not across other bootstrap variants); each loss costs one bootstrap (~18 s).
   std::vector<RobustLoss> bootstrap_losses;
   // Screening before that: the best bootstrap_screen posture candidates of frame 0 are re-ranked by the score
   // over all bootstrap frames (tracked from each candidate, raw masks). 0/1: off.
