@@ -15,8 +15,8 @@
 //    and of the solver's screw-space J^T J accumulation (Evaluate with_jacobian).
 //
 // Usage: bench_tracker [--frames N] [--bvh FILE] [--no-sliding] [--no-visibility]
-//                      [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W] [--twist-soft-limit W] [--twist-reset N] [--no-limit-reset]
-//                      [--jump-recovery F]
+//                      [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W] [--twist-soft-limit W]
+//                      [--twist-reset N] [--no-limit-reset] [--jump-recovery F]
 //                      [--floor F] [--min-lambda L] [--ftol T] [--max-iterations N] [--margin PX]
 //                      [--visibility-updates N] [--rematch-px P] [--no-jacobian-check] [--coverage F]
 //                      [--no-coverage-recovery] [--coverage-hull-l L] [--csv FILE] [--verbose]

@@ -125,7 +125,8 @@ class TrackerImpl {
   // with all DOFs of its part and of the parts it carries (each DOF at most once per twist_reset_interval frames);
   // keeps the re-fit when its RMS is lower. Returns the LM iterations spent.
   int TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, FrameResult* res);
-  // TrackerOptions::rms_jump_recovery_factor: chain re-fits, then the tracking solve; returns the LM iterations.
+  // TrackerOptions::rms_jump_recovery_factor, on a frame flagged FrameResult::rms_jump: chain re-fits, then the
+  // tracking solve; sets res->recovered when kept; returns the LM iterations.
   // The distance images afterwards are those around the recovered pose.
   int TryJumpRecovery(const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
                       FrameResult* res);
@@ -249,7 +250,6 @@ int TrackerImpl::TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, 
 
 int TrackerImpl::TryJumpRecovery(const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
                                  FrameResult* res) {
-  res->rms_jump = true;
   const InitResult rec = initializer.Recover(masks, *fitted);
   ++res->lm_solves;
   int iterations = rec.iterations;
@@ -383,10 +383,9 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
     iterations += TryResetRefit(lo, &fitted, &st, &res);
   if (options.rms_jump_recovery_factor > 0 && running_rms > 0 &&
       st.rms_px > options.rms_jump_recovery_factor * std::max(running_rms, options.rms_jump_recovery_floor_px)) {
-    if (options.coverage_recovery)
-      iterations += TryJumpRecovery(masks, lo, &fitted, &st, &res);
-    else
-      res.rms_jump = true;  // only flagged, as the coverage test without recovery
+    res.rms_jump = true;
+    // Without coverage_recovery only flagged, as the coverage test.
+    if (options.coverage_recovery) iterations += TryJumpRecovery(masks, lo, &fitted, &st, &res);
   }
   // Silhouette coverage: observed foreground that no predicted part explains (a limb folded into the torso, a
   // wrong leg) is invisible to the model-to-image chamfer; re-fit the limb chains when it is too large.
