@@ -101,6 +101,10 @@ const char* kUsage =
     "  --init-twist-alternatives  re-fit each forearm from its twist +-60/+-90 deg (hand flexion negated) at\n"
     "                       initialisation, kept when the silhouette disagreement drops by the margin\n"
     "  --init-twist-margin M  that margin (fraction of the silhouette union; default 0.01)\n"
+    "  --init-small-twist / --no-init-small-twist  re-fit each forearm of the chosen start from its mirrored\n"
+    "                       twist branch and from twist 0 and keep the smallest twist among the equally good fits\n"
+    "  --init-twist-rms-tol F / --init-twist-dis-tol D  \"equally good\": contour RMS within F (relative, default\n"
+    "                       0.05) and silhouette disagreement within D (absolute, default 0.002) of the best\n"
     "  --c2f-relative F     coarse-to-fine fallback skipped when the fit ends below F x the running RMS (0: off)\n"
     "  --seed N             seed of the shape mismatch, noise and calibration error (default 1)\n"
     "  --max-iterations N   LM iterations per frame (default: the tracker's)\n"
@@ -217,6 +221,10 @@ int RunEval(int argc, char** argv) {
       o.tracker.init_refine_chains = false;
     } else if (a == "--init-twist-alternatives") {
       o.tracker.init_twist_alternatives = true;
+    } else if (a == "--init-small-twist") {
+      o.tracker.init_prefer_small_twist = true;
+    } else if (a == "--no-init-small-twist") {
+      o.tracker.init_prefer_small_twist = false;
     } else if (a == "--no-limit-reset") {
       o.tracker.limit_reset = false;
     } else if (a == "--no-coverage-recovery") {
@@ -248,6 +256,10 @@ int RunEval(int argc, char** argv) {
     } else if (a == "--bvh-scale") {
       if (!ParseDouble(v, &d) || !(d > 0)) return Fail("--bvh-scale expects metres per unit > 0, got '" + v + "'");
       o.bvh_scale_m_per_unit = d;
+    } else if (a == "--init-twist-rms-tol" || a == "--init-twist-dis-tol") {
+      if (!ParseDouble(v, &d) || !(d >= 0)) return Fail(a + " expects a tolerance >= 0, got '" + v + "'");
+      if (a == "--init-twist-rms-tol") o.tracker.init_twist_rms_tolerance = d;
+      else o.tracker.init_twist_disagreement_tolerance = d;
     } else if (a == "--init-twist-margin") {
       if (!ParseDouble(v, &d) || !(d >= 0) || d > 1) return Fail("--init-twist-margin expects a fraction in [0, 1], got '" + v + "'");
       o.tracker.init_twist_margin = d;

@@ -374,6 +374,108 @@ double Initializer::TryTwistAlternatives(Pose* pose, int* iterations) {
   return best;
 }
 
+double Initializer::PreferSmallTwist(Pose* pose, int* iterations) {
+  const std::vector<bool> all_active(model_.num_parts(), true), all_free(model_.num_params(), true);
+  const double D = M_PI / 180;
+  for (const std::vector<int>& chain : LimbChains(model_)) {
+    int twist = -1;
+    std::vector<int> hand;  // the DOFs of the part(s) the forearm carries: negated in the mirrored start
+    for (int p : chain) {  // DOF names are "<part>.<dof>" (body_model.h)
+      const std::string& part = model_.parts()[p].name;
+      if (part.find("forearm") != std::string::npos) twist = model_.DofIndex(part + ".twist");
+    }
+    if (twist < 0) continue;
+    const int forearm = model_.dofs()[twist].part;
+    for (int p : chain)
+      if (p != forearm && model_.ParamMovesPart(BodyModel::kRootParams + twist, p))
+        for (int d = 0; d < model_.num_joint_dofs(); ++d)
+          if (model_.dofs()[d].part == p) hand.push_back(d);
+    const std::vector<bool> free = ChainPairDofs(chain, {});
+    auto refit = [&](Pose* q) {
+      recovering_ = true;
+      *iterations += Fit(all_active, free, 15, q).iterations;
+      recovering_ = false;
+      *iterations += Fit(all_active, all_free, 20, q).iterations;
+    };
+    // The candidates: the pose as it is, the same after the two re-fits (the bar the extra iterations alone
+    // reach), and the re-fits from the mirrored start and from the twist at 0 with the hand straight.
+    const double theta = pose->joint_angles_rad[twist];
+    std::vector<Pose> cands = {*pose, *pose};
+    refit(&cands[1]);
+    Pose mirror = *pose;
+    mirror.joint_angles_rad[twist] = theta - std::copysign(M_PI, theta);
+    for (int d : hand) mirror.joint_angles_rad[d] = -mirror.joint_angles_rad[d];
+    mirror.ClampToLimits(model_);
+    Pose rest = *pose;
+    rest.joint_angles_rad[twist] = 0;
+    for (int d : hand) rest.joint_angles_rad[d] = 0;
+    for (Pose* q : {&mirror, &rest}) {
+      refit(q);
+      cands.push_back(*q);
+    }
+    // The contour RMS with the tracking's twist soft limits added (the cost the tracking will minimise from
+    // here): sqrt((sum D^2 + sum_d w_d e_d^2) / n). A mirrored branch held at the hard limits pays for it.
+    const std::vector<double> soft = TwistSoftLimitWeights(model_, options_);
+    auto penalised_rms = [&](const Pose& q) {
+      problem_.active_parts.assign(model_.num_parts(), true);
+      problem_.occluders.assign(model_.num_parts(), true);
+      problem_.UpdateVisibility(q);
+      FitStats st;
+      problem_.Evaluate(q, false, &st);
+      double penalty = 0;
+      for (size_t d = 0; d < soft.size(); ++d) {
+        const double e = SoftLimitExcess(model_.dofs()[d], options_.twist_soft_limit_margin, q.joint_angles_rad[d]);
+        penalty += soft[d] * e * e;
+      }
+      return std::sqrt(st.rms_px * st.rms_px + penalty / std::max(1, st.num_points));
+    };
+    std::vector<double> rms(cands.size()), dis(cands.size());
+    double best_rms = 1e300, best_dis = 1e300;
+    for (size_t i = 0; i < cands.size(); ++i) {
+      rms[i] = penalised_rms(cands[i]);
+      dis[i] = Disagreement(cands[i]);
+      best_rms = std::min(best_rms, rms[i]);
+      best_dis = std::min(best_dis, dis[i]);
+    }
+    // Among the candidates that explain the silhouettes as well as the best (score within the relative
+    // tolerance, disagreement within its absolute one), the branch of the smallest |twist|: the candidates within
+    // 60 deg of that twist. Within the branch the silhouettes hardly tell the twist (a 15 deg change moves the
+    // RMS by < 1 %), so the pose's own fit (candidate 0 or 1) is kept when it is in that branch, else the lowest
+    // score.
+    std::vector<int> eligible;
+    for (size_t i = 0; i < cands.size(); ++i)
+      if (rms[i] <= best_rms * (1 + options_.init_twist_rms_tolerance) &&
+          dis[i] <= best_dis + options_.init_twist_disagreement_tolerance)
+        eligible.push_back(static_cast<int>(i));
+    int pick = -1;
+    if (!eligible.empty()) {
+      auto twist_of = [&](int i) { return cands[i].joint_angles_rad[twist]; };
+      const int smallest = *std::min_element(eligible.begin(), eligible.end(), [&](int a, int b) {
+        return std::abs(twist_of(a)) < std::abs(twist_of(b));
+      });
+      for (int i : eligible) {
+        if (std::abs(twist_of(i) - twist_of(smallest)) > 60 * D) continue;
+        const bool own = i <= 1, pick_own = pick >= 0 && pick <= 1;
+        if (pick < 0 || (own && !pick_own) || (own == pick_own && rms[i] < rms[pick])) pick = i;
+      }
+    }
+    // None both as good in score and in disagreement as the best ones: no evidence to change the branch; the
+    // pose or its re-fit, whichever disagrees less.
+    if (pick < 0) pick = dis[1] < dis[0] ? 1 : 0;
+    if (std::getenv("CONETRACK_INIT_TRACE"))
+      for (size_t i = 0; i < cands.size(); ++i)
+        std::fprintf(stderr,
+                     "init: %s candidate %zu (%s): twist %.1f deg, contour rms %.3f (with the soft limits %.3f), "
+                     "disagreement %.4f%s\n",
+                     model_.dofs()[twist].name.c_str(), i,
+                     i == 0 ? "as is" : i == 1 ? "re-fitted" : i == 2 ? "mirrored start" : "twist-0 start",
+                     cands[i].joint_angles_rad[twist] / D, ContourRms(cands[i]), rms[i], dis[i],
+                     static_cast<int>(i) == pick ? " <-" : "");
+    *pose = cands[pick];
+  }
+  return Disagreement(*pose);
+}
+
 InitResult Initializer::Recover(const std::vector<cv::Mat>& masks, const Pose& pose) {
   InitResult res;
   Prepare(masks, nullptr);
@@ -517,6 +619,9 @@ InitResult Initializer::Run(const std::vector<cv::Mat>& masks) {
                    cand.heading * 180 / M_PI, cand.cost, finals.back().first);
   }
   std::sort(finals.begin(), finals.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  // The winner's forearm twists: the mirrored (half-turn) solution of a flat hand on a nearly round forearm
+  // casts the same silhouettes; of equally good fits the branch of the smaller twist is taken.
+  if (options_.init_prefer_small_twist) finals[0].first = PreferSmallTwist(&finals[0].second, &res.iterations);
   res.pose = finals[0].second;
   res.disagreement = finals[0].first;
   if (finals.size() > 1) {

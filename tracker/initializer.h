@@ -31,6 +31,8 @@
 //     Optionally (init_twist_alternatives) each forearm is then re-fitted from its
 //     twist moved by +-60 / +-90 degrees with the hand flexion negated
 //     (TryTwistAlternatives), kept on the same margin.
+//  5. The winner's forearm twists: of the pose, its mirrored twist branch and a start at twist 0, re-fitted,
+//     the smallest twist among the equally good fits (PreferSmallTwist; TrackerOptions::init_prefer_small_twist).
 //
 // The twist soft limits of the tracking (TrackerOptions::twist_soft_limit_weight) enter its fits only as
 // TrackerOptions::twist_soft_limit_init says (default: none).
@@ -91,6 +93,20 @@ class Initializer {
   // given the same two re-fits, by init_twist_margin (0.01). Uses the masks
   // of the last Prepare() / Run(). Returns the disagreement of *pose on return.
   double TryTwistAlternatives(Pose* pose, int* iterations);
+  // Twist-branch choice (TrackerOptions::init_prefer_small_twist; Run() calls it on the winning candidate): a flat
+  // hand turned by half a turn about its bone, with its other DOFs negated, casts the same silhouettes, and the
+  // forearm is nearly round, so the forearm twist theta has a mirrored solution near theta -+ 180 deg (held at a
+  // limit). For each forearm the chain and then all parameters are re-fitted from the pose itself, from the
+  // mirrored start (theta - 180 sign(theta) clamped, the DOFs of the parts it carries negated) and from theta = 0
+  // with those DOFs at 0. Each candidate (these three and the pose as it is) is scored by its contour RMS with the
+  // tracking's twist soft limits (TrackerOptions::twist_soft_limit_weight) added, sqrt((sum D^2 + sum w e^2) / n).
+  // Of the candidates whose score is within init_twist_rms_tolerance (relative) and whose disagreement is within
+  // init_twist_disagreement_tolerance (absolute) of the best, the one of smallest |theta| sets the branch (the
+  // candidates within 60 deg of it); in that branch the pose's own fit (as is or re-fitted) is kept when it is
+  // there, else the lowest score. When no candidate is within both tolerances, the pose's own fit of the lower
+  // disagreement. The anatomical pronation range is about +-90 deg from the neutral zero, so the true branch is
+  // the smaller twist. Uses the masks of the last Prepare() / Run(). Returns the disagreement of *pose on return.
+  double PreferSmallTwist(Pose* pose, int* iterations);
 
  private:
   // keep_current: the chain's configuration in *pose is one of the starts (recovery).

@@ -213,6 +213,40 @@ TEST(Initializer, TwistAlternativesUndoA90DegreeForearmTwistError) {
   EXPECT_NEAR(q.joint_angles_rad[hand] / D, 50, 20);
 }
 
+// The mirrored twist branch (PreferSmallTwist): a flat hand turned by half a turn about its bone with its
+// flexion, twist and deviation negated casts the same silhouettes, and the nearly round forearm does not tell the
+// two apart, so a forearm twist of 30 deg has a twin near -150 deg, held at the -90 deg limit. From that twin the
+// rule returns to the true branch; from the truth it stays.
+TEST(Initializer, PreferSmallTwistLeavesTheMirroredBranch) {
+  const BodyModel model = BodyModel::DefaultAdult();
+  const calib::Rig rig = calib::MakeRingRig();
+  TrackerOptions options;
+  Initializer init(model, rig, options);
+  Pose truth = WithJoints(model, {{"r_upperarm.abd", -40}, {"r_forearm.flex", 60}, {"r_forearm.twist", 30},
+                                  {"r_hand.flex", 40}, {"r_hand.dev", 15}, {"l_upperarm.flex", 20}});
+  truth.root_rotation = RotationFromVector(Eigen::Vector3d(0, 0, 0.6));
+  const int twist = model.DofIndex("r_forearm.twist");
+  Pose twin = truth;
+  twin.joint_angles_rad[twist] = -90 * M_PI / 180;
+  for (const char* d : {"r_hand.flex", "r_hand.twist", "r_hand.dev"})
+    twin.joint_angles_rad[model.DofIndex(d)] = -truth.joint_angles_rad[model.DofIndex(d)];
+  const auto masks = Render(model, rig, truth);
+  std::string err;
+  ASSERT_TRUE(init.Prepare(masks, &err)) << err;
+  const double D = M_PI / 180;
+  for (const Pose* start : {&twin, &truth}) {
+    Pose q = *start;
+    int iterations = 0;
+    const double after = init.PreferSmallTwist(&q, &iterations);
+    std::printf("small twist: r_forearm.twist %.1f -> %.1f deg (truth 30), disagreement %.4f -> %.4f (truth %.4f), "
+                "%d iterations\n",
+                start->joint_angles_rad[twist] / D, q.joint_angles_rad[twist] / D, init.Disagreement(*start), after,
+                init.Disagreement(truth), iterations);
+    EXPECT_NEAR(q.joint_angles_rad[twist] / D, 30, start == &truth ? 5 : 15);
+    EXPECT_LT(after, init.Disagreement(truth) + 0.005);
+  }
+}
+
 TEST(Initializer, ChainsCoverEveryPartOnce) {
   const BodyModel model = BodyModel::DefaultAdult();
   std::vector<int> count(model.num_parts(), 0);

@@ -698,6 +698,9 @@ TrackSessionOptions TrackSessionDefaults() {
   // ... and no twist soft limits, hence no reset re-fits (session 8; Utrecht with them 2.44 instead of 2.035 px:
   // tracker/BENCHMARKS.md "Session 8", U2).
   o.tracker.twist_soft_limit_weight = 0;
+  // ... nor the initializer's twist-branch choice, which scores with those soft limits (session 10; the
+  // initializer's start loses to the posture templates on Utrecht anyway).
+  o.tracker.init_prefer_small_twist = false;
   // Two whole bootstraps, Huber and Cauchy, the better end score kept (session 9: Utrecht 426 frames 2.035 ->
   // 1.85 px, IoU 0.874/0.820/0.871/0.829 -> 0.887/0.835/0.887/0.847, p99 step 14.2 -> 8.9 mm; over 4 bootstrap
   // inputs mean 2.49 -> 2.24 px, the better of the two losses' runs in 3 of 4 and equal in the fourth;

@@ -55,6 +55,8 @@ bool TrackerOptions::IsValid(std::string* error) const {
   if (!(coarse_to_fine_relative >= 0)) return fail("coarse_to_fine_relative must be >= 0");
   if (init_heading_samples < 1 || init_starts_per_chain < 1)
     return fail("init_heading_samples and init_starts_per_chain must be >= 1");
+  if (!(init_twist_rms_tolerance >= 0) || !(init_twist_disagreement_tolerance >= 0))
+    return fail("init_twist_rms_tolerance and init_twist_disagreement_tolerance must be >= 0");
   if (!(init_twist_margin >= 0) || init_twist_margin > 1)
     return fail("init_twist_margin must be in [0, 1], got " + std::to_string(init_twist_margin));
   if (!(reverse_weight >= 0)) return fail("reverse_weight must be >= 0, got " + std::to_string(reverse_weight));

@@ -196,6 +196,15 @@ struct TrackerOptions {
   // (tracker/BENCHMARKS.md, Session 4, E5).
   bool init_twist_alternatives = false;
   double init_twist_margin = 0.01;   // disagreement drop (fraction of the union) an alternative twist must bring
+  // Twist-branch choice of the initialisation (Initializer::PreferSmallTwist): each forearm of the chosen start
+  // is re-fitted from its mirrored twist branch and from twist 0; of the fits within these tolerances of the best
+  // (contour RMS with the twist soft limits, relative; silhouette disagreement, absolute) the branch of the
+  // smallest |twist| is kept. Clean CMU, 15 initialisations (tools/eval_init_runs.sh): angle sum 46.51 -> 44.59
+  // deg, MPJPE 79.7 -> 79.3 mm, the same 3 flips; init +100-150 ms (tracker/BENCHMARKS.md "Session 10").
+  // `conetrack track` keeps it off (TrackSessionDefaults(): no soft limits there).
+  bool init_prefer_small_twist = true;
+  double init_twist_rms_tolerance = 0.05;
+  double init_twist_disagreement_tolerance = 0.002;
   // Reverse (observed-outline-to-model) term of the tracking solves (reverse_term.h): every
   // reverse_sample_step_px-th pixel of the observed silhouette outline (inside the distance-transform box) is
   // matched to the nearest visible predicted extremal contour of its camera at each visibility update and pulls
