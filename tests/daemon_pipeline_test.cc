@@ -59,11 +59,31 @@ bool WaitFor(const std::function<bool()>& pred, double timeout_s) {
   return false;
 }
 
+// A trigger rate that overloads this machine: `factor` x what the slower of the silhouette and tracker stages
+// sustain, measured on a short run at 30 fps (at least 90 fps). A fixed rate (90 fps until session 10) overloads a
+// slow or busy machine but not a fast one: 320x240 sets cost 6-7 ms in the tracker on an idle one.
+double OverloadFps(const std::string& dir, double factor) {
+  daemon::DaemonConfig c = SmallRig(dir, 30);
+  daemon::LivePipeline lp = daemon::BuildLivePipeline(c, {});
+  Collected got;
+  lp.pipeline->SetPoseCallback([&](const daemon::PoseSample& s) { got.Add(s); });
+  std::string error;
+  if (!lp.pipeline->Start(&error)) return 90;
+  WaitFor([&] { return got.size() >= 20; }, 30);
+  lp.pipeline->Stop("test");
+  const nlohmann::json st = lp.pipeline->Status();
+  const double ms = std::max(st["stage_ms"]["tracker"]["median"].get<double>(),
+                             st["stage_ms"]["silhouette"]["median"].get<double>());
+  const double fps = std::max(90.0, factor * 1000.0 / std::max(ms, 1.0));
+  std::printf("overload rate: stages cost %.2f ms per set at 30 fps -> %.0f fps\n", ms, fps);
+  return fps;
+}
+
 TEST(DaemonPipeline, OverloadDropsWholeFrameSetsAndCountsThem) {
   TempDir dir("overload");
-  // 90 fps of 6 cameras: well above what one tracker thread fits here.
+  // 3 x what the stages sustain (OverloadFps) of 6 cameras.
   // Backlogs of 1: every queue of depth 1, each stage takes the newest set.
-  daemon::DaemonConfig c = SmallRig(dir.path(), 90);
+  daemon::DaemonConfig c = SmallRig(dir.path(), OverloadFps(dir.path(), 3));
   c.pipeline.tracker_backlog = 1;
   c.pipeline.silhouette_backlog = 1;
   daemon::LivePipeline lp = daemon::BuildLivePipeline(c, {});
@@ -82,7 +102,7 @@ TEST(DaemonPipeline, OverloadDropsWholeFrameSetsAndCountsThem) {
               static_cast<unsigned long long>(acquired), static_cast<unsigned long long>(learnt),
               static_cast<unsigned long long>(published), static_cast<unsigned long long>(dropped),
               st["latency_ms"].dump().c_str(), st["stage_ms"].dump().c_str());
-  EXPECT_GT(dropped, 0u) << "90 fps must overload the pipeline";
+  EXPECT_GT(dropped, 0u) << "a rate above the stages' must overload the pipeline";
   EXPECT_EQ(acquired, learnt + published + dropped) << "every frame set is learnt, published or counted as dropped";
   EXPECT_EQ(published, got.size());
   for (std::size_t i = 1; i < got.poses.size(); ++i) EXPECT_GT(got.poses[i].frame, got.poses[i - 1].frame);
@@ -105,7 +125,8 @@ TEST(DaemonPipeline, OverloadDropsWholeFrameSetsAndCountsThem) {
 // latency stays bounded by the stages' costs as with queues of depth 1.
 TEST(DaemonPipeline, SustainedOverloadIsNotQueuedInTheBacklog) {
   TempDir dir("overload_backlog");
-  daemon::DaemonConfig c = SmallRig(dir.path(), 90);
+  // 1.5 x what the stages sustain: every fit a little slower than the frame period.
+  daemon::DaemonConfig c = SmallRig(dir.path(), OverloadFps(dir.path(), 1.5));
   ASSERT_GT(c.pipeline.tracker_backlog, 20) << "the default backlog";
   daemon::LivePipeline lp = daemon::BuildLivePipeline(c, {});
   Collected got;
@@ -122,7 +143,7 @@ TEST(DaemonPipeline, SustainedOverloadIsNotQueuedInTheBacklog) {
               static_cast<unsigned long long>(acquired), static_cast<unsigned long long>(learnt),
               static_cast<unsigned long long>(published), static_cast<unsigned long long>(dropped),
               st["backlog"].dump().c_str(), st["latency_ms"].dump().c_str());
-  EXPECT_GT(dropped, 0u) << "90 fps must overload the pipeline";
+  EXPECT_GT(dropped, 0u) << "a rate above the stages' must overload the pipeline";
   EXPECT_EQ(acquired, learnt + published + dropped) << "after Stop() every set is learnt, published or dropped";
   EXPECT_EQ(published, got.size());
   for (std::size_t i = 1; i < got.poses.size(); ++i) EXPECT_GT(got.poses[i].frame, got.poses[i - 1].frame);
