@@ -66,6 +66,8 @@ tracker:
   twist_soft_limit: 1000  # soft limits on the twists: 1/2 w e^2 (px^2/rad^2) in the outer fifth of their range,
                           # so a forearm + hand does not slide into the half-turn mirror image, with the
                           # twist / limit re-fits from 0 that come with it (tracker/README.md); 0: all off
+  init_small_twist: true  # initialisation: re-fit each forearm from its mirrored twist branch and from twist 0,
+                          # keep the smaller twist among equally good fits (+100-150 ms); false: off
   coverage_recovery: true # re-fit limbs / re-initialise on such a frame (0.1-1.5 s); false: only flag it
   async_recovery: true    # run that recovery off the tracking thread, re-track the sets tracked meanwhile
                           # (catch-up) and hand the pose over when it explains more; false: inline (stalls)

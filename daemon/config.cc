@@ -269,6 +269,7 @@ DaemonConfig ParseConfig(const std::string& yaml_text, const std::string& source
     t.Read("rematch_px", &cfg.tracker.rematch_px, 0, 1000);
     t.Read("coverage_hull_l", &cfg.tracker.coverage_hull_l, 0, 1000);
     t.Read("twist_soft_limit", &cfg.tracker.twist_soft_limit, 0, 1e7);
+    t.Read("init_small_twist", &cfg.tracker.init_small_twist);
     t.Read("coverage_recovery", &cfg.tracker.coverage_recovery);
     t.Read("async_recovery", &cfg.tracker.async_recovery);
     t.Read("async_reinitialise", &cfg.tracker.async_reinitialise);
@@ -405,6 +406,7 @@ std::string ConfigToYaml(const DaemonConfig& c) {
     << YAML::Key << "rematch_px" << YAML::Value << c.tracker.rematch_px
     << YAML::Key << "coverage_hull_l" << YAML::Value << c.tracker.coverage_hull_l
     << YAML::Key << "twist_soft_limit" << YAML::Value << c.tracker.twist_soft_limit
+    << YAML::Key << "init_small_twist" << YAML::Value << c.tracker.init_small_twist
     << YAML::Key << "coverage_recovery" << YAML::Value
     << c.tracker.coverage_recovery << YAML::Key << "async_recovery" << YAML::Value << c.tracker.async_recovery
     << YAML::Key << "async_reinitialise" << YAML::Value << c.tracker.async_reinitialise

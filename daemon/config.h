@@ -108,6 +108,10 @@ struct TrackerConfig {
   // half-turn mirrored solution the silhouettes cannot tell apart; with it the twist and limit resets of the tracker
   // (TrackerOptions::twist_reset_interval, limit_reset). 0: all off. Quick-start demo: daemon/README.md.
   double twist_soft_limit = 1000;
+  // The initialisation's twist-branch choice (TrackerOptions::init_prefer_small_twist, tracker/initializer.h
+  // PreferSmallTwist): each forearm of the chosen start re-fitted from its mirrored twist branch and from twist 0,
+  // the branch of the smaller twist kept among equally good fits (+100-150 ms per initialisation).
+  bool init_small_twist = true;
   // On such a frame: re-fit the least supported limb chains / re-initialise (0.05-1.5 s; off the tracking
   // thread with async_recovery, else inline on that frame), or false: only flag it.
   bool coverage_recovery = true;

@@ -47,6 +47,7 @@ TEST(Config, RoundTripsThroughYaml) {
   c.tracker.rematch_px = 0.25;
   c.tracker.coverage_hull_l = 2.5;
   c.tracker.twist_soft_limit = 250;
+  c.tracker.init_small_twist = false;
   c.tracker.coverage_recovery = false;
   c.outputs.tcp_port = 9001;
   c.outputs.control_socket_mode = 0600;
@@ -59,6 +60,7 @@ TEST(Config, RoundTripsThroughYaml) {
   EXPECT_DOUBLE_EQ(d.tracker.rematch_px, 0.25);
   EXPECT_DOUBLE_EQ(d.tracker.coverage_hull_l, 2.5);
   EXPECT_DOUBLE_EQ(d.tracker.twist_soft_limit, 250);
+  EXPECT_FALSE(d.tracker.init_small_twist);
   EXPECT_FALSE(d.tracker.coverage_recovery);
   EXPECT_EQ(ConfigToYaml(c).find("0000000"), std::string::npos) << "doubles printed with noise digits";
   EXPECT_EQ(d.outputs.tcp_port, 9001);

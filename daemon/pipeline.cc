@@ -529,6 +529,7 @@ nlohmann::json Pipeline::Reload(const DaemonConfig& c) {
       differs(c.tracker.rematch_px, config_.tracker.rematch_px) ||
       differs(c.tracker.coverage_hull_l, config_.tracker.coverage_hull_l) ||
       differs(c.tracker.twist_soft_limit, config_.tracker.twist_soft_limit) ||
+      differs(c.tracker.init_small_twist, config_.tracker.init_small_twist) ||
       differs(c.tracker.coverage_recovery, config_.tracker.coverage_recovery) ||
       differs(c.tracker.async_recovery, config_.tracker.async_recovery) ||
       differs(c.tracker.async_reinitialise, config_.tracker.async_reinitialise) ||

@@ -349,6 +349,8 @@ bool ConfigFromSession(const std::string& session_dir, DaemonConfig* config, std
     if (yaml.find("coverage_hull_l") == std::string::npos) config->tracker.coverage_hull_l = 0;
     // ... and those recorded before tracker.twist_soft_limit existed had no soft limits on the twists.
     if (yaml.find("twist_soft_limit") == std::string::npos) config->tracker.twist_soft_limit = 0;
+    // ... and those recorded before tracker.init_small_twist existed kept the initializer's twist branch.
+    if (yaml.find("init_small_twist") == std::string::npos) config->tracker.init_small_twist = false;
   } catch (const std::exception& e) {
     *error = std::string(e.what());
     return false;

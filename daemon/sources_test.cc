@@ -108,6 +108,8 @@ TEST(ConfigFromSession, OlderSessionsKeepTheirTrackerBehaviour) {
   EXPECT_EQ(old.tracker.twist_soft_limit, 0);
   EXPECT_DOUBLE_EQ(now.tracker.twist_soft_limit, LoadDefaultConfig().tracker.twist_soft_limit);
   EXPECT_GT(now.tracker.twist_soft_limit, 0);
+  EXPECT_FALSE(old.tracker.init_small_twist);
+  EXPECT_TRUE(now.tracker.init_small_twist);
   EXPECT_GT(now.tracker.rematch_px, 0);
   EXPECT_FALSE(old.tracker.async_recovery);
   // Explicitly configured: kept.

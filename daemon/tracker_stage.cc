@@ -33,6 +33,7 @@ TrackerStage::TrackerStage(tracker::BodyModel model, calib::Rig rig, const Track
   options_.visibility_update_displacement_px = config.rematch_px;
   options_.coverage_hull_lost_m3 = config.coverage_hull_l / 1000;
   options_.twist_soft_limit_weight = config.twist_soft_limit;
+  options_.init_prefer_small_twist = config.init_small_twist;
   options_.coverage_recovery = config.coverage_recovery;
   init_from_truth_ = config.init == "ground_truth";
   options_.auto_reinitialise = !init_from_truth_;
