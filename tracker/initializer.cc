@@ -377,6 +377,22 @@ double Initializer::TryTwistAlternatives(Pose* pose, int* iterations) {
 double Initializer::PreferSmallTwist(Pose* pose, int* iterations) {
   const std::vector<bool> all_active(model_.num_parts(), true), all_free(model_.num_params(), true);
   const double D = M_PI / 180;
+  // The contour RMS with the tracking's twist soft limits added (the cost the tracking will minimise from
+  // here): sqrt((sum D^2 + sum_d w_d e_d^2) / n). A mirrored branch held at the hard limits pays for it.
+  const std::vector<double> soft = TwistSoftLimitWeights(model_, options_);
+  auto penalised_rms = [&](const Pose& q) {
+    problem_.active_parts.assign(model_.num_parts(), true);
+    problem_.occluders.assign(model_.num_parts(), true);
+    problem_.UpdateVisibility(q);
+    FitStats st;
+    problem_.Evaluate(q, false, &st);
+    double penalty = 0;
+    for (size_t d = 0; d < soft.size(); ++d) {
+      const double e = SoftLimitExcess(model_.dofs()[d], options_.twist_soft_limit_margin, q.joint_angles_rad[d]);
+      penalty += soft[d] * e * e;
+    }
+    return std::sqrt(st.rms_px * st.rms_px + penalty / std::max(1, st.num_points));
+  };
   for (const std::vector<int>& chain : LimbChains(model_)) {
     int twist = -1;
     std::vector<int> hand;  // the DOFs of the part(s) the forearm carries: negated in the mirrored start
@@ -413,22 +429,6 @@ double Initializer::PreferSmallTwist(Pose* pose, int* iterations) {
       refit(q);
       cands.push_back(*q);
     }
-    // The contour RMS with the tracking's twist soft limits added (the cost the tracking will minimise from
-    // here): sqrt((sum D^2 + sum_d w_d e_d^2) / n). A mirrored branch held at the hard limits pays for it.
-    const std::vector<double> soft = TwistSoftLimitWeights(model_, options_);
-    auto penalised_rms = [&](const Pose& q) {
-      problem_.active_parts.assign(model_.num_parts(), true);
-      problem_.occluders.assign(model_.num_parts(), true);
-      problem_.UpdateVisibility(q);
-      FitStats st;
-      problem_.Evaluate(q, false, &st);
-      double penalty = 0;
-      for (size_t d = 0; d < soft.size(); ++d) {
-        const double e = SoftLimitExcess(model_.dofs()[d], options_.twist_soft_limit_margin, q.joint_angles_rad[d]);
-        penalty += soft[d] * e * e;
-      }
-      return std::sqrt(st.rms_px * st.rms_px + penalty / std::max(1, st.num_points));
-    };
     std::vector<double> rms(cands.size()), dis(cands.size());
     double best_rms = 1e300, best_dis = 1e300;
     for (size_t i = 0; i < cands.size(); ++i) {
