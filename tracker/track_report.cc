@@ -356,6 +356,7 @@ std::string SummaryJson(const TrackSessionResult& r) {
   j["subject_scale"] = s.subject_scale;
   j["subject_fit_log"] = s.subject_log;
   j["init_method"] = s.init_method;
+  j["tracking_loss"] = s.tracking_loss;
   j["static_object_area_px"] = s.static_object_area_px;
   j["model_height_m"] = r.model.height_m();
   j["fps"] = r.fps;
@@ -829,6 +830,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
   if (o.temporal_prior_weight > 0) track_options.prior_weight = o.temporal_prior_weight;
   if (o.tracking_reverse_weight > 0) track_options.reverse_weight = o.tracking_reverse_weight;
   if (o.tracking_robust_loss) track_options.robust_loss = *o.tracking_robust_loss;
+  result.summary.tracking_loss = RobustLossName(track_options.robust_loss);
   auto tracker = std::make_unique<Tracker>(result.model, o.rig, track_options);
   tracker->SetPose(start_pose);
   PostureInitOptions reinit;
@@ -1032,6 +1034,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
     s.subject_scale = result.summary.subject_scale;
     s.subject_log = result.summary.subject_log;
     s.init_method = result.summary.init_method;
+    s.tracking_loss = result.summary.tracking_loss;
     s.static_object_area_px = result.summary.static_object_area_px;
     return s;
   }();

@@ -206,6 +206,7 @@ struct TrackSummary {
   double subject_scale = 1;           // overall scale applied to the default model
   double median_raw_iou = 0;          // IoU against the raw masks (static objects included)
   std::string init_method;            // which initialisation won, with its score
+  std::string tracking_loss;          // the robust loss of the per-frame tracking (RobustLossName)
   std::vector<int> static_object_area_px;  // per camera
   std::string subject_log;
   std::string notes;

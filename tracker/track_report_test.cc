@@ -187,9 +187,13 @@ TEST(TrackReport, UtrechtShortSession) {
   std::ifstream in(o.report_dir + "/summary.json");
   const nlohmann::json j = nlohmann::json::parse(in);
   for (const char* k : {"frames", "lost_frames", "median_rms_px", "max_rms_px", "median_iou", "p99_joint_step_mm",
-                        "ms_per_frame", "subject_scale", "init_method"})
+                        "ms_per_frame", "subject_scale", "init_method", "tracking_loss"})
     EXPECT_TRUE(j.contains(k)) << k;
   EXPECT_EQ(j["frames"], 10);
+  // The chosen bootstrap's loss also tracks the frames.
+  const std::string loss = j["tracking_loss"];
+  EXPECT_NE(r.summary.notes.find("chosen: the " + loss + " loss's bootstrap."), std::string::npos)
+      << loss << " / " << r.summary.notes;
   for (const char* cam : {"cam1", "cam2", "cam3", "cam4", "overall"}) EXPECT_TRUE(j["median_iou"].contains(cam)) << cam;
   // Loose sanity bounds (the acceptance figures are measured by the full run, see tracker/README.md).
   EXPECT_GT(r.summary.median_iou, 0.3);
@@ -198,6 +202,28 @@ TEST(TrackReport, UtrechtShortSession) {
   int lines = 0;
   for (std::string line; std::getline(csv, line);) ++lines;
   EXPECT_EQ(lines, 11);
+}
+
+// `conetrack track --track-robust LOSS` (TrackSessionOptions::tracking_robust_loss): the per-frame tracking uses
+// that loss whatever the bootstrap's (here Huber), and the summary says so.
+TEST(TrackReport, UtrechtTrackingRobustLossOverridesTheBootstrapLoss) {
+  const std::string dir = testing::UtrechtDir();
+  if (dir.empty())
+    GTEST_SKIP() << "no utrecht/ folder with cam1/video.avi under CONETRACK_DATA ('"
+                 << (std::getenv("CONETRACK_DATA") ? std::getenv("CONETRACK_DATA") : "") << "'): skipping the real-footage session";
+  TrackSessionOptions o;
+  testing::AddUtrechtInputs(dir, &o);
+  o.max_frames = 3;
+  o.max_background_frames = 20;
+  o.bootstrap_frames = 2;
+  o.estimate_subject = false;  // short: the loss's plumbing only
+  o.tracker.robust_loss = RobustLoss::kHuber;
+  for (const std::optional<RobustLoss> track : {std::optional<RobustLoss>(), std::optional(RobustLoss::kCauchy)}) {
+    o.tracking_robust_loss = track;
+    const TrackSessionResult r = RunTrackSession(o);
+    ASSERT_EQ(r.frames.size(), 3u);
+    EXPECT_EQ(r.summary.tracking_loss, track ? "cauchy" : "huber");
+  }
 }
 
 }  // namespace
