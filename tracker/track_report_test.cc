@@ -158,14 +158,23 @@ TEST(TrackReport, DetectsUtrechtUpAxis) {
   EXPECT_EQ(DetectWorldUp(calib::LoadRig(calibs)), "-z");  // README: world "up" is -Z
 }
 
+// The Utrecht session tests: why they skip without the data, and a session's inputs (the four videos,
+// calibrations and backgrounds).
+std::string NoUtrechtMessage() {
+  return std::string("no utrecht/ folder with cam1/video.avi under CONETRACK_DATA ('") +
+         (std::getenv("CONETRACK_DATA") ? std::getenv("CONETRACK_DATA") : "") + "'): skipping the real-footage session";
+}
+TrackSessionOptions UtrechtInputs(const std::string& dir) {
+  TrackSessionOptions o;
+  testing::AddUtrechtInputs(dir, &o);
+  return o;
+}
+
 // The `track` code path on the first 10 frames of the Utrecht sequence: the report files and keys exist.
 TEST(TrackReport, UtrechtShortSession) {
   const std::string dir = testing::UtrechtDir();
-  if (dir.empty())
-    GTEST_SKIP() << "no utrecht/ folder with cam1/video.avi under CONETRACK_DATA ('"
-                 << (std::getenv("CONETRACK_DATA") ? std::getenv("CONETRACK_DATA") : "") << "'): skipping the real-footage session";
-  TrackSessionOptions o;
-  testing::AddUtrechtInputs(dir, &o);
+  if (dir.empty()) GTEST_SKIP() << NoUtrechtMessage();
+  TrackSessionOptions o = UtrechtInputs(dir);
   o.max_frames = 10;
   o.max_background_frames = 40;
   o.bootstrap_frames = 3;
@@ -208,11 +217,8 @@ TEST(TrackReport, UtrechtShortSession) {
 // that loss whatever the bootstrap's (here Huber), and the summary says so.
 TEST(TrackReport, UtrechtTrackingRobustLossOverridesTheBootstrapLoss) {
   const std::string dir = testing::UtrechtDir();
-  if (dir.empty())
-    GTEST_SKIP() << "no utrecht/ folder with cam1/video.avi under CONETRACK_DATA ('"
-                 << (std::getenv("CONETRACK_DATA") ? std::getenv("CONETRACK_DATA") : "") << "'): skipping the real-footage session";
-  TrackSessionOptions o;
-  testing::AddUtrechtInputs(dir, &o);
+  if (dir.empty()) GTEST_SKIP() << NoUtrechtMessage();
+  TrackSessionOptions o = UtrechtInputs(dir);
   o.max_frames = 3;
   o.max_background_frames = 20;
   o.bootstrap_frames = 2;
