@@ -318,17 +318,26 @@ double Initializer::RefitLeastSupported(const std::vector<std::vector<int>>& cha
   return before;
 }
 
-double Initializer::ContourRms(const Pose& pose) {
+FitStats Initializer::ContourStats(const Pose& pose) {
   problem_.active_parts.assign(model_.num_parts(), true);
   problem_.occluders.assign(model_.num_parts(), true);
   problem_.UpdateVisibility(pose);
   FitStats st;
   problem_.Evaluate(pose, false, &st);
-  return st.rms_px;
+  return st;
+}
+
+double Initializer::ContourRms(const Pose& pose) { return ContourStats(pose).rms_px; }
+
+int Initializer::RefitChainThenAll(const std::vector<bool>& free, Pose* pose) {
+  const std::vector<bool> all_active(model_.num_parts(), true), all_free(model_.num_params(), true);
+  recovering_ = true;
+  int iterations = Fit(all_active, free, 15, pose).iterations;
+  recovering_ = false;
+  return iterations + Fit(all_active, all_free, 20, pose).iterations;
 }
 
 double Initializer::TryTwistAlternatives(Pose* pose, int* iterations) {
-  const std::vector<bool> all_active(model_.num_parts(), true), all_free(model_.num_params(), true);
   double best = Disagreement(*pose);
   const double D = M_PI / 180;
   for (const std::vector<int>& chain : LimbChains(model_)) {
@@ -344,12 +353,7 @@ double Initializer::TryTwistAlternatives(Pose* pose, int* iterations) {
     Pose best_pose = current;
     // The same two re-fits from the current configuration set the bar: an alternative must beat what the extra
     // iterations alone reach (elsewhere in the body), not only the pose it started from.
-    auto refit = [&](Pose* q) {
-      recovering_ = true;
-      *iterations += Fit(all_active, free, 15, q).iterations;
-      recovering_ = false;
-      *iterations += Fit(all_active, all_free, 20, q).iterations;
-    };
+    auto refit = [&](Pose* q) { *iterations += RefitChainThenAll(free, q); };
     Pose reference = current;
     refit(&reference);
     double bar = std::min(best, Disagreement(reference));
@@ -375,17 +379,12 @@ double Initializer::TryTwistAlternatives(Pose* pose, int* iterations) {
 }
 
 double Initializer::PreferSmallTwist(Pose* pose, int* iterations) {
-  const std::vector<bool> all_active(model_.num_parts(), true), all_free(model_.num_params(), true);
   const double D = M_PI / 180;
   // The contour RMS with the tracking's twist soft limits added (the cost the tracking will minimise from
   // here): sqrt((sum D^2 + sum_d w_d e_d^2) / n). A mirrored branch held at the hard limits pays for it.
   const std::vector<double> soft = TwistSoftLimitWeights(model_, options_);
   auto penalised_rms = [&](const Pose& q) {
-    problem_.active_parts.assign(model_.num_parts(), true);
-    problem_.occluders.assign(model_.num_parts(), true);
-    problem_.UpdateVisibility(q);
-    FitStats st;
-    problem_.Evaluate(q, false, &st);
+    const FitStats st = ContourStats(q);
     double penalty = 0;
     for (size_t d = 0; d < soft.size(); ++d) {
       const double e = SoftLimitExcess(model_.dofs()[d], options_.twist_soft_limit_margin, q.joint_angles_rad[d]);
@@ -407,12 +406,7 @@ double Initializer::PreferSmallTwist(Pose* pose, int* iterations) {
         for (int d = 0; d < model_.num_joint_dofs(); ++d)
           if (model_.dofs()[d].part == p) hand.push_back(d);
     const std::vector<bool> free = ChainPairDofs(chain, {});
-    auto refit = [&](Pose* q) {
-      recovering_ = true;
-      *iterations += Fit(all_active, free, 15, q).iterations;
-      recovering_ = false;
-      *iterations += Fit(all_active, all_free, 20, q).iterations;
-    };
+    auto refit = [&](Pose* q) { *iterations += RefitChainThenAll(free, q); };
     // The candidates: the pose as it is, the same after the two re-fits (the bar the extra iterations alone
     // reach), and the re-fits from the mirrored start and from the twist at 0 with the hand straight.
     const double theta = pose->joint_angles_rad[twist];

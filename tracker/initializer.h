@@ -118,8 +118,12 @@ class Initializer {
   // Re-fits the `count` chains of lowest ChainSupport from every start (keeping the current configuration as
   // one), then all 54 parameters; keeps the result when the disagreement drops. Returns the disagreement.
   double RefitLeastSupported(const std::vector<std::vector<int>>& chains, int count, Pose* pose, int* iterations);
-  // Robust chamfer RMS (px) of `pose`, all parts active and occluding.
+  // Chamfer statistics of `pose`, all parts active and occluding; ContourRms: their robust RMS (px).
+  FitStats ContourStats(const Pose& pose);
   double ContourRms(const Pose& pose);
+  // The twist re-fits: the parameters `free` (a chain) for 15 iterations with every start's cheaper fits
+  // (recovering_), then all parameters for 20. Returns the LM iterations.
+  int RefitChainThenAll(const std::vector<bool>& free, Pose* pose);
   LmSummary Fit(const std::vector<bool>& active, const std::vector<bool>& free, int max_iterations, Pose* pose);
   // Indices into `chains`, least supported (ChainSupport at `pose`) first.
   std::vector<int> ChainsBySupport(const Pose& pose, const std::vector<std::vector<int>>& chains);

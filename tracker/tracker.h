@@ -199,7 +199,7 @@ struct TrackerOptions {
   // Twist-branch choice of the initialisation (Initializer::PreferSmallTwist): each forearm of the chosen start
   // is re-fitted from its mirrored twist branch and from twist 0; of the fits within these tolerances of the best
   // (contour RMS with the twist soft limits, relative; silhouette disagreement, absolute) the branch of the
-  // smallest |twist| is kept. Clean CMU, 15 initialisations (tools/eval_init_runs.sh): angle sum 46.51 -> 44.59
+  // smallest |twist| is kept. Clean CMU, 15 initialisations (tools/eval_init_runs.sh): angle sum 46.51 -> 44.60
   // deg, MPJPE 79.7 -> 79.3 mm, the same 3 flips; init +100-150 ms (tracker/BENCHMARKS.md "Session 10").
   // `conetrack track` keeps it off (TrackSessionDefaults(): no soft limits there).
   bool init_prefer_small_twist = true;
