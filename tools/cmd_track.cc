@@ -59,6 +59,7 @@ const char* kUsage =
     "  --track-robust LOSS  the loss of the per-frame tracking only (the bootstraps keep theirs)\n"
     "  --bootstrap-losses LIST  one whole bootstrap per loss, each scored by the same measure on the raw\n"
     "                       bootstrap masks; the best is kept and its loss tracks the frames (default huber,cauchy)\n"
+    "  --bootstrap-threads N  run those bootstraps on N threads (default 0: one per core; same result for any N)\n"
     "  --lost-rms PX        a frame whose RMS after fitting exceeds this is lost (default 6; the tracker's\n"
     "                       synthetic default of 4 px is below what a cone model reaches on 644x486 footage)\n"
     "  --no-static-model    do not model static foreground objects (e.g. a chair)\n"
@@ -154,6 +155,7 @@ int RunTrack(int argc, char** argv) {
   std::optional<tracker::RobustLoss> track_robust = defaults.tracking_robust_loss;
   std::vector<tracker::RobustLoss> bootstrap_losses = defaults.bootstrap_losses;
   bool robust_given = false, bootstrap_losses_given = false;
+  int bootstrap_threads = defaults.bootstrap_threads;
   auto real = [&](int& i, const char* name, double* out) -> bool {
     if (i + 1 >= argc) return false;
     char* end = nullptr;
@@ -300,6 +302,7 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--bootstrap-screen") { if (!integer(i, "--bootstrap-screen", &bootstrap_screen)) return 2; }
     else if (a == "--posture-headings") { if (!integer(i, "--posture-headings", &posture_headings)) return 2; }
     else if (a == "--posture-keep") { if (!integer(i, "--posture-keep", &posture_keep)) return 2; }
+    else if (a == "--bootstrap-threads") { if (!integer(i, "--bootstrap-threads", &bootstrap_threads)) return 2; }
     else if (a == "--bootstrap-candidates") { if (!integer(i, "--bootstrap-candidates", &bootstrap_candidates)) return 2; }
     else if (a == "--jump-reject") { if (!real0(i, "--jump-reject", &jump_reject)) return 2; }
     else if (a == "--reverse-weight") { if (!real0(i, "--reverse-weight", &reverse_weight)) return 2; }
@@ -354,6 +357,7 @@ int RunTrack(int argc, char** argv) {
   // An explicit --robust is the loss of the whole session (one bootstrap) unless --bootstrap-losses is given too.
   o.bootstrap_losses = bootstrap_losses;
   if (robust_given && !bootstrap_losses_given) o.bootstrap_losses = {robust};
+  o.bootstrap_threads = bootstrap_threads;
   o.tracker.constant_velocity = constant_velocity;
   o.tracker.reverse_weight = reverse_weight;
   o.tracker.visibility_update_displacement_px = rematch_px;

@@ -5,14 +5,17 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <exception>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <stdexcept>
+#include <thread>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -791,32 +794,62 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
       Bootstrap(b, seg, &result, &statics, &start_pose, progress, nullptr);
     } else {
       // One whole bootstrap per loss; the best end score wins (the same measure, (1 - IoU) + w RMS on the raw
-      // masks, each at the pose its own loss refines: as that loss will track).
-      double best_score = 0;
-      std::string notes;
-      const TrackSessionResult base = result;
-      for (size_t k = 0; k < o.bootstrap_losses.size(); ++k) {
-        TrackSessionOptions b = o;
-        b.tracker.robust_loss = o.bootstrap_losses[k];
-        TrackSessionResult r = base;
-        r.summary.notes.clear();
-        StaticObjectMask s(static_cast<int>(n), o.static_objects);
-        Pose p;
+      // masks, each at the pose its own loss refines: as that loss will track). The bootstraps are independent
+      // (each reads its own frames; the segmenter is read-only), so they run on up to bootstrap_threads threads;
+      // the result does not depend on the thread count.
+      struct Run {
+        TrackSessionResult result;
+        StaticObjectMask statics;
+        Pose pose;
         double score = 0;
-        Bootstrap(b, seg, &r, &s, &p, progress, &score);
-        const std::string with = std::string("bootstrap with the ") + RobustLossName(o.bootstrap_losses[k]) + " loss";
-        notes += with + ": " + r.summary.notes;
-        progress(with + ": end score " + std::to_string(score), true);
-        if (k == 0 || score < best_score) {
-          best_score = score;
-          track_loss = o.bootstrap_losses[k];
-          const std::string kept = result.summary.notes;
-          result = std::move(r);
-          result.summary.notes = kept;
-          statics = std::move(s);
-          start_pose = p;
-        }
+        std::exception_ptr error;
+      };
+      const size_t runs_n = o.bootstrap_losses.size();
+      std::vector<Run> runs;
+      runs.reserve(runs_n);
+      for (size_t k = 0; k < runs_n; ++k) {
+        runs.push_back({result, StaticObjectMask(static_cast<int>(n), o.static_objects), Pose(), 0, nullptr});
+        runs.back().result.summary.notes.clear();
       }
+      std::mutex progress_mutex;
+      auto run_one = [&](size_t k) {
+        const std::string name = RobustLossName(o.bootstrap_losses[k]);
+        auto tagged = [&](const std::string& line, bool final) {
+          std::lock_guard<std::mutex> lock(progress_mutex);
+          progress(name + " bootstrap: " + line, final);
+        };
+        try {
+          TrackSessionOptions b = o;
+          b.tracker.robust_loss = o.bootstrap_losses[k];
+          Bootstrap(b, seg, &runs[k].result, &runs[k].statics, &runs[k].pose, tagged, &runs[k].score);
+          tagged("end score " + std::to_string(runs[k].score), true);
+        } catch (...) {
+          runs[k].error = std::current_exception();
+        }
+      };
+      const size_t threads = std::clamp<size_t>(
+          o.bootstrap_threads > 0 ? o.bootstrap_threads : std::max(1u, std::thread::hardware_concurrency()), 1, runs_n);
+      for (size_t first = 0; first < runs_n; first += threads) {
+        std::vector<std::thread> pool;
+        for (size_t k = first + 1; k < std::min(runs_n, first + threads); ++k) pool.emplace_back(run_one, k);
+        run_one(first);
+        for (auto& t : pool) t.join();
+      }
+      for (const Run& r : runs)
+        if (r.error) std::rethrow_exception(r.error);
+      size_t best = 0;
+      std::string notes;
+      for (size_t k = 0; k < runs_n; ++k) {
+        notes += std::string("bootstrap with the ") + RobustLossName(o.bootstrap_losses[k]) + " loss: " +
+                 runs[k].result.summary.notes;
+        if (runs[k].score < runs[best].score) best = k;
+      }
+      track_loss = o.bootstrap_losses[best];
+      const std::string kept = result.summary.notes;
+      result = std::move(runs[best].result);
+      result.summary.notes = kept;
+      statics = std::move(runs[best].statics);
+      start_pose = runs[best].pose;
       result.summary.notes += notes + "chosen: the " + RobustLossName(track_loss) + " loss's bootstrap. ";
     }
     result.summary.notes += "bootstrap " + std::to_string(static_cast<int>(NowMs() - tb)) + " ms. ";

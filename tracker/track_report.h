@@ -108,6 +108,9 @@ struct TrackSessionOptions {
   // (Utrecht: 1.85-3.39 px median RMS over 4 inputs x 3 losses, tracker/README.md); for Huber against Cauchy the
   // end score followed the outcome (not across other bootstrap variants); each loss costs one bootstrap (~18 s).
   std::vector<RobustLoss> bootstrap_losses;
+  // Threads for those bootstraps (they are independent; the result is the same for any count). 0: one per
+  // hardware thread (std::thread::hardware_concurrency), at most one per loss.
+  int bootstrap_threads = 0;
   // Screening before that: the best bootstrap_screen posture candidates of frame 0 are re-ranked by the score
   // over all bootstrap frames (tracked from each candidate, raw masks). 0/1: off.
   int bootstrap_screen = 0;
