@@ -50,7 +50,12 @@ const char* kUsage =
     "  --no-sliding         leave out the sliding term B of the Jacobian (ablation)\n"
     "  --compare-sliding    track twice, with and without B, and report both (Fig. 13)\n"
     "  --shape-mismatch M   render a body whose part lengths and radii differ from the tracking model's\n"
-    "                       by factors in [1-M, 1+M] (e.g. 0.1; default 0)\n"
+    "                       by factors in [1-M, 1+M] (e.g. 0.1; default 0), drawn per part\n"
+    "  --subject-fit N      calibrate the tracking model on the first N frames first (overall scale, then the\n"
+    "                       lengths and radii of the symmetric part groups; tracker/subject_fit.h), then track\n"
+    "                       with it (default 0: the model as given)\n"
+    "  --symmetric-mismatch the same factors for both sides of each left / right pair (another subject's\n"
+    "                       proportions instead of an asymmetric body)\n"
     "  --noise SPEC         silhouette noise: 'none', 'default' (= jitter=1,holes=3,blobs=2) or a list\n"
     "                       jitter=PX,wavelength=PX,holes=N,hole-radius=PX,blobs=N,blob-radius=PX\n"
     "  --calib-error SPEC   calibration error of the tracker's rig: 'none', 'default' (= rot=0.1,trans=3,\n"
@@ -237,6 +242,8 @@ int RunEval(int argc, char** argv) {
       o.tracker.use_sliding = false;
     } else if (a == "--compare-sliding") {
       o.compare_sliding = true;
+    } else if (a == "--symmetric-mismatch") {
+      o.scene.shape_mismatch_symmetric = true;
     } else if (a == "--keep-bvh-roll") {
       o.keep_bvh_roll = true;
     } else if (a == "--keep-wrist-roll") {
@@ -269,7 +276,7 @@ int RunEval(int argc, char** argv) {
       if (!ParseInt(v, &n) || n < 1 || n > 64) return Fail("--init-candidates expects an integer in [1, 64], got '" + v + "'");
       o.tracker.init_heading_candidates = static_cast<int>(n);
     } else if (a == "--frames" || a == "--start" || a == "--cameras" || a == "--seed" || a == "--max-iterations" ||
-               a == "--twist-reset") {
+               a == "--twist-reset" || a == "--subject-fit") {
       if (!ParseInt(v, &n) || n < 0 || n > 100000000) return Fail(a + " expects a non-negative integer, got '" + v + "'");
       if (a == "--frames") o.frames = static_cast<int>(n);
       if (a == "--start") o.start_frame = static_cast<int>(n);
@@ -277,6 +284,7 @@ int RunEval(int argc, char** argv) {
       if (a == "--seed") o.scene.seed = static_cast<std::uint64_t>(n);
       if (a == "--max-iterations") o.tracker.max_iterations = static_cast<int>(n);
       if (a == "--twist-reset") o.tracker.twist_reset_interval = static_cast<int>(n);
+      if (a == "--subject-fit") o.subject_fit_frames = static_cast<int>(n);
     } else if (a == "--model") {
       o.model_file = v;
     } else if (a == "--coverage" || a == "--rest" || a == "--prior" || a == "--ftol" || a == "--c2f-relative" ||

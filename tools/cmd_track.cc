@@ -59,6 +59,8 @@ const char* kUsage =
     "  --track-robust LOSS  the loss of the per-frame tracking only (the bootstraps keep theirs)\n"
     "  --bootstrap-losses LIST  one whole bootstrap per loss, each scored by the same measure on the raw\n"
     "                       bootstrap masks; the best is kept and its loss tracks the frames (default huber,cauchy)\n"
+    "  --bootstrap-frame-variants LIST  also bootstrap each loss on these frame counts (e.g. 8,6), all scored on\n"
+    "                       the largest count's frames (default: --bootstrap-frames only)\n"
     "  --bootstrap-threads N  run those bootstraps on N threads (default 0: one per core; same result for any N)\n"
     "  --lost-rms PX        a frame whose RMS after fitting exceeds this is lost (default 6; the tracker's\n"
     "                       synthetic default of 4 px is below what a cone model reaches on 644x486 footage)\n"
@@ -156,6 +158,7 @@ int RunTrack(int argc, char** argv) {
   std::vector<tracker::RobustLoss> bootstrap_losses = defaults.bootstrap_losses;
   bool robust_given = false, bootstrap_losses_given = false;
   int bootstrap_threads = defaults.bootstrap_threads;
+  std::vector<int> frame_variants = defaults.bootstrap_frame_variants;
   auto real = [&](int& i, const char* name, double* out) -> bool {
     if (i + 1 >= argc) return false;
     char* end = nullptr;
@@ -260,6 +263,18 @@ int RunTrack(int argc, char** argv) {
       }
       if (girths.empty()) return Fail("--girths: empty list");
     }
+    else if (a == "--bootstrap-frame-variants") {
+      if (i + 1 >= argc) return Fail("--bootstrap-frame-variants needs a comma-separated list of frame counts");
+      frame_variants.clear();
+      std::stringstream ss(argv[++i]);
+      for (std::string g; std::getline(ss, g, ',');) {
+        char* end = nullptr;
+        const long v = std::strtol(g.c_str(), &end, 10);
+        if (g.empty() || *end || v < 1) return Fail("--bootstrap-frame-variants: '" + g + "' is not a positive integer");
+        frame_variants.push_back(static_cast<int>(v));
+      }
+      if (frame_variants.empty()) return Fail("--bootstrap-frame-variants: empty list");
+    }
     else if (a == "--axes-groups") {
       if (i + 1 >= argc) return Fail("--axes-groups needs a comma-separated list of part groups");
       axes_groups.clear();
@@ -358,6 +373,7 @@ int RunTrack(int argc, char** argv) {
   o.bootstrap_losses = bootstrap_losses;
   if (robust_given && !bootstrap_losses_given) o.bootstrap_losses = {robust};
   o.bootstrap_threads = bootstrap_threads;
+  o.bootstrap_frame_variants = frame_variants;
   o.tracker.constant_velocity = constant_velocity;
   o.tracker.reverse_weight = reverse_weight;
   o.tracker.visibility_update_displacement_px = rematch_px;

@@ -136,6 +136,8 @@ bool EvalOptions::IsValid(std::string* error) const {
   std::string e;
   if (!tracker.IsValid(&e)) return fail(e);
   if (!scene.IsValid(&e)) return fail("synthetic scene: " + e);
+  if (subject_fit_frames < 0) return fail("--subject-fit must be >= 0 frames, got " + std::to_string(subject_fit_frames));
+  if (subject_fit_frames > 0 && !subject_fit.IsValid(&e)) return fail("subject fit: " + e);
   if (error) error->clear();
   return true;
 }
@@ -287,19 +289,25 @@ std::vector<int> OverlayFrames(const EvalOptions& o, int n) {
 }
 
 // One tracking pass over the whole motion.
-EvalRun TrackRun(const SyntheticScene& scene, const Motion& motion, const TrackerOptions& topt, const EvalOptions& o,
-                 const std::string& run_label, const std::vector<int>* overlay_frames,
-                 std::vector<EvalResult::OverlaySource>* overlays) {
+// `tm`: the model tracked with (the scene's, or the subject calibration's); `start`: frame 0's start pose (null:
+// automatic initialisation on frame 0).
+EvalRun TrackRun(const SyntheticScene& scene, const BodyModel& tm, const Pose* start_pose, const Motion& motion,
+                 const TrackerOptions& topt, const EvalOptions& o, const std::string& run_label,
+                 const std::vector<int>* overlay_frames, std::vector<EvalResult::OverlaySource>* overlays) {
   EvalRun run;
   run.tracker = topt;
-  Tracker tracker(scene.tracking_model(), scene.tracker_rig(), topt);
-  const BodyModel& tm = scene.tracking_model();
+  Tracker tracker(tm, scene.tracker_rig(), topt);
   const BodyModel& rm = scene.render_model();
   SyntheticScene::Frame frame;
   // The tracker's start pose, replicated from its documented behaviour
   // (tracker.h): the previous estimate plus a constant-velocity step.
   bool have_pose = false, have_prev = false;
   Pose pose, prev;
+  if (start_pose) {
+    tracker.SetPose(*start_pose);
+    pose = *start_pose;
+    have_pose = true;
+  }
   const int n = motion.num_frames();
   std::vector<double> angle_so_far;
   auto last_progress = Clock::now();
@@ -400,20 +408,49 @@ EvalResult RunEvaluation(const EvalOptions& options) {
   result.rig = options.rig.cameras.empty() ? calib::MakeRingRig(options.cameras) : options.rig;
   const SyntheticScene scene(lm.model, result.rig, options.scene);
   result.render_model = scene.render_model();
+  result.render_part_scales = scene.part_scales();
   result.tracker_rig = scene.tracker_rig();
   result.plotted_dofs = PlottedDofs(lm.model);
   for (const auto& w : CheckMotionInViews(scene.render_model(), lm.motion, result.rig)) result.warnings.push_back(w);
 
+  std::optional<Pose> start;
+  if (options.subject_fit_frames > 0) {
+    // Subject calibration on the first frames, from the automatic initialisation of frame 0.
+    const auto t0 = Clock::now();
+    const int nf = std::min(options.subject_fit_frames, lm.motion.num_frames());
+    std::vector<std::vector<cv::Mat>> masks(nf);
+    SyntheticScene::Frame frame;
+    for (int f = 0; f < nf; ++f) {
+      scene.Render(lm.motion.poses[f], f, &frame, false);
+      for (const auto& m : frame.masks) masks[f].push_back(m.clone());
+    }
+    Tracker init(lm.model, scene.tracker_rig(), options.tracker);
+    const FrameResult first = init.Track(masks[0]);
+    if (options.progress) options.progress("subject calibration on " + std::to_string(nf) + " frames ...", false);
+    result.subject_fit = FitSubject(lm.model, scene.tracker_rig(), options.tracker, first.pose, masks, options.subject_fit);
+    result.subject_fit_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+    result.tracking_model = result.subject_fit->model;
+    start = result.subject_fit->pose;
+    if (options.progress) {
+      std::ostringstream line;
+      line << "subject calibration on " << nf << " frames: scale " << Fixed(result.subject_fit->scale, 3) << ", score "
+           << Fixed(result.subject_fit->score_base, 3) << " -> " << Fixed(result.subject_fit->score_final, 3) << " ("
+           << result.subject_fit->evaluations << " models, " << Fixed(result.subject_fit_ms / 1000, 1) << " s)";
+      options.progress(line.str(), true);
+    }
+  }
+  const BodyModel& tm = result.tracking_model;
+  const Pose* start_pose = start ? &*start : nullptr;
   const std::vector<int> overlay = OverlayFrames(options, lm.motion.num_frames());
   const bool two = options.compare_sliding;
-  result.run = TrackRun(scene, lm.motion, options.tracker, options,
+  result.run = TrackRun(scene, tm, start_pose, lm.motion, options.tracker, options,
                         two ? std::string(" [") + (options.tracker.use_sliding ? "sliding" : "no sliding") + "]" : "",
                         options.report_dir.empty() ? nullptr : &overlay, &result.overlay_sources);
   if (two) {
     TrackerOptions t = options.tracker;
     t.use_sliding = !t.use_sliding;
-    result.ablation = TrackRun(scene, lm.motion, t, options, std::string(" [") + (t.use_sliding ? "sliding" : "no sliding") + "]",
-                               nullptr, nullptr);
+    result.ablation = TrackRun(scene, tm, start_pose, lm.motion, t, options,
+                               std::string(" [") + (t.use_sliding ? "sliding" : "no sliding") + "]", nullptr, nullptr);
   }
   if (!options.report_dir.empty()) result.files = WriteEvalReport(result, options.report_dir);
   return result;
@@ -492,8 +529,31 @@ std::string EvalSummaryJson(const EvalResult& r) {
   }
   j["joint_dofs"] = r.tracking_model.num_joint_dofs();
   j["subject_height_m"] = r.tracking_model.height_m();
+  if (r.options.scene.shape_mismatch > 0) {
+    nlohmann::json ps;
+    for (size_t p = 0; p < r.render_part_scales.size() && p < r.render_model.parts().size(); ++p)
+      ps[r.render_model.parts()[p].name] = {r.render_part_scales[p].first, r.render_part_scales[p].second};
+    j["render_part_scales"] = ps;  // (length, radius) factors of the shape mismatch
+  }
+  if (r.subject_fit) {
+    nlohmann::json sf;
+    sf["frames"] = r.options.subject_fit_frames;
+    sf["scale"] = r.subject_fit->scale;
+    sf["score_base"] = r.subject_fit->score_base;
+    sf["score_final"] = r.subject_fit->score_final;
+    sf["iou_final"] = r.subject_fit->iou_final;
+    sf["rms_final_px"] = r.subject_fit->rms_final_px;
+    sf["models_scored"] = r.subject_fit->evaluations;
+    sf["ms"] = r.subject_fit_ms;
+    sf["log"] = r.subject_fit->log;
+    nlohmann::json groups;
+    for (const auto& g : r.subject_fit->groups) groups[g.name] = {g.length_scale, g.radius_scale};
+    sf["groups"] = groups;  // (length, radius) scale per part group, on top of the overall scale
+    j["subject_fit"] = sf;
+  }
   j["use_sliding"] = r.run.tracker.use_sliding;
   j["shape_mismatch"] = o.scene.shape_mismatch;
+  j["shape_mismatch_symmetric"] = o.scene.shape_mismatch_symmetric;
   j["noise"] = {{"boundary_jitter_px", o.scene.noise.boundary_jitter_px},
                 {"holes_per_view", o.scene.noise.holes_per_view},
                 {"blobs_per_view", o.scene.noise.blobs_per_view}};

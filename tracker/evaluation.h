@@ -47,6 +47,7 @@
 #include "tracker/body_model.h"
 #include "tracker/kinematics.h"
 #include "tracker/motion.h"
+#include "tracker/subject_fit.h"
 #include "tracker/synthetic_scene.h"
 #include "tracker/tracker.h"
 
@@ -102,6 +103,14 @@ struct EvalOptions {
   TrackerOptions tracker;
   SyntheticSceneOptions scene;
   bool compare_sliding = false;     // also track with use_sliding flipped (the Fig. 13 ablation)
+  // Subject calibration before the tracking (0: off): the first subject_fit_frames frames are synthesised, frame
+  // 0 is initialised automatically with the tracking model, and FitSubject (subject_fit.h: overall scale, then
+  // lengths and radii of the symmetric part groups, scored by (1 - IoU) + w RMS) fits the tracking model to
+  // those frames; the run then tracks every frame with the fitted model from the fitted frame-0 pose, and the
+  // errors are those of the fitted model (its joint centres for the MPJPE). What a real session does with its
+  // first frames (`conetrack track`); the shape mismatch is what it can reduce.
+  int subject_fit_frames = 0;
+  SubjectFitOptions subject_fit;
   double lost_threshold_mm = 100;
   // Frames that get overlay images; empty: 4 evenly spaced (first and last included).
   std::vector<int> overlay_frames;
@@ -183,9 +192,14 @@ struct EvalResult {
   EvalOptions options;
   BodyModel tracking_model;         // the model tracked with (scaled to a BVH subject)
   BodyModel render_model;           // with the shape mismatch
+  // The shape mismatch's (length, radius) factor per part of the render model (SyntheticScene::part_scales).
+  std::vector<std::pair<double, double>> render_part_scales;
   calib::Rig rig;                   // the true rig
   std::vector<std::string> warnings;  // retargeting, subject leaving a view, ...
   std::vector<std::string> notes;     // retargeting summary lines
+  // The subject calibration (EvalOptions::subject_fit_frames > 0): its result and wall time.
+  std::optional<SubjectFitResult> subject_fit;
+  double subject_fit_ms = 0;
   EvalRun run;
   std::optional<EvalRun> ablation;  // compare_sliding: the run with use_sliding flipped
   std::vector<TrackedDof> plotted_dofs;

@@ -233,6 +233,42 @@ std::vector<std::vector<std::string>> ReadCsv(const std::string& path) {
 
 // The end-to-end path of `conetrack eval` on a short built-in clip: the files,
 // the keys, and that the summary is the arithmetic of the per-frame rows.
+// EvalOptions::subject_fit_frames: the model is calibrated on the first frames (from the automatic
+// initialisation), then every frame is tracked with it from the calibration's frame-0 pose; the summary says so.
+TEST(EvaluationTest, SubjectFitCalibratesTheTrackingModelFirst) {
+  const std::string dir = (std::filesystem::temp_directory_path() / "conetrack_eval_subject_test").string();
+  std::filesystem::remove_all(dir);
+  EvalOptions o;
+  o.frames = 6;
+  o.scene.shape_mismatch = 0.1;
+  o.scene.shape_mismatch_symmetric = true;
+  o.subject_fit_frames = 3;
+  o.subject_fit.scale_steps = 3;
+  o.subject_fit.fit_parts = false;  // short: the overall scale only
+  o.report_dir = dir;
+  o.overlay_frames = {0};
+  const EvalResult r = RunEvaluation(o);
+  ASSERT_TRUE(r.subject_fit.has_value());
+  EXPECT_GT(r.subject_fit->evaluations, 1);
+  EXPECT_LE(r.subject_fit->score_final, r.subject_fit->score_base + 1e-12);  // the fit keeps its best model
+  EXPECT_DOUBLE_EQ(r.tracking_model.height_m(), r.subject_fit->model.height_m());
+  ASSERT_EQ(r.run.frames.size(), 6u);
+  EXPECT_FALSE(r.run.frames[0].initialised);  // frame 0 starts from the calibration's pose
+  EXPECT_TRUE(std::isfinite(r.run.frames[0].before.mpjpe_mm));
+  EXPECT_EQ(r.run.summary.initialisations, 0);
+  EXPECT_LT(r.run.summary.mpjpe_mm, 60);
+  std::ifstream js(dir + "/summary.json");
+  ASSERT_TRUE(js);
+  const nlohmann::json j = nlohmann::json::parse(js);
+  ASSERT_TRUE(j.contains("subject_fit"));
+  for (const char* k : {"frames", "scale", "score_base", "score_final", "models_scored", "ms", "groups"})
+    EXPECT_TRUE(j["subject_fit"].contains(k)) << k;
+  EXPECT_EQ(j["subject_fit"]["frames"].get<int>(), 3);
+  ASSERT_TRUE(j.contains("render_part_scales"));
+  EXPECT_EQ(j["render_part_scales"]["l_shin"], j["render_part_scales"]["r_shin"]);
+  EXPECT_TRUE(j["shape_mismatch_symmetric"].get<bool>());
+}
+
 TEST(EvaluationTest, ShortBuiltinClipWritesAConsistentReport) {
   const std::string dir = (std::filesystem::temp_directory_path() / "conetrack_eval_test").string();
   std::filesystem::remove_all(dir);

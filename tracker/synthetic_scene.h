@@ -56,6 +56,9 @@ struct CalibrationErrorOptions {
 
 struct SyntheticSceneOptions {
   double shape_mismatch = 0;   // relative: per part length and radius factors in [1 - m, 1 + m]
+  // The same factors for both sides of each left / right pair ("l_X" takes the draw of "r_X"): another
+  // subject's proportions rather than an asymmetric body (one leg up to 2 m longer than the other).
+  bool shape_mismatch_symmetric = false;
   SilhouetteNoiseOptions noise;
   CalibrationErrorOptions calibration_error;
   double image_noise_sigma = 2.0;  // grey-level sensor noise of the images

@@ -103,6 +103,39 @@ TEST(SyntheticSceneTest, ShapeMismatchScalesPartsWithinTheBound) {
   EXPECT_NEAR(len_r / len_t, scene.part_scales()[shin].first, 1e-9);
 }
 
+// shape_mismatch_symmetric: each left part takes its right mirror's factors (the right side's draws are those of
+// the per-part mismatch), so the body stays symmetric; the per-part mismatch is not.
+TEST(SyntheticSceneTest, SymmetricShapeMismatchGivesBothSidesTheSameFactors) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  SyntheticSceneOptions o;
+  o.shape_mismatch = 0.1;
+  const SyntheticScene per_part(m, calib::MakeRingRig(2), o);
+  o.shape_mismatch_symmetric = true;
+  const SyntheticScene symmetric(m, calib::MakeRingRig(2), o);
+  int pairs = 0, asymmetric_pairs = 0;
+  for (int p = 0; p < m.num_parts(); ++p) {
+    const std::string& name = m.parts()[p].name;
+    if (name.rfind("r_", 0) == 0) {
+      EXPECT_EQ(symmetric.part_scales()[p], per_part.part_scales()[p]) << name;
+      continue;
+    }
+    if (name.rfind("l_", 0) != 0) {
+      EXPECT_EQ(symmetric.part_scales()[p], per_part.part_scales()[p]) << name;
+      continue;
+    }
+    const int mirror = m.PartIndex("r_" + name.substr(2));
+    ASSERT_GE(mirror, 0) << name;
+    ++pairs;
+    EXPECT_EQ(symmetric.part_scales()[p], symmetric.part_scales()[mirror]) << name;
+    asymmetric_pairs += per_part.part_scales()[p] != per_part.part_scales()[mirror];
+    EXPECT_NEAR(symmetric.render_model().parts()[p].cone.a, m.parts()[p].cone.a * symmetric.part_scales()[p].second,
+                1e-12)
+        << name;
+  }
+  EXPECT_EQ(pairs, 7);  // clavicle, upper arm, forearm, hand, thigh, shin, foot
+  EXPECT_EQ(asymmetric_pairs, pairs);
+}
+
 TEST(SyntheticSceneTest, SilhouetteNoiseKnobs) {
   const BodyModel m = BodyModel::DefaultAdult();
   const calib::Rig rig = calib::MakeRingRig(2);

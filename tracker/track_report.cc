@@ -448,9 +448,11 @@ FitStats EvaluatePose(const BodyModel& model, const calib::Rig& rig, const Track
 
 // Bootstrap on the first frames: initialisation (tracker initializer vs posture templates),
 // static-object mask, subject fit. Sets result->model, *start (pose of frame 0) and *statics.
-// *end_score (when not null): the chosen result's end score on the raw bootstrap masks.
+// *end_score (when not null): the chosen result's end score on the raw bootstrap masks, or on the first
+// score_frames raw masks when score_frames > 0 (a common measure for bootstraps of different frame counts).
 void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSessionResult* result,
-               StaticObjectMask* statics, Pose* start, const ProgressFn& progress, double* end_score) {
+               StaticObjectMask* statics, Pose* start, const ProgressFn& progress, double* end_score,
+               int score_frames = 0) {
   TrackSessionOptions o = session;  // the bootstrap's tracker options
   if (!o.bootstrap_coverage) o.tracker.coverage_lost_fraction = 0;
   const calib::Rig& rig = o.rig;
@@ -458,7 +460,7 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
   {
     FrameSources src(o.masks.empty() ? o.videos : o.masks);
     std::vector<cv::Mat> inputs;
-    while (static_cast<int>(observed.size()) < std::max(1, o.bootstrap_frames) &&
+    while (static_cast<int>(observed.size()) < std::max({1, o.bootstrap_frames, score_frames}) &&
            (o.max_frames <= 0 || static_cast<int>(observed.size()) < o.max_frames) && src.Read(&inputs)) {
       if (observed.empty()) CheckSizes(inputs, rig, o.masks.empty() ? o.videos : o.masks);
       observed.emplace_back();
@@ -466,6 +468,9 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
     }
   }
   if (observed.empty()) throw std::runtime_error(o.videos[0] + ": no frame could be read");
+  std::vector<std::vector<cv::Mat>> scored = observed;  // the end score's frames
+  if (score_frames > 0) scored.resize(std::min<size_t>(scored.size(), score_frames));
+  observed.resize(std::min<size_t>(observed.size(), std::max(1, o.bootstrap_frames)));
   BodyModel model = result->model;
   std::ostringstream log;
   log.precision(3);
@@ -670,7 +675,10 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
   }
   result->model = best.model;
   *start = best.pose;
-  if (end_score) *end_score = best.score;
+  if (end_score)
+    *end_score = scored.size() == observed.size()
+                     ? best.score
+                     : ScoreSubjectModel(best.model, rig, o.tracker, best.pose, scored, o.subject_fit.rms_weight);
   result->summary.notes += log.str();
 }
 
@@ -788,15 +796,37 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
   RobustLoss track_loss = o.tracker.robust_loss;
   {
     const double tb = NowMs();
-    if (o.bootstrap_losses.size() <= 1) {
+    // The bootstrap variants: every loss of bootstrap_losses (or the tracker's own) x every frame count of
+    // bootstrap_frame_variants (or bootstrap_frames).
+    struct Variant {
+      RobustLoss loss;
+      int frames;
+    };
+    std::vector<Variant> variants;
+    const std::vector<RobustLoss> losses =
+        o.bootstrap_losses.empty() ? std::vector<RobustLoss>{o.tracker.robust_loss} : o.bootstrap_losses;
+    const std::vector<int> frame_counts =
+        o.bootstrap_frame_variants.empty() ? std::vector<int>{o.bootstrap_frames} : o.bootstrap_frame_variants;
+    for (int f : frame_counts)
+      for (RobustLoss l : losses) variants.push_back({l, std::max(1, f)});
+    auto variant_name = [&](const Variant& v) {
+      std::string name = std::string(RobustLossName(v.loss)) + " loss";
+      if (frame_counts.size() > 1) name += ", " + std::to_string(v.frames) + " frames";
+      return name;
+    };
+    if (variants.size() == 1) {
       TrackSessionOptions b = o;
-      if (!o.bootstrap_losses.empty()) b.tracker.robust_loss = track_loss = o.bootstrap_losses.front();
+      b.tracker.robust_loss = track_loss = variants[0].loss;
+      b.bootstrap_frames = variants[0].frames;
       Bootstrap(b, seg, &result, &statics, &start_pose, progress, nullptr);
     } else {
-      // One whole bootstrap per loss; the best end score wins (the same measure, (1 - IoU) + w RMS on the raw
-      // masks, each at the pose its own loss refines: as that loss will track). The bootstraps are independent
-      // (each reads its own frames; the segmenter is read-only), so they run on up to bootstrap_threads threads;
-      // the result does not depend on the thread count.
+      // One whole bootstrap per variant; the best end score wins (the same measure, (1 - IoU) + w RMS on the raw
+      // masks of the same frames (the largest frame count's), each at the pose its own loss refines: as that
+      // loss will track). The bootstraps are independent (each reads its own frames; the segmenter is
+      // read-only), so they run on up to bootstrap_threads threads; the result does not depend on the count.
+      int score_frames = 0;
+      for (const Variant& v : variants) score_frames = std::max(score_frames, v.frames);
+      if (frame_counts.size() == 1) score_frames = 0;  // all on their own (identical) frames
       struct Run {
         TrackSessionResult result;
         StaticObjectMask statics;
@@ -804,7 +834,7 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
         double score = 0;
         std::exception_ptr error;
       };
-      const size_t runs_n = o.bootstrap_losses.size();
+      const size_t runs_n = variants.size();
       std::vector<Run> runs;
       runs.reserve(runs_n);
       for (size_t k = 0; k < runs_n; ++k) {
@@ -813,15 +843,16 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
       }
       std::mutex progress_mutex;
       auto run_one = [&](size_t k) {
-        const std::string name = RobustLossName(o.bootstrap_losses[k]);
+        const std::string name = variant_name(variants[k]);
         auto tagged = [&](const std::string& line, bool final) {
           std::lock_guard<std::mutex> lock(progress_mutex);
-          progress(name + " bootstrap: " + line, final);
+          progress("bootstrap (" + name + "): " + line, final);
         };
         try {
           TrackSessionOptions b = o;
-          b.tracker.robust_loss = o.bootstrap_losses[k];
-          Bootstrap(b, seg, &runs[k].result, &runs[k].statics, &runs[k].pose, tagged, &runs[k].score);
+          b.tracker.robust_loss = variants[k].loss;
+          b.bootstrap_frames = variants[k].frames;
+          Bootstrap(b, seg, &runs[k].result, &runs[k].statics, &runs[k].pose, tagged, &runs[k].score, score_frames);
           tagged("end score " + std::to_string(runs[k].score), true);
         } catch (...) {
           runs[k].error = std::current_exception();
@@ -840,17 +871,18 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
       size_t best = 0;
       std::string notes;
       for (size_t k = 0; k < runs_n; ++k) {
-        notes += std::string("bootstrap with the ") + RobustLossName(o.bootstrap_losses[k]) + " loss: " +
-                 runs[k].result.summary.notes;
+        std::ostringstream score;
+        score << runs[k].score;
+        notes += "bootstrap with the " + variant_name(variants[k]) + ": " + runs[k].result.summary.notes +
+                 "end score " + score.str() + "; ";
         if (runs[k].score < runs[best].score) best = k;
       }
-      track_loss = o.bootstrap_losses[best];
+      track_loss = variants[best].loss;
       const std::string kept = result.summary.notes;
       result = std::move(runs[best].result);
-      result.summary.notes = kept;
+      result.summary.notes = kept + notes + "chosen: the " + variant_name(variants[best]) + "'s bootstrap. ";
       statics = std::move(runs[best].statics);
       start_pose = runs[best].pose;
-      result.summary.notes += notes + "chosen: the " + RobustLossName(track_loss) + " loss's bootstrap. ";
     }
     result.summary.notes += "bootstrap " + std::to_string(static_cast<int>(NowMs() - tb)) + " ms. ";
   }

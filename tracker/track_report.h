@@ -111,6 +111,9 @@ struct TrackSessionOptions {
   // Threads for those bootstraps (they are independent; the result is the same for any count). 0: one per
   // hardware thread (std::thread::hardware_concurrency), at most one per loss.
   int bootstrap_threads = 0;
+  // Frame counts of those bootstraps: each loss bootstraps on each count (empty: bootstrap_frames only). With
+  // more than one count every end score is measured on the frames of the largest.
+  std::vector<int> bootstrap_frame_variants;
   // Screening before that: the best bootstrap_screen posture candidates of frame 0 are re-ranked by the score
   // over all bootstrap frames (tracked from each candidate, raw masks). 0/1: off.
   int bootstrap_screen = 0;

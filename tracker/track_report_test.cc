@@ -232,5 +232,40 @@ TEST(TrackReport, UtrechtTrackingRobustLossOverridesTheBootstrapLoss) {
   }
 }
 
+// The bootstrap variants (TrackSessionOptions::bootstrap_losses x bootstrap_frame_variants) run on parallel
+// threads: every variant is in the notes with its end score, one is chosen, and the session is the same for
+// one thread and for two (the variants are independent).
+TEST(TrackReport, UtrechtBootstrapVariantsAreTheSameOnOneThreadAndOnTwo) {
+  const std::string dir = testing::UtrechtDir();
+  if (dir.empty()) GTEST_SKIP() << NoUtrechtMessage();
+  TrackSessionOptions o = UtrechtInputs(dir);
+  o.max_frames = 3;
+  o.max_background_frames = 20;
+  o.estimate_subject = false;  // short: the variants' plumbing only
+  o.posture.headings = 4;
+  o.posture.girths = {2.0};
+  o.bootstrap_losses = {RobustLoss::kHuber, RobustLoss::kCauchy};
+  o.bootstrap_frame_variants = {2, 1};
+  std::vector<TrackSessionResult> results;
+  for (int threads : {1, 2}) {
+    o.bootstrap_threads = threads;
+    results.push_back(RunTrackSession(o));
+    const TrackSessionResult& r = results.back();
+    ASSERT_EQ(r.frames.size(), 3u);
+    for (const char* v : {"huber loss, 2 frames: ", "cauchy loss, 2 frames: ", "huber loss, 1 frames: ",
+                          "cauchy loss, 1 frames: "})
+      EXPECT_NE(r.summary.notes.find(std::string("bootstrap with the ") + v), std::string::npos) << v << r.summary.notes;
+    EXPECT_NE(r.summary.notes.find("chosen: the " + r.summary.tracking_loss + " loss, "), std::string::npos)
+        << r.summary.notes;
+  }
+  EXPECT_EQ(results[0].summary.init_method, results[1].summary.init_method);
+  EXPECT_EQ(results[0].summary.subject_scale, results[1].summary.subject_scale);
+  EXPECT_EQ(results[0].summary.tracking_loss, results[1].summary.tracking_loss);
+  for (size_t f = 0; f < results[0].frames.size(); ++f) {
+    EXPECT_EQ(results[0].frames[f].rms_px, results[1].frames[f].rms_px) << "frame " << f;
+    EXPECT_TRUE(results[0].frames[f].pose.ToVector() == results[1].frames[f].pose.ToVector()) << "frame " << f;
+  }
+}
+
 }  // namespace
 }  // namespace conetrack::tracker
