@@ -7,6 +7,7 @@
 // this file parses arguments, loads the calibration (calib::LoadRig), puts the
 // rig in the tracker's z-up world, and writes the BVH with the daemon's pose
 // file writer (daemon/pose_files.h).
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -118,6 +119,23 @@ const char* kUsage =
     "  --quiet              no progress line\n";
 
 bool IsOption(const char* a) { return std::strncmp(a, "--", 2) == 0; }
+
+// The numbers of a comma-separated list ("1.5,2"), each > 0 (and an integer when `integers`). Empty when an item is
+// not (*bad = that item) or the list is empty (*bad empty).
+std::vector<double> PositiveList(const std::string& text, bool integers, std::string* bad) {
+  std::vector<double> out;
+  std::stringstream ss(text);
+  for (std::string item; std::getline(ss, item, ',');) {
+    char* end = nullptr;
+    const double v = std::strtod(item.c_str(), &end);
+    if (item.empty() || *end || !(v > 0) || (integers && v != std::floor(v))) {
+      *bad = item;
+      return {};
+    }
+    out.push_back(v);
+  }
+  return out;
+}
 
 int Fail(const std::string& msg) {
   std::fprintf(stderr, "conetrack track: %s\n(run `conetrack track --help` for the usage)\n", msg.c_str());
@@ -251,29 +269,17 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--static-remove") static_fill = false;
     else if (a == "--fit-axes") fit_axes = true;
     else if (a == "--extend-moves") extend_moves = true;
-    else if (a == "--girths") {
-      if (i + 1 >= argc) return Fail("--girths needs a comma-separated list of radius multipliers");
-      girths.clear();
-      std::stringstream ss(argv[++i]);
-      for (std::string g; std::getline(ss, g, ',');) {
-        char* end = nullptr;
-        const double v = std::strtod(g.c_str(), &end);
-        if (g.empty() || *end || !(v > 0)) return Fail("--girths: '" + g + "' is not a positive number");
-        girths.push_back(v);
-      }
-      if (girths.empty()) return Fail("--girths: empty list");
-    }
-    else if (a == "--bootstrap-frame-variants") {
-      if (i + 1 >= argc) return Fail("--bootstrap-frame-variants needs a comma-separated list of frame counts");
-      frame_variants.clear();
-      std::stringstream ss(argv[++i]);
-      for (std::string g; std::getline(ss, g, ',');) {
-        char* end = nullptr;
-        const long v = std::strtol(g.c_str(), &end, 10);
-        if (g.empty() || *end || v < 1) return Fail("--bootstrap-frame-variants: '" + g + "' is not a positive integer");
-        frame_variants.push_back(static_cast<int>(v));
-      }
-      if (frame_variants.empty()) return Fail("--bootstrap-frame-variants: empty list");
+    else if (a == "--girths" || a == "--bootstrap-frame-variants") {
+      const bool counts = a == "--bootstrap-frame-variants";
+      if (i + 1 >= argc)
+        return Fail(a + " needs a comma-separated list of " + (counts ? "frame counts" : "radius multipliers"));
+      std::string bad;
+      const std::vector<double> values = PositiveList(argv[++i], counts, &bad);
+      if (values.empty())
+        return Fail(a + ": " + (bad.empty() ? std::string("empty list")
+                                            : "'" + bad + "' is not a positive " + (counts ? "integer" : "number")));
+      if (counts) frame_variants.assign(values.begin(), values.end());
+      else girths = values;
     }
     else if (a == "--axes-groups") {
       if (i + 1 >= argc) return Fail("--axes-groups needs a comma-separated list of part groups");

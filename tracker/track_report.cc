@@ -880,7 +880,10 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
       track_loss = variants[best].loss;
       const std::string kept = result.summary.notes;
       result = std::move(runs[best].result);
-      result.summary.notes = kept + notes + "chosen: the " + variant_name(variants[best]) + "'s bootstrap. ";
+      result.summary.notes = kept + notes + "chosen: the " +
+                             (frame_counts.size() > 1 ? "bootstrap with the " + variant_name(variants[best])
+                                                      : variant_name(variants[best]) + "'s bootstrap") +
+                             ". ";
       statics = std::move(runs[best].statics);
       start_pose = runs[best].pose;
     }

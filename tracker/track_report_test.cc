@@ -255,7 +255,8 @@ TEST(TrackReport, UtrechtBootstrapVariantsAreTheSameOnOneThreadAndOnTwo) {
     for (const char* v : {"huber loss, 2 frames: ", "cauchy loss, 2 frames: ", "huber loss, 1 frames: ",
                           "cauchy loss, 1 frames: "})
       EXPECT_NE(r.summary.notes.find(std::string("bootstrap with the ") + v), std::string::npos) << v << r.summary.notes;
-    EXPECT_NE(r.summary.notes.find("chosen: the " + r.summary.tracking_loss + " loss, "), std::string::npos)
+    EXPECT_NE(r.summary.notes.find("chosen: the bootstrap with the " + r.summary.tracking_loss + " loss, "),
+              std::string::npos)
         << r.summary.notes;
   }
   EXPECT_EQ(results[0].summary.init_method, results[1].summary.init_method);
