@@ -190,7 +190,8 @@ struct EvalRun {
 struct EvalResult {
   std::string motion_name;
   EvalOptions options;
-  BodyModel tracking_model;         // the model tracked with (scaled to a BVH subject)
+  BodyModel tracking_model;         // the model tracked with (scaled to a BVH subject; the fitted one
+                                    // with subject_fit_frames)
   BodyModel render_model;           // with the shape mismatch
   // The shape mismatch's (length, radius) factor per part of the render model (SyntheticScene::part_scales).
   std::vector<std::pair<double, double>> render_part_scales;

@@ -5,7 +5,7 @@
 // textured background, with the realism knobs that make an evaluation honest:
 //  - body-shape mismatch: the RENDERED body differs from the tracking model
 //    (per part, seeded: lengths and radii scaled by factors drawn uniformly in
-//    [1 - m, 1 + m]);
+//    [1 - m, 1 + m]; optionally the same factors for both sides of a pair);
 //  - silhouette noise: smooth boundary jitter (a random displacement field of
 //    the outline, amplitude in pixels), holes inside the body and spurious
 //    blobs near it;

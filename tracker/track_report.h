@@ -109,7 +109,7 @@ struct TrackSessionOptions {
   // end score followed the outcome (not across other bootstrap variants); each loss costs one bootstrap (~18 s).
   std::vector<RobustLoss> bootstrap_losses;
   // Threads for those bootstraps (they are independent; the result is the same for any count). 0: one per
-  // hardware thread (std::thread::hardware_concurrency), at most one per loss.
+  // hardware thread (std::thread::hardware_concurrency), at most one per bootstrap (loss x frame count).
   int bootstrap_threads = 0;
   // Frame counts of those bootstraps: each loss bootstraps on each count (empty: bootstrap_frames only). With
   // more than one count every end score is measured on the frames of the largest.
