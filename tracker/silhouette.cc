@@ -52,6 +52,8 @@ void BackgroundModel::Clear() {
   sum_sq_.release();
   mean_.release();
   std_.release();
+  inv_std_.release();
+  ee_.release();
 }
 
 void BackgroundModel::AddFrame(const cv::Mat& image) {
@@ -90,6 +92,25 @@ void BackgroundModel::Finish() {
   sd.convertTo(std_, CV_32F);
   if (channels_ == 3) {
     cv::transform(mean_, mean_grey_, cv::Matx13f(0.114f, 0.587f, 0.299f));
+    // Classify()'s per-pixel constants: 1 / sigma_c and sum_c E_c^2 / sigma_c^2 (the same float operations, in
+    // the same order, as computed per frame before: the classes are bit-identical).
+    inv_std_.create(size_, CV_32FC3);
+    ee_.create(size_, CV_32FC1);
+    for (int y = 0; y < size_.height; ++y) {
+      const float* e = mean_.ptr<float>(y);
+      const float* sdv = std_.ptr<float>(y);
+      float* iw = inv_std_.ptr<float>(y);
+      float* ee = ee_.ptr<float>(y);
+      for (int x = 0; x < size_.width; ++x) {
+        float sum = 0;
+        for (int c = 0; c < 3; ++c) {
+          const float ec = e[3 * x + c], w = 1.f / sdv[3 * x + c];
+          iw[3 * x + c] = w;
+          sum += ec * ec * w * w;
+        }
+        ee[x] = sum;
+      }
+    }
   } else {
     mean_grey_ = mean_.clone();
   }
@@ -172,17 +193,19 @@ void BackgroundModel::Classify(const cv::Mat& image, cv::Mat* classes) const {
       const uint8_t* in = image.ptr<uint8_t>(y);
       const float* e = mean_.ptr<float>(y);
       const float* s = std_.ptr<float>(y);
+      const float* iw = inv_std_.ptr<float>(y);
+      const float* eerow = ee_.ptr<float>(y);
       uint8_t* out = classes->ptr<uint8_t>(y);
       for (int x = 0; x < size_.width; ++x) {
-        float d2 = 0, ie = 0, ee = 0, emax = 0, imax = 0;
+        float d2 = 0, ie = 0, emax = 0, imax = 0;
+        const float ee = eerow[x];
         float iv[3];
         for (int c = 0; c < 3; ++c) {
-          const float ic = in[3 * x + c] * inv_gain, ec = e[3 * x + c], w = 1.f / s[3 * x + c];
+          const float ic = in[3 * x + c] * inv_gain, ec = e[3 * x + c], w = iw[3 * x + c];
           iv[c] = ic;
           const float dc = (ic - ec) * w;
           d2 += dc * dc;
           ie += ic * ec * w * w;
-          ee += ec * ec * w * w;
           emax = std::max(emax, ec);
           imax = std::max(imax, ic);
         }

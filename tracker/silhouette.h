@@ -133,6 +133,7 @@ class BackgroundModel {
   bool ready_ = false;
   cv::Mat sum_, sum_sq_;      // CV_64FC(n) accumulators
   cv::Mat mean_, std_;        // CV_32FC(n)
+  cv::Mat inv_std_, ee_;      // colour: 1 / std (CV_32FC3) and sum_c E_c^2 / std_c^2 (CV_32FC1), for Classify
   cv::Mat mean_grey_;         // CV_32FC1: brightness of the mean (gain, NCC)
   cv::Mat mean_local_mean_, mean_local_std_;  // grey: local statistics of E (NCC)
   cv::Mat ignore_;
