@@ -183,6 +183,66 @@ TEST(Silhouette, CleanUpKeepsLargestBlobAndFillsHoles) {
   EXPECT_EQ(cv::countNonZero(mask(cv::Rect(100, 0, 100, 200))), 0);
 }
 
+// The colour classes against the formulas of silhouette.h evaluated here from mean() and stddev() (Classify reads
+// constants precomputed at Finish()): equal before and after set_options() changes min_sigma (Finish() again).
+TEST(Silhouette, ColourClassesFollowTheHorprasertFormulas) {
+  const cv::Size size(640, 480);  // MakeScene's person and shadow need it
+  const cv::Mat bg = TexturedBackground(size, 11);
+  cv::RNG rng(5);
+  std::vector<cv::Mat> empty;
+  for (int i = 0; i < 12; ++i) empty.push_back(AddNoise(bg, 3, &rng));
+  BackgroundModel model;
+  model.Learn(empty);
+  const Scene scene = MakeScene(bg, 0.9, &rng);
+  for (double min_sigma : {3.0, 7.0}) {
+    SilhouetteOptions o = model.options();
+    o.min_sigma = min_sigma;
+    model.set_options(o);
+    cv::Mat classes;
+    model.Classify(scene.image, &classes);
+    const float inv_gain = static_cast<float>(1.0 / model.EstimateGain(scene.image));
+    int mismatches = 0, foreground = 0, shadow = 0;
+    for (int y = 0; y < size.height; ++y)
+      for (int x = 0; x < size.width; ++x) {
+        const cv::Vec3b in = scene.image.at<cv::Vec3b>(y, x);
+        const cv::Vec3f e = model.mean().at<cv::Vec3f>(y, x), sd = model.stddev().at<cv::Vec3f>(y, x);
+        float d2 = 0, ie = 0, ee = 0, emax = 0, imax = 0, iv[3];
+        for (int c = 0; c < 3; ++c) {
+          const float ic = in[c] * inv_gain, w = 1.f / sd[c];
+          iv[c] = ic;
+          d2 += (ic - e[c]) * w * ((ic - e[c]) * w);
+          ie += ic * e[c] * w * w;
+          ee += e[c] * e[c] * w * w;
+          emax = std::max(emax, e[c]);
+          imax = std::max(imax, ic);
+        }
+        uint8_t expect = kSilhouetteBackground;
+        if (!(d2 < 3.f * static_cast<float>(o.bg_sigmas * o.bg_sigmas) ||
+              (emax < o.min_brightness && imax < o.min_brightness))) {
+          const float alpha = ie / ee;
+          float cd2 = 0, cda = 0, en = 0;
+          for (int c = 0; c < 3; ++c) {
+            const float r = iv[c] - alpha * e[c];
+            cd2 += (r / sd[c]) * (r / sd[c]);
+            cda += r * r;
+            en += e[c] * e[c];
+          }
+          const bool chroma = cd2 > 3.f * static_cast<float>(o.chroma_sigmas * o.chroma_sigmas) &&
+                              cda > static_cast<float>(o.chroma_abs * o.chroma_abs) * std::max(en, 1.f);
+          expect = chroma || alpha < o.shadow_min_ratio || alpha > o.highlight_max_ratio ? kSilhouetteForeground
+                                                                                          : kSilhouetteShadow;
+        }
+        mismatches += classes.at<uint8_t>(y, x) != expect;
+        foreground += expect == kSilhouetteForeground;
+        shadow += expect == kSilhouetteShadow;
+      }
+    // Float rounding may differ from the library's at a threshold: allow a handful of pixels, no more.
+    EXPECT_LE(mismatches, 3) << "min_sigma " << min_sigma;
+    EXPECT_GT(foreground, 200) << "min_sigma " << min_sigma;  // the person
+    EXPECT_GT(shadow, 20) << "min_sigma " << min_sigma;       // the cast shadow
+  }
+}
+
 TEST(Silhouette, IgnoreMaskAndBadInput) {
   const cv::Mat bg = Grey(TexturedBackground(cv::Size(320, 240), 5));
   BackgroundModel model;
