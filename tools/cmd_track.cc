@@ -120,15 +120,15 @@ const char* kUsage =
 
 bool IsOption(const char* a) { return std::strncmp(a, "--", 2) == 0; }
 
-// The numbers of a comma-separated list ("1.5,2"), each > 0 (and an integer when `integers`). Empty when an item is
-// not (*bad = that item) or the list is empty (*bad empty).
+// The numbers of a comma-separated list ("1.5,2"), each > 0 (and an integer up to 10^6 when `integers`). Empty when an
+// item is not (*bad = that item) or the list is empty (*bad empty).
 std::vector<double> PositiveList(const std::string& text, bool integers, std::string* bad) {
   std::vector<double> out;
   std::stringstream ss(text);
   for (std::string item; std::getline(ss, item, ',');) {
     char* end = nullptr;
     const double v = std::strtod(item.c_str(), &end);
-    if (item.empty() || *end || !(v > 0) || (integers && v != std::floor(v))) {
+    if (item.empty() || *end || !(v > 0) || (integers && (v != std::floor(v) || v > 1e6))) {
       *bad = item;
       return {};
     }
@@ -277,9 +277,13 @@ int RunTrack(int argc, char** argv) {
       const std::vector<double> values = PositiveList(argv[++i], counts, &bad);
       if (values.empty())
         return Fail(a + ": " + (bad.empty() ? std::string("empty list")
-                                            : "'" + bad + "' is not a positive " + (counts ? "integer" : "number")));
-      if (counts) frame_variants.assign(values.begin(), values.end());
-      else girths = values;
+                                            : "'" + bad + "' is not " + (counts ? "an integer in [1, 1000000]" : "a positive number")));
+      if (counts) {
+        frame_variants.clear();
+        for (double v : values) frame_variants.push_back(static_cast<int>(v));
+      } else {
+        girths = values;
+      }
     }
     else if (a == "--axes-groups") {
       if (i + 1 >= argc) return Fail("--axes-groups needs a comma-separated list of part groups");
