@@ -86,11 +86,9 @@ SyntheticScene::SyntheticScene(const BodyModel& tracking_model, const calib::Rig
       part_scales_[p] = {ls, rs};
     }
     if (options.shape_mismatch_symmetric)
-      for (int p = 0; p < tracking_model.num_parts(); ++p) {
-        const std::string& name = tracking_model.parts()[p].name;
-        const int mirror = name.rfind("l_", 0) == 0 ? tracking_model.PartIndex("r_" + name.substr(2)) : -1;
-        if (mirror >= 0) part_scales_[p] = part_scales_[mirror];
-      }
+      for (int p = 0; p < tracking_model.num_parts(); ++p)
+        if (tracking_model.parts()[p].name.rfind("l_", 0) == 0)
+          part_scales_[p] = part_scales_[tracking_model.MirrorPart(p)];
     for (int p = 0; p < tracking_model.num_parts(); ++p)
       render_model_ = render_model_.WithPartScale(p, part_scales_[p].first, part_scales_[p].second);
   }
