@@ -20,6 +20,7 @@
 #include "calib/rig_io.h"
 #include "command.h"
 #include "daemon/pose_files.h"
+#include "tracker/pose_table.h"
 #include "tracker/track_report.h"
 
 namespace {
@@ -31,7 +32,8 @@ const char* kUsage =
     "                       [--frames N] [--masks M1 M2 ...] --report DIR [options]\n"
     "\n"
     "Tracks a recorded multi-view video with the calibrated rig and writes a report folder\n"
-    "(summary.json, frames.csv, poses.csv, poses.bvh, contact_sheet.png, overlays.avi, body_views.png).\n"
+    "(summary.json, frames.csv, poses.csv, poses.bvh, contact_sheet.png, overlays.avi, body_views.png,\n"
+    "subject.body: the fitted model, for --model of a later run of the same subject).\n"
     "\n"
     "  --videos V...        one input per camera, in calibration order: video files, image files or\n"
     "                       printf-style image sequences (frame_%04d.png), as OpenCV's VideoCapture reads them\n"
@@ -49,6 +51,11 @@ const char* kUsage =
     "  --height M           standing height of the subject (m): scales the model before anything else\n"
     "  --scale-range A B    overall scale searched by the subject fit (default 0.8 1.2)\n"
     "  --bootstrap-frames N frames used for initialisation, static objects and subject fit (default 8)\n"
+    "  --start-pose FILE[:FRAME]  start from this pose instead of the automatic initialisation: the row of\n"
+    "                       FRAME (default: the first row) of a pose table of the same body model (an earlier\n"
+    "                       report's poses.csv, a daemon session's poses.tsv); static objects, subject fit and\n"
+    "                       hull shape follow as usual. With that report's subject.body as --model and\n"
+    "                       --no-subject-fit --no-hull-shape, a take is re-tracked without any bootstrap search\n"
     "  --no-subject-fit     do not estimate the subject's scale from the first frames\n"
     "  --no-part-fit        estimate the overall scale only (no per-part lengths / radii)\n"
     "  --no-posture-init    use the tracker's initializer only (no posture templates)\n"
@@ -144,7 +151,7 @@ int Fail(const std::string& msg) {
 
 int RunTrack(int argc, char** argv) {
   std::vector<std::string> videos, calibs, backgrounds, masks;
-  std::string report, world_up = "auto", model_file;
+  std::string report, world_up = "auto", model_file, start_pose_spec;
   int frames = 0, bg_frames = 0, contact_every = 25, video_frames = -1;
   bool subject_fit = true, static_model = true, quiet = false, part_fit = true, posture_init = true;
   const tracker::TrackSessionOptions defaults = tracker::TrackSessionDefaults();
@@ -225,6 +232,7 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--report" && i + 1 < argc) report = argv[++i];
     else if (a == "--world-up" && i + 1 < argc) world_up = argv[++i];
     else if (a == "--model" && i + 1 < argc) model_file = argv[++i];
+    else if (a == "--start-pose" && i + 1 < argc) start_pose_spec = argv[++i];
     else if (a == "--frames") { if (!integer(i, "--frames", &frames)) return 2; }
     else if (a == "--background-frames") { if (!integer(i, "--background-frames", &bg_frames)) return 2; }
     else if (a == "--contact-every") { if (!integer(i, "--contact-every", &contact_every)) return 2; }
@@ -363,6 +371,12 @@ int RunTrack(int argc, char** argv) {
     o.rig = tracker::RigInZUpWorld(rig, tracker::ZUpFromWorld(up));
     if (!model_file.empty()) o.model = tracker::BodyModel::Load(model_file);
     if (height > 0) o.model = o.model.Scaled(height);
+    if (!start_pose_spec.empty()) {
+      int frame = -1;
+      const std::string path = tracker::SplitPoseSpec(start_pose_spec, &frame);
+      o.start_pose = tracker::ReadPoseFromTable(path, frame, o.model);
+      o.start_pose_source = start_pose_spec;
+    }
   } catch (const std::exception& e) {
     return Fail(e.what());
   }

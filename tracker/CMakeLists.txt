@@ -25,6 +25,7 @@ target_sources(conetrack_tracker PRIVATE
   subject_fit.cc
   posture_init.cc
   track_report.cc
+  pose_table.cc
   hull_carve.cc
   hull_shape.cc
 )
@@ -34,7 +35,7 @@ if(TARGET opencv_video)
 endif()
 target_link_libraries(conetrack_tracker PRIVATE nlohmann_json::nlohmann_json)
 conetrack_test(NAME tracker_silhouette_test SOURCES silhouette_test.cc LIBS conetrack_tracker TIMEOUT 120)
-conetrack_test(NAME tracker_track_report_test SOURCES track_report_test.cc hull_shape_test.cc
+conetrack_test(NAME tracker_track_report_test SOURCES track_report_test.cc hull_shape_test.cc pose_table_test.cc
                LIBS conetrack_tracker nlohmann_json::nlohmann_json TIMEOUT 300)
 conetrack_test(NAME tracker_track_report_utrecht_test SOURCES utrecht_accuracy_test.cc LIBS conetrack_tracker
                TIMEOUT 300)

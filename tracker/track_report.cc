@@ -362,6 +362,7 @@ std::string SummaryJson(const TrackSessionResult& r) {
   j["tracking_loss"] = s.tracking_loss;
   j["static_object_area_px"] = s.static_object_area_px;
   j["model_height_m"] = r.model.height_m();
+  if (!r.frames.empty() && r.frames.front().tracked) j["subject_model"] = "subject.body";
   j["fps"] = r.fps;
   j["tracked"] = !r.frames.empty() && r.frames.front().tracked;
   j["notes"] = s.notes;
@@ -491,7 +492,11 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
   };
   std::vector<Start> starts;  // starts[0]: the best on frame 0; then other posture candidates
   const int num_starts = std::max({1, o.bootstrap_candidates, o.bootstrap_select});
-  {
+  if (o.start_pose) {
+    // A given start (e.g. a frame of an earlier run): no initialisation; the rest of the bootstrap as usual.
+    starts.push_back({model, *o.start_pose, 1.0, "given start pose (" + o.start_pose_source + ")"});
+    log << "start pose given: " << o.start_pose_source << "; ";
+  } else {
     Tracker t(model, rig, o.tracker);
     const FrameResult r = t.Track(observed[0]);
     double iou = 0;
@@ -1139,6 +1144,14 @@ TrackSessionResult RunTrackSession(const TrackSessionOptions& o) {
       cv::vconcat(rows, bv);
       cv::imwrite(d + "/body_views.png", bv);
       result.files.push_back(d + "/body_views.png");
+      // The model the frames were tracked with (after the subject fit and the hull shape): `--model` of a later
+      // run of the same subject (with --no-subject-fit) starts from it.
+      std::ofstream model_file(d + "/subject.body");
+      std::string text = result.model.ToText();
+      text.insert(text.find('\n') + 1, "# the subject model fitted by conetrack track: " + result.summary.init_method + "\n");
+      model_file << text;
+      if (!model_file) throw std::runtime_error(d + "/subject.body: cannot write");
+      result.files.push_back(d + "/subject.body");
     }
     std::ofstream(d + "/summary.json") << SummaryJson(result);
   }

@@ -17,6 +17,8 @@
 //                  (green), fitted model outline (red)
 //   overlays.avi   MJPG video of the same overlays (all frames, views tiled)
 //   body_views.png the fitted body from above and from the side at a few frames
+//   subject.body   the model tracked with (subject fit and hull shape applied),
+//                  in the model file format: `--model` of a later run
 //   silhouette_*.png  learnt background and first masks (diagnostics)
 //
 // World frame: the tracker's body model is z-up (body_model.h). A rig whose
@@ -93,6 +95,12 @@ struct TrackSessionOptions {
   //  initialisation (the tracker's own initializer and the posture templates, best IoU/RMS score wins),
   //  static-object mask (the chair), subject scale / part groups; then tracking starts at frame 0.
   int bootstrap_frames = 8;
+  // A known pose of frame 0 (of `model`, in the z-up world), e.g. read from an earlier run's poses.csv
+  // (pose_table.h): the bootstrap skips the initialisation (initializer, posture templates, start selection)
+  // and starts there; static objects, subject fit and hull shape follow as configured. start_pose_source names
+  // it in the notes and in init_method.
+  std::optional<Pose> start_pose;
+  std::string start_pose_source;
   // The tracker's silhouette-coverage test and chain re-fits (TrackerOptions::coverage_lost_fraction) during
   // the bootstrap's many candidate fits; off: ~5x faster bootstrap (tracking keeps o.tracker's setting).
   bool bootstrap_coverage = false;

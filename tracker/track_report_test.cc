@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "calib/rig_io.h"
+#include "tracker/pose_table.h"
 #include "tracker/utrecht_test_data.h"
 #include "tracker/silhouette.h"
 #include "tracker/subject_fit.h"
@@ -191,12 +192,13 @@ TEST(TrackReport, UtrechtShortSession) {
   EXPECT_NE(r.summary.notes.find("bootstrap with the cauchy loss: "), std::string::npos) << r.summary.notes;
   EXPECT_NE(r.summary.notes.find("loss's bootstrap."), std::string::npos) << r.summary.notes;
   for (const char* f : {"summary.json", "frames.csv", "poses.csv", "contact_sheet.png", "mismatch_sheet.png",
-                        "overlays.avi", "body_views.png", "silhouette_cam1_f0.png", "prediction_cam1_f0.png"})
+                        "overlays.avi", "body_views.png", "silhouette_cam1_f0.png", "prediction_cam1_f0.png",
+                        "subject.body"})
     EXPECT_TRUE(fs::exists(o.report_dir + "/" + f)) << f;
   std::ifstream in(o.report_dir + "/summary.json");
   const nlohmann::json j = nlohmann::json::parse(in);
   for (const char* k : {"frames", "lost_frames", "median_rms_px", "max_rms_px", "median_iou", "p99_joint_step_mm",
-                        "ms_per_frame", "subject_scale", "init_method", "tracking_loss"})
+                        "ms_per_frame", "subject_scale", "init_method", "tracking_loss", "subject_model"})
     EXPECT_TRUE(j.contains(k)) << k;
   EXPECT_EQ(j["frames"], 10);
   // The chosen bootstrap's loss also tracks the frames.
@@ -211,6 +213,58 @@ TEST(TrackReport, UtrechtShortSession) {
   int lines = 0;
   for (std::string line; std::getline(csv, line);) ++lines;
   EXPECT_EQ(lines, 11);
+}
+
+// Re-tracking a take from an earlier report (`conetrack track --model DIR/subject.body --start-pose
+// DIR/poses.csv:0 --no-subject-fit --no-hull-shape`): the report's subject.body reads back as the model the first
+// run tracked with, the bootstrap starts at the given pose (no initialisation), and frame 0 is fitted where the
+// first run fitted it.
+TEST(TrackReport, UtrechtStartsFromAnEarlierReportsPoseAndModel) {
+  const std::string dir = testing::UtrechtDir();
+  if (dir.empty()) GTEST_SKIP() << NoUtrechtMessage();
+  TrackSessionOptions o = UtrechtInputs(dir);
+  o.max_frames = 3;
+  o.max_background_frames = 20;
+  o.bootstrap_frames = 2;
+  o.estimate_parts = false;
+  o.subject_fit.scale_steps = 3;
+  o.posture.headings = 4;
+  o.posture.girths = {1.75};
+  o.write_video = false;
+  o.report_dir = (fs::temp_directory_path() / "conetrack_utrecht_start_test").string();
+  fs::remove_all(o.report_dir);
+  const TrackSessionResult first = RunTrackSession(o);
+  ASSERT_EQ(first.frames.size(), 3u);
+
+  TrackSessionOptions again = o;
+  again.model = BodyModel::Load(o.report_dir + "/subject.body");
+  EXPECT_EQ(again.model.ToText(), first.model.ToText());
+  again.start_pose = ReadPoseFromTable(o.report_dir + "/poses.csv", 0, again.model);
+  again.start_pose_source = "poses.csv:0";
+  again.estimate_subject = false;
+  again.report_dir.clear();
+  const TrackSessionResult second = RunTrackSession(again);
+  ASSERT_EQ(second.frames.size(), 3u);
+  EXPECT_EQ(second.summary.init_method, "given start pose (poses.csv:0)");
+  EXPECT_NE(second.summary.notes.find("start pose given: poses.csv:0"), std::string::npos) << second.summary.notes;
+  EXPECT_EQ(second.summary.notes.find("posture template"), std::string::npos) << second.summary.notes;
+  EXPECT_EQ(second.model.ToText(), first.model.ToText());
+  // The static objects are estimated again from the given pose and frame 0 is fitted again, so the weakly held
+  // arms and head may settle elsewhere (measured with these 2 bootstrap frames: head joint 78 mm, arms 19-44 mm);
+  // the trunk and legs stay (2-12 mm).
+  std::string moved;
+  for (size_t j = 0; j < first.frames[0].joints_in_world.size(); ++j) {
+    const double d = 1000 * (first.frames[0].joints_in_world[j] - second.frames[0].joints_in_world[j]).norm();
+    const std::string& part = first.model.parts()[j].name;
+    moved += part + " " + std::to_string(static_cast<int>(std::lround(d))) + " mm, ";
+    if (part == "pelvis" || part == "abdomen" || part == "thorax" || part.find("thigh") != std::string::npos ||
+        part.find("shin") != std::string::npos) {
+      EXPECT_LT(d, 20.0) << part;
+    }
+  }
+  EXPECT_LT(second.frames[0].rms_px, first.frames[0].rms_px + 0.3);
+  std::printf("start pose: frame 0 RMS %.3f px (first run %.3f); joint centres moved: %s\n", second.frames[0].rms_px,
+              first.frames[0].rms_px, moved.c_str());
 }
 
 // `conetrack track --track-robust LOSS` (TrackSessionOptions::tracking_robust_loss): the per-frame tracking uses
