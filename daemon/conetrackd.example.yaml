@@ -69,6 +69,9 @@ tracker:
   init_small_twist: true  # initialisation: re-fit each forearm from its mirrored twist branch and from twist 0,
                           # keep the smaller twist among equally good fits (+100-150 ms); false: off
   coverage_recovery: true # re-fit limbs / re-initialise on such a frame (0.1-1.5 s); false: only flag it
+  rms_jump_recovery: 0    # also on a fit whose RMS jumps above this factor x the running RMS (>= 1; e.g. 2.5: a
+                          # fast arm stretch the prediction misses), inline: needs async_recovery: false (below);
+                          # 0: off (measured neutral, tracker/BENCHMARKS.md, daemon/README.md)
   async_recovery: true    # run that recovery off the tracking thread, re-track the sets tracked meanwhile
                           # (catch-up) and hand the pose over when it explains more; false: inline (stalls)
   async_reinitialise: false  # with async_recovery: re-initialise after a loss in the worker too (sets published

@@ -271,10 +271,21 @@ DaemonConfig ParseConfig(const std::string& yaml_text, const std::string& source
     t.Read("twist_soft_limit", &cfg.tracker.twist_soft_limit, 0, 1e7);
     t.Read("init_small_twist", &cfg.tracker.init_small_twist);
     t.Read("coverage_recovery", &cfg.tracker.coverage_recovery);
+    t.Read("rms_jump_recovery", &cfg.tracker.rms_jump_recovery, 0, 100);
+    if (cfg.tracker.rms_jump_recovery > 0 && cfg.tracker.rms_jump_recovery < 1)
+      t.Fail(t.node()["rms_jump_recovery"], "tracker.rms_jump_recovery",
+             "0 (off) or a factor of at least 1 (of the running RMS)",
+             Section::Describe(t.node()["rms_jump_recovery"]));
     t.Read("async_recovery", &cfg.tracker.async_recovery);
     t.Read("async_reinitialise", &cfg.tracker.async_reinitialise);
     t.Read("recovery_buffer", &cfg.tracker.recovery_buffer, 1, 100000);
     t.ReadChoice("init", &cfg.tracker.init, {"silhouettes", "ground_truth"});
+    // The off-thread recovery (daemon/async_recovery.h) handles coverage failures only: its worker starts from the
+    // flagged pose without the main tracker's running RMS, so a residual jump is recovered inline or not at all.
+    if (cfg.tracker.rms_jump_recovery > 0 && cfg.tracker.async_recovery)
+      t.Fail(t.node()["rms_jump_recovery"] ? t.node()["rms_jump_recovery"] : t.node()["async_recovery"],
+             "tracker.rms_jump_recovery", "0 while tracker.async_recovery is true (the residual-jump recovery "
+             "runs inline: set async_recovery: false)", Section::Describe(t.node()["rms_jump_recovery"]));
     if (cfg.tracker.init == "ground_truth" && !cfg.rig.simulated)
       t.Fail(t.node()["init"], "tracker.init",
              "\"silhouettes\" for a rig of real cameras (ground truth exists only in simulation)", "'ground_truth'");
@@ -408,7 +419,8 @@ std::string ConfigToYaml(const DaemonConfig& c) {
     << YAML::Key << "twist_soft_limit" << YAML::Value << c.tracker.twist_soft_limit
     << YAML::Key << "init_small_twist" << YAML::Value << c.tracker.init_small_twist
     << YAML::Key << "coverage_recovery" << YAML::Value
-    << c.tracker.coverage_recovery << YAML::Key << "async_recovery" << YAML::Value << c.tracker.async_recovery
+    << c.tracker.coverage_recovery << YAML::Key << "rms_jump_recovery" << YAML::Value << c.tracker.rms_jump_recovery
+    << YAML::Key << "async_recovery" << YAML::Value << c.tracker.async_recovery
     << YAML::Key << "async_reinitialise" << YAML::Value << c.tracker.async_reinitialise
     << YAML::Key << "recovery_buffer" << YAML::Value << c.tracker.recovery_buffer << YAML::Key << "init" << YAML::Value
     << c.tracker.init << YAML::EndMap;

@@ -115,6 +115,12 @@ struct TrackerConfig {
   // On such a frame: re-fit the least supported limb chains / re-initialise (0.05-1.5 s; off the tracking
   // thread with async_recovery, else inline on that frame), or false: only flag it.
   bool coverage_recovery = true;
+  // Recovery on a residual jump below the loss (TrackerOptions::rms_jump_recovery_factor): a fit whose RMS exceeds
+  // this factor times the running RMS (at least 0.2 px) gets the limb re-fits of a coverage failure, kept when they
+  // explain more (a fast arm stretch the prediction misses). 0 (default): off, as measured neutral on the clean CMU
+  // runs (tracker/BENCHMARKS.md "Session 9", V2); otherwise at least 1. Inline only: requires async_recovery false
+  // (the off-thread worker starts from the flagged pose without the main tracker's running RMS).
+  double rms_jump_recovery = 0;
   // Run those recoveries off the tracking thread (daemon/async_recovery.h): the main tracker keeps tracking
   // every set from its own pose while a worker recovers the flagged frame, re-tracks the frames tracked
   // meanwhile and hands its pose over when it explains more. false: inline, stalling the tracker thread.

@@ -49,6 +49,8 @@ TEST(Config, RoundTripsThroughYaml) {
   c.tracker.twist_soft_limit = 250;
   c.tracker.init_small_twist = false;
   c.tracker.coverage_recovery = false;
+  c.tracker.rms_jump_recovery = 2.5;
+  c.tracker.async_recovery = false;
   c.outputs.tcp_port = 9001;
   c.outputs.control_socket_mode = 0600;
   c.rig.cameras.push_back({"left", "aravis", "Basler-123", {{"exposure_us", "4000"}}});
@@ -62,6 +64,7 @@ TEST(Config, RoundTripsThroughYaml) {
   EXPECT_DOUBLE_EQ(d.tracker.twist_soft_limit, 250);
   EXPECT_FALSE(d.tracker.init_small_twist);
   EXPECT_FALSE(d.tracker.coverage_recovery);
+  EXPECT_DOUBLE_EQ(d.tracker.rms_jump_recovery, 2.5);
   EXPECT_EQ(ConfigToYaml(c).find("0000000"), std::string::npos) << "doubles printed with noise digits";
   EXPECT_EQ(d.outputs.tcp_port, 9001);
   EXPECT_EQ(d.outputs.control_socket_mode, 0600);
@@ -84,6 +87,17 @@ TEST(Config, OutOfRange) {
   EXPECT_NE(e.find("[0, 65535]"), std::string::npos) << e;
   e = ErrorOf("trigger:\n  fps: -3\n");
   EXPECT_NE(e.find("trigger.fps"), std::string::npos) << e;
+  // The residual-jump factor is 0 (off) or at least 1: below 1 every frame would be a jump.
+  e = ErrorOf("tracker:\n  rms_jump_recovery: 0.5\n");
+  EXPECT_NE(e.find("test.yaml:2: key 'tracker.rms_jump_recovery': expected 0 (off) or a factor of at least 1"),
+            std::string::npos) << e;
+  EXPECT_NE(ErrorOf("tracker:\n  rms_jump_recovery: -1\n").find("[0, 100]"), std::string::npos);
+  EXPECT_EQ(LoadDefaultConfig().tracker.rms_jump_recovery, 0);
+  EXPECT_EQ(ParseConfig("tracker:\n  rms_jump_recovery: 2.5\n  async_recovery: false\n", "t.yaml")
+                .tracker.rms_jump_recovery, 2.5);
+  e = ErrorOf("tracker:\n  rms_jump_recovery: 2.5\n");  // the off-thread recovery is on by default
+  EXPECT_NE(e.find("test.yaml:2: key 'tracker.rms_jump_recovery': expected 0 while tracker.async_recovery is true"),
+            std::string::npos) << e;
 }
 
 TEST(Config, UnknownKeyIsReportedWithLine) {

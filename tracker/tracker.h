@@ -161,7 +161,7 @@ struct TrackerOptions {
   // 15 clean initialisation runs (BENCHMARKS.md "Session 9", V2) it fires on 05_04 only and is neutral in sum
   // (angle 53.60 -> 53.64 deg, MPJPE 88.4 -> 88.1 mm; 05_04 from frame 0 4.44 -> 3.99 deg, from frame 30 4.18 ->
   // 4.68), never on the noisy clips (running RMS ~1 px); tracker_test shows the mechanism. With coverage_recovery
-  // false the jump is only flagged (FrameResult::rms_jump). The daemon has no key for it (off there).
+  // false the jump is only flagged (FrameResult::rms_jump). The daemon's key: tracker.rms_jump_recovery (inline only).
   double rms_jump_recovery_factor = 0;
   double rms_jump_recovery_floor_px = 0.2;
   int min_points = 60;               // fewer visible contour points than this: lost
