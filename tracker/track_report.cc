@@ -17,6 +17,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
@@ -377,12 +378,16 @@ struct Segmenter {
   std::vector<BackgroundModel> models;  // empty when masks are given
   std::vector<cv::Mat> static_masks;    // per camera: static foreground (chair), may be empty
 
+  // One camera per task on OpenCV's thread pool (BackgroundModel::Segment is const and the models are per camera,
+  // so the masks do not depend on the threads); cv::setNumThreads(1) makes it serial.
   void Run(const std::vector<cv::Mat>& inputs, std::vector<cv::Mat>* masks) const {
     masks->resize(inputs.size());
-    for (size_t c = 0; c < inputs.size(); ++c) {
-      if (models.empty()) (*masks)[c] = ToMask(inputs[c]);
-      else models[c].Segment(inputs[c], &(*masks)[c]);
-    }
+    cv::parallel_for_(cv::Range(0, static_cast<int>(inputs.size())), [&](const cv::Range& range) {
+      for (int c = range.start; c < range.end; ++c) {
+        if (models.empty()) (*masks)[c] = ToMask(inputs[c]);
+        else models[c].Segment(inputs[c], &(*masks)[c]);
+      }
+    });
   }
 };
 

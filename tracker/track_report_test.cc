@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "calib/rig_io.h"
@@ -265,6 +266,32 @@ TEST(TrackReport, UtrechtStartsFromAnEarlierReportsPoseAndModel) {
   EXPECT_LT(second.frames[0].rms_px, first.frames[0].rms_px + 0.3);
   std::printf("start pose: frame 0 RMS %.3f px (first run %.3f); joint centres moved: %s\n", second.frames[0].rms_px,
               first.frames[0].rms_px, moved.c_str());
+}
+
+// The cameras' silhouettes run on OpenCV's thread pool (one camera per task): the masks and the session do not
+// depend on the thread count.
+TEST(TrackReport, UtrechtSilhouettesAreTheSameOnOneThreadAndOnAll) {
+  const std::string dir = testing::UtrechtDir();
+  if (dir.empty()) GTEST_SKIP() << NoUtrechtMessage();
+  TrackSessionOptions o = UtrechtInputs(dir);
+  o.max_frames = 4;
+  o.max_background_frames = 20;
+  o.bootstrap_frames = 2;
+  o.estimate_subject = false;
+  o.posture.headings = 4;
+  o.posture.girths = {2.0};
+  const int threads = cv::getNumThreads();
+  cv::setNumThreads(1);
+  const TrackSessionResult one = RunTrackSession(o);
+  cv::setNumThreads(threads);
+  const TrackSessionResult all = RunTrackSession(o);
+  ASSERT_EQ(one.frames.size(), 4u);
+  ASSERT_EQ(all.frames.size(), 4u);
+  for (size_t f = 0; f < one.frames.size(); ++f) {
+    EXPECT_EQ(one.frames[f].mask_area_px, all.frames[f].mask_area_px) << "frame " << f;
+    EXPECT_EQ(one.frames[f].iou_per_camera, all.frames[f].iou_per_camera) << "frame " << f;
+    EXPECT_TRUE(one.frames[f].pose.ToVector() == all.frames[f].pose.ToVector()) << "frame " << f;
+  }
 }
 
 // `conetrack track --track-robust LOSS` (TrackSessionOptions::tracking_robust_loss): the per-frame tracking uses
