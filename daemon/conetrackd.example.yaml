@@ -72,6 +72,8 @@ tracker:
   rms_jump_recovery: 0    # also on a fit whose RMS jumps above this factor x the running RMS (>= 1; e.g. 2.5: a
                           # fast arm stretch the prediction misses), inline: needs async_recovery: false (below);
                           # 0: off (measured neutral, tracker/BENCHMARKS.md, daemon/README.md)
+  second_start: 1.1       # a fit from the constant-velocity prediction ending above this factor x the running RMS
+                          # is fitted again from the previous pose, the lower RMS kept (>= 1); 0: off
   async_recovery: true    # run that recovery off the tracking thread, re-track the sets tracked meanwhile
                           # (catch-up) and hand the pose over when it explains more; false: inline (stalls)
   async_reinitialise: false  # with async_recovery: re-initialise after a loss in the worker too (sets published

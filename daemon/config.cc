@@ -272,6 +272,10 @@ DaemonConfig ParseConfig(const std::string& yaml_text, const std::string& source
     t.Read("init_small_twist", &cfg.tracker.init_small_twist);
     t.Read("coverage_recovery", &cfg.tracker.coverage_recovery);
     t.Read("rms_jump_recovery", &cfg.tracker.rms_jump_recovery, 0, 100);
+    t.Read("second_start", &cfg.tracker.second_start, 0, 100);
+    if (cfg.tracker.second_start > 0 && cfg.tracker.second_start < 1)
+      t.Fail(t.node()["second_start"], "tracker.second_start", "0 (off) or a factor of at least 1 (of the running RMS)",
+             Section::Describe(t.node()["second_start"]));
     if (cfg.tracker.rms_jump_recovery > 0 && cfg.tracker.rms_jump_recovery < 1)
       t.Fail(t.node()["rms_jump_recovery"], "tracker.rms_jump_recovery",
              "0 (off) or a factor of at least 1 (of the running RMS)",
@@ -420,6 +424,7 @@ std::string ConfigToYaml(const DaemonConfig& c) {
     << YAML::Key << "init_small_twist" << YAML::Value << c.tracker.init_small_twist
     << YAML::Key << "coverage_recovery" << YAML::Value
     << c.tracker.coverage_recovery << YAML::Key << "rms_jump_recovery" << YAML::Value << c.tracker.rms_jump_recovery
+    << YAML::Key << "second_start" << YAML::Value << c.tracker.second_start
     << YAML::Key << "async_recovery" << YAML::Value << c.tracker.async_recovery
     << YAML::Key << "async_reinitialise" << YAML::Value << c.tracker.async_reinitialise
     << YAML::Key << "recovery_buffer" << YAML::Value << c.tracker.recovery_buffer << YAML::Key << "init" << YAML::Value

@@ -121,6 +121,11 @@ struct TrackerConfig {
   // runs (tracker/BENCHMARKS.md "Session 9", V2); otherwise at least 1. Inline only: requires async_recovery false
   // (the off-thread worker starts from the flagged pose without the main tracker's running RMS).
   double rms_jump_recovery = 0;
+  // Second start on a poor fit (TrackerOptions::second_start_rms_factor): a fit from the constant-velocity prediction
+  // that ends above this factor times the running RMS is fitted again from the previous pose, the lower RMS kept.
+  // 0: off; otherwise at least 1. Quick-start demo (daemon/README.md): error vs truth mean 2.0 -> 1.9 mm, tracker
+  // p99 per set 20.5 -> 34 ms. Sessions recorded before the key existed replay with 0.
+  double second_start = 1.1;
   // Run those recoveries off the tracking thread (daemon/async_recovery.h): the main tracker keeps tracking
   // every set from its own pose while a worker recovers the flagged frame, re-tracks the frames tracked
   // meanwhile and hands its pose over when it explains more. false: inline, stalling the tracker thread.

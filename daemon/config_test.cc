@@ -50,6 +50,7 @@ TEST(Config, RoundTripsThroughYaml) {
   c.tracker.init_small_twist = false;
   c.tracker.coverage_recovery = false;
   c.tracker.rms_jump_recovery = 2.5;
+  c.tracker.second_start = 1.5;
   c.tracker.async_recovery = false;
   c.outputs.tcp_port = 9001;
   c.outputs.control_socket_mode = 0600;
@@ -65,6 +66,7 @@ TEST(Config, RoundTripsThroughYaml) {
   EXPECT_FALSE(d.tracker.init_small_twist);
   EXPECT_FALSE(d.tracker.coverage_recovery);
   EXPECT_DOUBLE_EQ(d.tracker.rms_jump_recovery, 2.5);
+  EXPECT_DOUBLE_EQ(d.tracker.second_start, 1.5);
   EXPECT_EQ(ConfigToYaml(c).find("0000000"), std::string::npos) << "doubles printed with noise digits";
   EXPECT_EQ(d.outputs.tcp_port, 9001);
   EXPECT_EQ(d.outputs.control_socket_mode, 0600);
@@ -93,6 +95,8 @@ TEST(Config, OutOfRange) {
             std::string::npos) << e;
   EXPECT_NE(ErrorOf("tracker:\n  rms_jump_recovery: -1\n").find("[0, 100]"), std::string::npos);
   EXPECT_EQ(LoadDefaultConfig().tracker.rms_jump_recovery, 0);
+  EXPECT_NE(ErrorOf("tracker:\n  second_start: 0.9\n").find("tracker.second_start': expected 0 (off) or a factor"),
+            std::string::npos);
   EXPECT_EQ(ParseConfig("tracker:\n  rms_jump_recovery: 2.5\n  async_recovery: false\n", "t.yaml")
                 .tracker.rms_jump_recovery, 2.5);
   e = ErrorOf("tracker:\n  rms_jump_recovery: 2.5\n");  // the off-thread recovery is on by default

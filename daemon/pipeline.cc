@@ -532,6 +532,7 @@ nlohmann::json Pipeline::Reload(const DaemonConfig& c) {
       differs(c.tracker.init_small_twist, config_.tracker.init_small_twist) ||
       differs(c.tracker.coverage_recovery, config_.tracker.coverage_recovery) ||
       differs(c.tracker.rms_jump_recovery, config_.tracker.rms_jump_recovery) ||
+      differs(c.tracker.second_start, config_.tracker.second_start) ||
       differs(c.tracker.async_recovery, config_.tracker.async_recovery) ||
       differs(c.tracker.async_reinitialise, config_.tracker.async_reinitialise) ||
       differs(c.tracker.recovery_buffer, config_.tracker.recovery_buffer))

@@ -351,6 +351,8 @@ bool ConfigFromSession(const std::string& session_dir, DaemonConfig* config, std
     if (yaml.find("twist_soft_limit") == std::string::npos) config->tracker.twist_soft_limit = 0;
     // ... and those recorded before tracker.init_small_twist existed kept the initializer's twist branch.
     if (yaml.find("init_small_twist") == std::string::npos) config->tracker.init_small_twist = false;
+    // ... and those recorded before tracker.second_start existed fitted once from the prediction.
+    if (yaml.find("second_start") == std::string::npos) config->tracker.second_start = 0;
   } catch (const std::exception& e) {
     *error = std::string(e.what());
     return false;

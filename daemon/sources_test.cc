@@ -109,6 +109,9 @@ TEST(ConfigFromSession, OlderSessionsKeepTheirTrackerBehaviour) {
   EXPECT_DOUBLE_EQ(now.tracker.twist_soft_limit, LoadDefaultConfig().tracker.twist_soft_limit);
   EXPECT_GT(now.tracker.twist_soft_limit, 0);
   EXPECT_FALSE(old.tracker.init_small_twist);
+  EXPECT_EQ(old.tracker.second_start, 0);
+  EXPECT_DOUBLE_EQ(now.tracker.second_start, LoadDefaultConfig().tracker.second_start);
+  EXPECT_GT(now.tracker.second_start, 0);
   EXPECT_TRUE(now.tracker.init_small_twist);
   EXPECT_GT(now.tracker.rematch_px, 0);
   EXPECT_FALSE(old.tracker.async_recovery);

@@ -36,6 +36,7 @@ TrackerStage::TrackerStage(tracker::BodyModel model, calib::Rig rig, const Track
   options_.init_prefer_small_twist = config.init_small_twist;
   options_.coverage_recovery = config.coverage_recovery;
   options_.rms_jump_recovery_factor = config.rms_jump_recovery;
+  options_.second_start_rms_factor = config.second_start;
   init_from_truth_ = config.init == "ground_truth";
   options_.auto_reinitialise = !init_from_truth_;
   options_.roi_margin_px = roi_margin_px;

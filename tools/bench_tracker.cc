@@ -73,7 +73,7 @@ double Median(std::vector<double> v) {
   std::fprintf(stderr,
                "bench_tracker: %s\nusage: bench_tracker [--frames N] [--bvh FILE] [--no-sliding] [--no-visibility]\n"
                "                     [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W] [--floor F]\n"
-               "                     [--twist-soft-limit W] [--twist-reset N] [--no-limit-reset] [--jump-recovery F]\n"
+               "                     [--twist-soft-limit W] [--twist-reset N] [--no-limit-reset] [--jump-recovery F] [--second-start F]\n"
                "                     [--min-lambda L] [--ftol T] [--max-iterations N] [--margin PX]\n"
                "                     [--visibility-updates N] [--rematch-px P] [--no-jacobian-check] [--csv FILE]\n"
                "                     [--verbose]\n"
@@ -110,6 +110,7 @@ int main(int argc, char** argv) {
     else if (a == "--twist-reset") options.twist_reset_interval = std::atoi(value().c_str());
     else if (a == "--no-limit-reset") options.limit_reset = false;
     else if (a == "--jump-recovery") options.rms_jump_recovery_factor = std::atof(value().c_str());
+    else if (a == "--second-start") options.second_start_rms_factor = std::atof(value().c_str());
     else if (a == "--floor") options.lm_diagonal_floor = std::atof(value().c_str());
     else if (a == "--min-lambda") options.lm_min_lambda = std::atof(value().c_str());
     else if (a == "--ftol") options.function_tolerance = std::atof(value().c_str());

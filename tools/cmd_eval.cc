@@ -81,6 +81,9 @@ const char* kUsage =
     "  --jump-recovery F    re-fit the limb chains, then the body, when the fit ends above F times max(running\n"
     "                       RMS, --jump-recovery-floor PX (default 0.2)); kept on a lower disagreement and RMS\n"
     "                       (TrackerOptions::rms_jump_recovery_factor; default 0: off; tried: 2.5)\n"
+    "  --second-start F     with the constant-velocity prediction: a fit ending above F times max(running RMS,\n"
+    "                       --jump-recovery-floor) is fitted again from the previous solution, the lower RMS\n"
+    "                       kept (TrackerOptions::second_start_rms_factor; default 1.1; 0: off)\n"
     "  --reverse-weight W   weight of the reverse (observed-outline-to-model) term of the tracking solves\n"
     "                       (TrackerOptions::reverse_weight; default 1; 0: off); --reverse-cap PX its outlier cap\n"
     "  --extrapolate A      LM: after a step with gain ratio > 1, try the parabola's minimiser along it, up to\n"
@@ -293,10 +296,11 @@ int RunEval(int argc, char** argv) {
                a == "--extrapolate-extra-deg" || a == "--track-ftol" || a == "--reverse-weight" ||
                a == "--reverse-cap" || a == "--rematch-px" || a == "--coverage-hull-l" ||
                a == "--coverage-hull-min" || a == "--twist-soft-limit" || a == "--twist-soft-margin" ||
-               a == "--jump-recovery" || a == "--jump-recovery-floor") {
+               a == "--jump-recovery" || a == "--jump-recovery-floor" || a == "--second-start") {
       if (!ParseDouble(v, &d) || !(d >= 0)) return Fail(a + " expects a number >= 0, got '" + v + "'");
       if (a == "--extrapolate") o.tracker.lm_extrapolation_max = d;
       if (a == "--jump-recovery") o.tracker.rms_jump_recovery_factor = d;
+      if (a == "--second-start") o.tracker.second_start_rms_factor = d;
       if (a == "--jump-recovery-floor") o.tracker.rms_jump_recovery_floor_px = d;
       if (a == "--stop-px") o.tracker.lm_stop_displacement_px = d;
       if (a == "--stop-joint-deg") o.tracker.lm_stop_joint_step_rad = d * M_PI / 180;

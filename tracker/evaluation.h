@@ -145,6 +145,7 @@ struct EvalFrame {
   bool coverage_lost = false, recovered = false;
   bool twist_reset = false, twist_reset_kept = false;  // FrameResult::twist_reset / twist_reset_kept
   bool rms_jump = false;                               // FrameResult::rms_jump
+  int second_start = 0;                                // FrameResult::second_start (1 ran, 2 won)
   Pose truth, estimate;
 };
 
@@ -168,6 +169,8 @@ struct EvalSummary {
   int twist_reset_frames = 0;       // frames that ran a twist reset re-fit (TrackerOptions::twist_reset_interval)
   int twist_reset_kept_frames = 0;  // ... and kept it
   int rms_jump_frames = 0;          // frames where the residual-jump recovery ran (FrameResult::rms_jump)
+  int second_start_frames = 0;      // frames fitted from a second start (TrackerOptions::second_start_rms_factor)
+  int second_start_kept = 0;        // ... where that fit won
   int flagged_frames = 0;           // tracker_lost or coverage-flagged
   int lost_frames_flagged = 0;      // lost frames (MPJPE > threshold) that were flagged
   double mean_unexplained_fraction = 0, max_unexplained_fraction = 0, mean_iou = 0;  // frames where computed

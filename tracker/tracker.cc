@@ -42,6 +42,7 @@ bool TrackerOptions::IsValid(std::string* error) const {
   if (!(twist_soft_limit_margin >= 0) || twist_soft_limit_margin >= 0.5)
     return fail("twist_soft_limit_margin must be in [0, 0.5), got " + std::to_string(twist_soft_limit_margin));
   if (!(lost_rms_px > 0) || !(lost_jump_factor > 1)) return fail("lost_rms_px must be > 0 and lost_jump_factor > 1");
+  if (!(second_start_rms_factor >= 0)) return fail("second_start_rms_factor must be >= 0");
   if (!(rms_jump_recovery_factor >= 0) || !(rms_jump_recovery_floor_px >= 0))
     return fail("rms_jump_recovery_factor and rms_jump_recovery_floor_px must be >= 0");
   if (min_points < 0) return fail("min_points must be >= 0");
@@ -132,6 +133,10 @@ class TrackerImpl {
   // The distance images afterwards are those around the recovered pose.
   int TryJumpRecovery(const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
                       FrameResult* res);
+  // TrackerOptions::second_start_rms_factor: the frame fitted again from the previous solution (`pose`); the lower
+  // RMS wins. Returns the LM iterations spent.
+  int TrySecondStart(const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
+                     FrameResult* res);
   FrameResult Initialise(const std::vector<cv::Mat>& masks, TrackStatus status);
   static CoverageOptions CoverageFor(const TrackerOptions& o) {
     CoverageOptions c;
@@ -248,6 +253,29 @@ int TrackerImpl::TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, 
     res->twist_reset_kept = true;
   }
   return s.iterations;
+}
+
+int TrackerImpl::TrySecondStart(const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
+                                FrameResult* res) {
+  // Both fits compared on the distance images around the previous solution (the second start).
+  Pose alt = pose;
+  PrepareImages(alt, masks);
+  FitStats alt_st, cur_st;
+  const int iterations = lm.Solve(&problem, lo, {}, &alt, &alt_st).iterations;
+  ++res->lm_solves;
+  problem.UpdateVisibility(*fitted);
+  problem.Evaluate(*fitted, false, &cur_st);
+  res->second_start = 1;
+  if (alt_st.rms_px < cur_st.rms_px) {
+    *fitted = alt;
+    *st = alt_st;
+    res->second_start = 2;
+  } else {
+    // Back to the images around the predicted start, on which *st was measured (the later steps use them).
+    PrepareImages(start, masks);
+    problem.UpdateVisibility(*fitted);
+  }
+  return iterations;
 }
 
 int TrackerImpl::TryJumpRecovery(const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
@@ -380,6 +408,9 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
       st = alt_st;
     }
   }
+  if (options.second_start_rms_factor > 0 && options.constant_velocity && has_prev && running_rms > 0 &&
+      st.rms_px > options.second_start_rms_factor * std::max(running_rms, options.rms_jump_recovery_floor_px))
+    iterations += TrySecondStart(masks, lo, &fitted, &st, &res);
   ++frame_index;
   if (options.twist_reset_interval > 0 && !twist_soft_limit.empty())
     iterations += TryResetRefit(lo, &fitted, &st, &res);

@@ -164,6 +164,14 @@ struct TrackerOptions {
   // false the jump is only flagged (FrameResult::rms_jump). The daemon's key: tracker.rms_jump_recovery (inline only).
   double rms_jump_recovery_factor = 0;
   double rms_jump_recovery_floor_px = 0.2;
+  // Second start on a poor fit (two motion hypotheses): with constant_velocity, when the fit from the predicted
+  // start ends above second_start_rms_factor times max(running RMS, rms_jump_recovery_floor_px), the frame is
+  // fitted again from the previous solution (no velocity), and the lower RMS on the same distance images wins.
+  // A fast limb that stops or turns is overshot by the prediction (clean CMU 05_04 frames 225-230: 34-35 mm
+  // MPJPE from the prediction, 8-13 mm from the previous pose). 0: off. Measured (tracker/BENCHMARKS.md, session 12,
+  // Y6): 1.1 fires on 7 % of the clean CMU frames (11 % noisy), the 15 clean initialisation runs 44.60 -> 42.58 deg
+  // and 79.3 -> 70.0 mm (no run worse), noisy seed 1 37.04 -> 35.33 deg; 1.0 fires on 41 % (median iterations 6).
+  double second_start_rms_factor = 1.1;
   int min_points = 60;               // fewer visible contour points than this: lost
   bool auto_reinitialise = true;     // re-initialise from the silhouettes after a loss
   // Silhouette-coverage test (coverage.h): after the fit, the fraction of observed foreground that no predicted
@@ -243,6 +251,7 @@ struct FrameResult {
   bool initialised = false;           // this frame ran the automatic initialisation
   int lm_solves = 0;                  // LM runs this frame (the coarse-to-fine fallback adds 2; iterations sums them)
   bool coarse_to_fine = false;        // the coarse-to-fine fallback ran this frame
+  int second_start = 0;               // TrackerOptions::second_start_rms_factor: 1 the second start ran, 2 and won
   // Silhouette coverage at the returned pose (coverage.h; -1 when not computed).
   double unexplained_fraction = -1;   // observed foreground no predicted part explains, mean over cameras
   double iou = -1;                    // predicted vs observed silhouette, mean over cameras

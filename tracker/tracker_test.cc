@@ -59,6 +59,10 @@ TEST(TrackerOptions, Validation) {
   EXPECT_FALSE(o.IsValid(&err));
   EXPECT_NE(err.find("rms_jump_recovery_factor"), std::string::npos);
   o = TrackerOptions();
+  o.second_start_rms_factor = -1;
+  EXPECT_FALSE(o.IsValid(&err));
+  EXPECT_NE(err.find("second_start_rms_factor"), std::string::npos);
+  o = TrackerOptions();
   o.coverage_lost_fraction = 1.5;
   EXPECT_THROW(Tracker(BodyModel::DefaultAdult(), calib::MakeRingRig(), o), std::invalid_argument);
 }
@@ -242,6 +246,52 @@ TEST(Tracker, LimitResetLeavesAnUpperArmStuckAtItsLimits) {
   EXPECT_GT(end_abd[1], -90);
   EXPECT_LT(first_rms[1], first_rms[0]);
   EXPECT_LT(first_mpjpe[1], first_mpjpe[0]);
+}
+
+// Second start (TrackerOptions::second_start_rms_factor): the right arm swings forward by 40 deg per frame for two
+// frames and then back (a fast limb that turns, as in CMU 05_04 frames 225-230). The constant-velocity prediction
+// overshoots by 80 deg; without the second start the fit from there ends in a wrong minimum, with it the frame is
+// fitted again from the previous pose (40 deg away) and that fit wins. The coverage test and the jump recovery are
+// off, so only the second start acts.
+TEST(Tracker, SecondStartCatchesALimbThatTurned) {
+  const BodyModel model = BodyModel::DefaultAdult();
+  const calib::Rig rig = calib::MakeRingRig();
+  auto with_flex = [&](double deg) {
+    Pose p = PlausiblePose(model, 0.7);
+    p.joint_angles_rad[model.DofIndex("r_upperarm.flex")] = deg * M_PI / 180;
+    p.joint_angles_rad[model.DofIndex("r_forearm.flex")] = 30 * M_PI / 180;
+    return p;
+  };
+  const std::vector<double> flex = {20, 20, 60, 100, 60};  // the last frame: the arm came back
+  std::vector<std::vector<cv::Mat>> masks;
+  for (double f : flex) masks.push_back(Render(model, rig, with_flex(f)));
+  double mpjpe[2], rms[2];
+  int second[2];
+  for (int with = 0; with < 2; ++with) {
+    TrackerOptions o;
+    o.auto_reinitialise = false;
+    o.coverage_lost_fraction = 0;
+    o.rms_jump_recovery_factor = 0;
+    o.second_start_rms_factor = with ? 1.1 : 0;
+    Tracker tracker(model, rig, o);
+    tracker.SetPose(with_flex(flex[0]));
+    FrameResult r;
+    for (size_t f = 0; f < masks.size(); ++f) {
+      r = tracker.Track(masks[f]);
+      if (f + 1 < masks.size()) {
+        ASSERT_EQ(r.status, TrackStatus::kTracking) << "frame " << f;
+        EXPECT_LT(MpjpeMm(model, r.pose, with_flex(flex[f])), 10.0) << "frame " << f << " with " << with;
+      }
+    }
+    mpjpe[with] = MpjpeMm(model, r.pose, with_flex(flex.back())), rms[with] = r.rms_px, second[with] = r.second_start;
+    std::printf("second start %d: %s, %.3f px, %.1f mm, second_start %d, %d iterations in %d solves\n", with,
+                TrackStatusName(r.status), r.rms_px, mpjpe[with], r.second_start, r.iterations, r.lm_solves);
+  }
+  EXPECT_EQ(second[0], 0);
+  EXPECT_GT(mpjpe[0], 20.0);
+  EXPECT_EQ(second[1], 2);  // ran and won
+  EXPECT_LT(mpjpe[1], 10.0);
+  EXPECT_LT(rms[1], rms[0]);
 }
 
 // Recovery on a residual jump (TrackerOptions::rms_jump_recovery_factor): a static pose tracked for 3 frames, then
