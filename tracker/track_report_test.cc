@@ -172,6 +172,18 @@ TrackSessionOptions UtrechtInputs(const std::string& dir) {
   return o;
 }
 
+// A few seconds of the code path: the first `frames` frames, 20 background frames, 2 bootstrap frames, 4 headings
+// per posture template at one girth.
+TrackSessionOptions ShortUtrechtSession(const std::string& dir, int frames, double girth) {
+  TrackSessionOptions o = UtrechtInputs(dir);
+  o.max_frames = frames;
+  o.max_background_frames = 20;
+  o.bootstrap_frames = 2;
+  o.posture.headings = 4;
+  o.posture.girths = {girth};
+  return o;
+}
+
 // The `track` code path on the first 10 frames of the Utrecht sequence: the report files and keys exist.
 TEST(TrackReport, UtrechtShortSession) {
   const std::string dir = testing::UtrechtDir();
@@ -223,14 +235,9 @@ TEST(TrackReport, UtrechtShortSession) {
 TEST(TrackReport, UtrechtStartsFromAnEarlierReportsPoseAndModel) {
   const std::string dir = testing::UtrechtDir();
   if (dir.empty()) GTEST_SKIP() << NoUtrechtMessage();
-  TrackSessionOptions o = UtrechtInputs(dir);
-  o.max_frames = 3;
-  o.max_background_frames = 20;
-  o.bootstrap_frames = 2;
+  TrackSessionOptions o = ShortUtrechtSession(dir, 3, 1.75);
   o.estimate_parts = false;
   o.subject_fit.scale_steps = 3;
-  o.posture.headings = 4;
-  o.posture.girths = {1.75};
   o.write_video = false;
   o.report_dir = (fs::temp_directory_path() / "conetrack_utrecht_start_test").string();
   fs::remove_all(o.report_dir);
@@ -273,13 +280,8 @@ TEST(TrackReport, UtrechtStartsFromAnEarlierReportsPoseAndModel) {
 TEST(TrackReport, UtrechtSilhouettesAreTheSameOnOneThreadAndOnAll) {
   const std::string dir = testing::UtrechtDir();
   if (dir.empty()) GTEST_SKIP() << NoUtrechtMessage();
-  TrackSessionOptions o = UtrechtInputs(dir);
-  o.max_frames = 4;
-  o.max_background_frames = 20;
-  o.bootstrap_frames = 2;
+  TrackSessionOptions o = ShortUtrechtSession(dir, 4, 2.0);
   o.estimate_subject = false;
-  o.posture.headings = 4;
-  o.posture.girths = {2.0};
   const int threads = cv::getNumThreads();
   cv::setNumThreads(1);
   const TrackSessionResult one = RunTrackSession(o);
