@@ -35,6 +35,13 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// "12.3 s": a duration of the bootstrap's notes.
+std::string Seconds(double ms) {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(1) << ms / 1000 << " s";
+  return s.str();
+}
+
 double NowMs() {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
@@ -497,6 +504,7 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
   };
   std::vector<Start> starts;  // starts[0]: the best on frame 0; then other posture candidates
   const int num_starts = std::max({1, o.bootstrap_candidates, o.bootstrap_select});
+  const double t_init = NowMs();
   if (o.start_pose) {
     // A given start (e.g. a frame of an earlier run): no initialisation; the rest of the bootstrap as usual.
     starts.push_back({model, *o.start_pose, 1.0, "given start pose (" + o.start_pose_source + ")"});
@@ -558,6 +566,7 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
     }
     starts.resize(std::min<size_t>(starts.size(), num_starts));
   }
+  log << "initialisation " << Seconds(NowMs() - t_init) << "; ";
 
   // 2. Per start: static objects (the chair), the subject, the static objects again with the fitted model;
   //    the start whose end result scores best on the RAW bootstrap masks (the same for every start) wins.
@@ -593,8 +602,15 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
       for (size_t f = 0; f < frames.size(); ++f) out.statics.RemoveFrom(frames[f], &person[f]);
       pose = TrackFrames(m, rig, o.tracker, pose, {person[0]}).front();
     };
-    if (o.static_object_model)
+    double t_phase = NowMs();
+    auto phase_done = [&](const char* what) {
+      flog << what << " " << Seconds(NowMs() - t_phase) << "; ";
+      t_phase = NowMs();
+    };
+    if (o.static_object_model) {
       for (int it = 0; it < (quick ? 1 : 2); ++it) update_statics();
+      phase_done("static objects");
+    }
     auto hull_shape_step = [&]() {
       // Part cross-sections from the visual hull of the person masks (hull_shape.h); the hull of a frame does
       // not depend on the model, so it is carved once per frame.
@@ -622,7 +638,10 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
         pose = TrackFrames(m, rig, o.tracker, pose, {person[0], person[0]}).back();
       }
     };
-    if (o.hull_shape && o.hull_shape_before_fit && !quick) hull_shape_step();
+    if (o.hull_shape && o.hull_shape_before_fit && !quick) {
+      hull_shape_step();
+      phase_done("hull shape");
+    }
     if (o.estimate_subject) {
       SubjectFitOptions so = o.subject_fit;
       so.fit_parts = so.fit_parts && o.estimate_parts && (!quick || o.select_parts);
@@ -637,9 +656,16 @@ void Bootstrap(const TrackSessionOptions& session, const Segmenter& seg, TrackSe
       out.subject_log = fr.log;
       flog << "subject: scale " << fr.scale << ", score " << fr.score_base << " -> " << fr.score_final << " ("
            << fr.evaluations << " models); ";
+      phase_done("subject fit");
     }
-    if (o.hull_shape && !o.hull_shape_before_fit && !quick) hull_shape_step();
-    if (o.static_object_model && !quick && (o.estimate_subject || o.hull_shape)) update_statics();
+    if (o.hull_shape && !o.hull_shape_before_fit && !quick) {
+      hull_shape_step();
+      phase_done("hull shape");
+    }
+    if (o.static_object_model && !quick && (o.estimate_subject || o.hull_shape)) {
+      update_statics();
+      phase_done("static objects again");
+    }
     double iou = 0, rms = 0;
     out.score = ScoreSubjectModel(m, rig, o.tracker, pose, frames, o.subject_fit.rms_weight, &iou, &rms);
     flog << "end score on the raw masks " << out.score << " (IoU " << iou << ", RMS " << rms << " px); ";
