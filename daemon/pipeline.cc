@@ -356,9 +356,12 @@ void Pipeline::TrackerLoop() {
       recorder_.AddEvent({{"event", "recovery_handover"}, {"frame", n}, {"params", w->track.handover_params}});
     if (w->track.waited && w->recorded && recorder_.recording())
       recorder_.AddEvent({{"event", "recovery_wait"}, {"frame", n}});
-    if (w->track.coverage_lost) {
+    if (w->track.coverage_lost || w->track.second_start > 0 || w->track.rms_jump) {
       std::lock_guard<std::mutex> lock(stats_mutex_);
-      ++coverage_flagged_;
+      if (w->track.coverage_lost) ++coverage_flagged_;
+      if (w->track.second_start > 0) ++second_starts_;
+      if (w->track.second_start > 1) ++second_starts_kept_;
+      if (w->track.rms_jump) ++rms_jumps_;
     }
     // A recorded set that reached the tracker is kept in the output queue:
     // the tracker's state now depends on it, so a replay must track it too,
@@ -581,7 +584,7 @@ nlohmann::json Pipeline::Status() const {
   const double up = (drivers::HostNowNs() - start_ns_) * 1e-9;
   std::vector<bool> present;
   TrackerStage::Output last;
-  uint64_t last_frame, lost, reinit, flagged;
+  uint64_t last_frame, lost, reinit, flagged, second, second_kept, jumps;
   std::string state;
   {
     std::lock_guard<std::mutex> lock(stats_mutex_);
@@ -591,6 +594,9 @@ nlohmann::json Pipeline::Status() const {
     lost = lost_frames_;
     reinit = reinit_count_;
     flagged = coverage_flagged_;
+    second = second_starts_;
+    second_kept = second_starts_kept_;
+    jumps = rms_jumps_;
     state = state_;
   }
   j["state"] = state;
@@ -623,7 +629,8 @@ nlohmann::json Pipeline::Status() const {
   j["stage_ms"] = StageCosts();
   j["tracker"] = {{"status", TrackStatusName(last.status)}, {"rms_px", last.rms_px}, {"iterations", last.iterations},
                   {"cameras_used", last.cameras_used}, {"rms_px_recent", rms_px_.Summary()},
-                  {"lost_frames", lost}, {"resets", reinit}, {"coverage_flagged", flagged}};
+                  {"lost_frames", lost}, {"resets", reinit}, {"coverage_flagged", flagged},
+                  {"second_starts", second}, {"second_starts_kept", second_kept}, {"rms_jumps", jumps}};
   j["recovery"] = tracker_->RecoveryStatus();
   j["backlog"] = {{"depth", q_tracker_.size()}, {"max_depth", q_tracker_.max_size()},
                   {"capacity", q_tracker_.capacity()}, {"dropped", q_tracker_.dropped()},

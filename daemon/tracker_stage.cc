@@ -224,6 +224,8 @@ TrackerStage::Output TrackerStage::Track(const std::vector<cv::Mat>& masks, cons
   out.ms_distance = r.ms_distance_transform;
   out.ms_fit = r.ms_fit;
   out.coverage_lost = r.coverage_lost;
+  out.second_start = r.second_start;
+  out.rms_jump = r.rms_jump;
   out.unexplained = r.unexplained_fraction;
   return out;
 }

@@ -69,6 +69,8 @@ class TrackerStage {
     int cameras_used = 0;
     double ms_distance = 0, ms_fit = 0;
     bool coverage_lost = false;        // the main tracker's coverage test flagged this fit
+    int second_start = 0;              // FrameResult::second_start: 1 fitted again from the previous pose, 2 and kept
+    bool rms_jump = false;             // FrameResult::rms_jump (tracker.rms_jump_recovery)
     double unexplained = -1;           // unexplained foreground fraction of this fit (-1: not measured)
     bool recovery_started = false;     // this set started an off-thread recovery
     bool waited = false;               // lost, waiting for the worker's re-initialisation: not fitted
