@@ -370,9 +370,10 @@ std::string SummaryJson(const TrackSessionResult& r) {
   j["tracking_loss"] = s.tracking_loss;
   j["static_object_area_px"] = s.static_object_area_px;
   j["model_height_m"] = r.model.height_m();
-  if (!r.frames.empty() && r.frames.front().tracked) j["subject_model"] = "subject.body";
+  const bool tracked = !r.frames.empty() && r.frames.front().tracked;
+  if (tracked) j["subject_model"] = "subject.body";  // written with the report (RunTrackSession)
   j["fps"] = r.fps;
-  j["tracked"] = !r.frames.empty() && r.frames.front().tracked;
+  j["tracked"] = tracked;
   j["notes"] = s.notes;
   return j.dump(2) + "\n";
 }

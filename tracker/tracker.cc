@@ -133,6 +133,11 @@ class TrackerImpl {
   // The distance images afterwards are those around the recovered pose.
   int TryJumpRecovery(const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
                       FrameResult* res);
+  // The frame fitted again from `from` and compared with *fitted on the distance images around `from`: true (and
+  // *fitted, *st replaced) when the new fit has the lower RMS. Otherwise, with restore_at, the images around
+  // *restore_at are computed again. Adds the LM iterations to *iterations.
+  bool RefitFrom(const Pose& from, const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
+                 FrameResult* res, int* iterations, const Pose* restore_at);
   // TrackerOptions::second_start_rms_factor: the frame fitted again from the previous solution (`pose`); the lower
   // RMS wins. Returns the LM iterations spent.
   int TrySecondStart(const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
@@ -255,26 +260,34 @@ int TrackerImpl::TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, 
   return s.iterations;
 }
 
-int TrackerImpl::TrySecondStart(const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
-                                FrameResult* res) {
-  // Both fits compared on the distance images around the previous solution (the second start).
-  Pose alt = pose;
+bool TrackerImpl::RefitFrom(const Pose& from, const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted,
+                            FitStats* st, FrameResult* res, int* iterations, const Pose* restore_at) {
+  // Both fits on the distance images around `from` (it may lie outside the box of the images *st was measured on).
+  Pose alt = from;
   PrepareImages(alt, masks);
   FitStats alt_st, cur_st;
-  const int iterations = lm.Solve(&problem, lo, {}, &alt, &alt_st).iterations;
+  *iterations += lm.Solve(&problem, lo, {}, &alt, &alt_st).iterations;
   ++res->lm_solves;
   problem.UpdateVisibility(*fitted);
   problem.Evaluate(*fitted, false, &cur_st);
-  res->second_start = 1;
   if (alt_st.rms_px < cur_st.rms_px) {
     *fitted = alt;
     *st = alt_st;
-    res->second_start = 2;
-  } else {
-    // Back to the images around the predicted start, on which *st was measured (the later steps use them).
-    PrepareImages(start, masks);
+    return true;
+  }
+  if (restore_at) {
+    PrepareImages(*restore_at, masks);
     problem.UpdateVisibility(*fitted);
   }
+  return false;
+}
+
+int TrackerImpl::TrySecondStart(const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
+                                FrameResult* res) {
+  int iterations = 0;
+  // When the first fit stays: back to the images around the predicted start, on which *st was measured (the later
+  // reset re-fits compare against it).
+  res->second_start = RefitFrom(pose, masks, lo, fitted, st, res, &iterations, &start) ? 2 : 1;
   return iterations;
 }
 
@@ -284,19 +297,7 @@ int TrackerImpl::TryJumpRecovery(const std::vector<cv::Mat>& masks, const LmOpti
   ++res->lm_solves;
   int iterations = rec.iterations;
   if (!rec.ok || !(rec.disagreement < rec.swap_disagreement)) return iterations;
-  // Both candidates on the distance images around the recovered pose (it may lie outside the start's box).
-  Pose alt = rec.pose;
-  PrepareImages(alt, masks);
-  FitStats alt_st, cur_st;
-  iterations += lm.Solve(&problem, lo, {}, &alt, &alt_st).iterations;
-  ++res->lm_solves;
-  problem.UpdateVisibility(*fitted);
-  problem.Evaluate(*fitted, false, &cur_st);
-  if (alt_st.rms_px < cur_st.rms_px) {
-    *fitted = alt;
-    *st = alt_st;
-    res->recovered = true;
-  }
+  if (RefitFrom(rec.pose, masks, lo, fitted, st, res, &iterations, nullptr)) res->recovered = true;
   return iterations;
 }
 
