@@ -93,6 +93,56 @@ class Camera {
   Eigen::Vector3d center_in_world_ = Eigen::Vector3d::Zero();
 };
 
+// The projection, inline: the tracker calls it for every contour point of every LM evaluation.
+inline Eigen::Vector2d Camera::NormalizedToPixel(const Eigen::Vector2d& n, Eigen::Matrix2d* J) const {
+  const auto& d = intrinsics_.distortion;
+  const double k1 = d[0], k2 = d[1], p1 = d[2], p2 = d[3], k3 = d[4], k4 = d[5], k5 = d[6], k6 = d[7];
+  const double x = n.x(), y = n.y();
+  const double r2 = x * x + y * y;
+  const double num = 1 + r2 * (k1 + r2 * (k2 + r2 * k3));
+  const double den = 1 + r2 * (k4 + r2 * (k5 + r2 * k6));
+  const double radial = num / den;
+  const double xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x);
+  const double yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y;
+  const auto& in = intrinsics_;
+  if (J) {
+    const double dnum = k1 + r2 * (2 * k2 + 3 * k3 * r2);  // d num / d r2
+    const double dden = k4 + r2 * (2 * k5 + 3 * k6 * r2);  // d den / d r2
+    const double dradial = (dnum * den - num * dden) / (den * den);
+    // d r2 / dx = 2x, d r2 / dy = 2y
+    const double dxd_dx = radial + x * dradial * 2 * x + 2 * p1 * y + p2 * (2 * x + 4 * x);
+    const double dxd_dy = x * dradial * 2 * y + 2 * p1 * x + p2 * (2 * y);
+    const double dyd_dx = y * dradial * 2 * x + p1 * (2 * x) + 2 * p2 * y;
+    const double dyd_dy = radial + y * dradial * 2 * y + p1 * (2 * y + 4 * y) + 2 * p2 * x;
+    (*J)(0, 0) = in.fx * dxd_dx + in.skew * dyd_dx;
+    (*J)(0, 1) = in.fx * dxd_dy + in.skew * dyd_dy;
+    (*J)(1, 0) = in.fy * dyd_dx;
+    (*J)(1, 1) = in.fy * dyd_dy;
+  }
+  return {in.fx * xd + in.skew * yd + in.cx, in.fy * yd + in.cy};
+}
+
+inline bool Camera::Project(const Eigen::Vector3d& point_in_world, Eigen::Vector2d* pixel) const {
+  const Eigen::Vector3d p = cam_from_world_ * point_in_world;
+  if (p.z() <= 1e-3) return false;
+  *pixel = NormalizedToPixel(p.head<2>() / p.z());
+  return true;
+}
+
+inline bool Camera::ProjectWithJacobian(const Eigen::Vector3d& point_in_world, Eigen::Vector2d* pixel,
+                                 Eigen::Matrix<double, 2, 3>* d_pixel_d_point) const {
+  const Eigen::Vector3d p = cam_from_world_ * point_in_world;
+  if (p.z() <= 1e-3) return false;
+  const double iz = 1.0 / p.z();
+  Eigen::Matrix2d d_pixel_d_n;
+  *pixel = NormalizedToPixel(p.head<2>() * iz, &d_pixel_d_n);
+  // eq. 16: d (X/Z, Y/Z) / d (X, Y, Z)
+  Eigen::Matrix<double, 2, 3> d_n_d_p;
+  d_n_d_p << iz, 0, -p.x() * iz * iz, 0, iz, -p.y() * iz * iz;
+  *d_pixel_d_point = d_pixel_d_n * d_n_d_p * cam_from_world_.linear();
+  return true;
+}
+
 // A rig: the calibrated cameras of one studio, in one world frame (metres).
 // Provenance fields are informational. Thread-safety: a plain value.
 struct Rig {

@@ -55,22 +55,40 @@ Eigen::Matrix<double, 1, 6> SlidingThetaJacobian(const Cone& cone, double theta,
   return J;
 }
 
-bool ContourPointJacobian(const Cone& cone, const Eigen::Isometry3d& world_from_cone, const calib::Camera& camera,
-                          double theta, double z, bool use_sliding, const Eigen::Matrix<double, 1, 6>& d_theta_d_screw,
-                          Eigen::Vector2d* pixel, Eigen::Matrix<double, 2, 6>* d_pixel_d_screw) {
-  const Eigen::Vector3d X = world_from_cone * cone.SurfacePoint(theta, z);
+RulingLine::RulingLine(const Cone& cone, const Eigen::Isometry3d& world_from_cone, double theta) {
+  const double c = std::cos(theta), s = std::sin(theta);
+  const Eigen::Matrix3d& R = world_from_cone.linear();
+  origin = world_from_cone * Eigen::Vector3d(cone.a * c, cone.b * s, 0.0);
+  direction = R * Eigen::Vector3d(cone.a * cone.k * c, cone.b * cone.k * s, 1.0);
+  tangent0 = R * Eigen::Vector3d(-cone.a * s, cone.b * c, 0.0);
+  tangent1 = cone.k * tangent0;
+}
+
+bool RulingPointPixel(const RulingLine& line, const calib::Camera& camera, double z, Eigen::Vector2d* pixel) {
+  return camera.Project(line.Point(z), pixel);
+}
+
+bool RulingPointJacobian(const RulingLine& line, const calib::Camera& camera, double z, bool use_sliding,
+                         const Eigen::Matrix<double, 1, 6>& d_theta_d_screw, Eigen::Vector2d* pixel,
+                         Eigen::Matrix<double, 2, 6>* d_pixel_d_screw) {
+  const Eigen::Vector3d X = line.Point(z);
   Eigen::Matrix<double, 2, 3> J_I;
   if (!camera.ProjectWithJacobian(X, pixel, &J_I)) return false;
   // A = [-[X]x, I] (velocity of a point attached to the part, screw about the origin).
   d_pixel_d_screw->leftCols<3>() = -J_I * Skew(X);
   d_pixel_d_screw->rightCols<3>() = J_I;
   if (use_sliding) {
-    const double sc = 1.0 + cone.k * z;
-    const Eigen::Vector3d X_theta(-cone.a * std::sin(theta) * sc, cone.b * std::cos(theta) * sc, 0.0);
-    const Eigen::Vector2d J_I_Xtheta = J_I * (world_from_cone.linear() * X_theta);
+    const Eigen::Vector2d J_I_Xtheta = J_I * line.Tangent(z);
     d_pixel_d_screw->noalias() += J_I_Xtheta * d_theta_d_screw;  // J_I B
   }
   return true;
+}
+
+bool ContourPointJacobian(const Cone& cone, const Eigen::Isometry3d& world_from_cone, const calib::Camera& camera,
+                          double theta, double z, bool use_sliding, const Eigen::Matrix<double, 1, 6>& d_theta_d_screw,
+                          Eigen::Vector2d* pixel, Eigen::Matrix<double, 2, 6>* d_pixel_d_screw) {
+  return RulingPointJacobian(RulingLine(cone, world_from_cone, theta), camera, z, use_sliding, d_theta_d_screw, pixel,
+                             d_pixel_d_screw);
 }
 
 }  // namespace conetrack::tracker

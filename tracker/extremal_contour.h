@@ -64,6 +64,26 @@ bool ContourPointJacobian(const Cone& cone, const Eigen::Isometry3d& world_from_
                           double theta, double z, bool use_sliding, const Eigen::Matrix<double, 1, 6>& d_theta_d_screw,
                           Eigen::Vector2d* pixel, Eigen::Matrix<double, 2, 6>* d_pixel_d_screw);
 
+// One ruling theta of a cone, in world coordinates. At fixed theta eq. 12 is linear in z:
+//   X(theta, z) = (a cos, b sin, 0) + z (a k cos, b k sin, 1)          (cone frame)
+// and so is the sliding tangent X_theta(theta, z) = (-a sin, b cos, 0) + z (-a k sin, b k cos, 0). Both are
+// mapped to the world once per ruling, so that each of its contour points costs an axpy and a projection
+// instead of a rigid transform, a sine and a cosine (ContourPointJacobian gives the same numbers).
+// Units: metres. Thread-safety: a value.
+struct RulingLine {
+  RulingLine(const Cone& cone, const Eigen::Isometry3d& world_from_cone, double theta);
+  Eigen::Vector3d Point(double z) const { return origin + z * direction; }          // world X(theta, z)
+  Eigen::Vector3d Tangent(double z) const { return tangent0 + z * tangent1; }       // world R X_theta(theta, z)
+  Eigen::Vector3d origin, direction, tangent0, tangent1;
+};
+
+// The pixel of the ruling's point at z (false: behind the camera).
+bool RulingPointPixel(const RulingLine& line, const calib::Camera& camera, double z, Eigen::Vector2d* pixel);
+// The pixel and d pixel / d (Omega, V) = J_I (A + B) of the ruling's point at z, as ContourPointJacobian.
+bool RulingPointJacobian(const RulingLine& line, const calib::Camera& camera, double z, bool use_sliding,
+                         const Eigen::Matrix<double, 1, 6>& d_theta_d_screw, Eigen::Vector2d* pixel,
+                         Eigen::Matrix<double, 2, 6>* d_pixel_d_screw);
+
 // The z of sample i of n along a ruling: uniform, away from the end caps.
 inline double RulingSampleZ(const Cone& cone, int i, int n) { return cone.z1 + (i + 0.5) / n * (cone.z2 - cone.z1); }
 

@@ -200,6 +200,38 @@ TEST(ExtremalContour, FullPointJacobianMatchesFiniteDifferences) {
   std::printf("full point Jacobian: worst relative error %.2e (with B), %.2e (rigid only)\n", worst, worst_rigid);
 }
 
+// RulingLine (the ruling precomputed once, points by axpy) is eq. 12 at fixed theta: the same world points,
+// the same sliding tangent R X_theta, the same pixels as projecting Cone::SurfacePoint.
+TEST(ExtremalContour, RulingLineIsTheSurfaceAtFixedTheta) {
+  const calib::Rig rig = calib::MakeRingRig(6, 5.0, 2.5, 800, 600, 70.0, {-0.12, 0.05, 0.001, -0.0005, 0, 0, 0, 0});
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(0, 1);
+  double worst_point = 0, worst_tangent = 0, worst_pixel = 0;
+  int projected = 0;
+  for (int trial = 0; trial < 500; ++trial) {
+    const Cone cone = RandomCone(rng);
+    const Eigen::Isometry3d T = RandomIsometry(rng, 1.0);
+    const double theta = 2 * M_PI * u(rng), z = cone.z1 + u(rng) * (cone.z2 - cone.z1);
+    const RulingLine line(cone, T, theta);
+    const double sc = 1.0 + cone.k * z;
+    const Eigen::Vector3d X = T * cone.SurfacePoint(theta, z);
+    const Eigen::Vector3d X_theta =
+        T.linear() * Eigen::Vector3d(-cone.a * std::sin(theta) * sc, cone.b * std::cos(theta) * sc, 0.0);
+    worst_point = std::max(worst_point, (line.Point(z) - X).norm());
+    worst_tangent = std::max(worst_tangent, (line.Tangent(z) - X_theta).norm());
+    const calib::Camera& cam = rig.cameras[trial % 6];
+    Eigen::Vector2d a, b;
+    if (!cam.Project(X, &a)) continue;
+    ASSERT_TRUE(RulingPointPixel(line, cam, z, &b));
+    worst_pixel = std::max(worst_pixel, (a - b).norm());
+    ++projected;
+  }
+  EXPECT_GT(projected, 400);
+  EXPECT_LT(worst_point, 1e-12);
+  EXPECT_LT(worst_tangent, 1e-12);
+  EXPECT_LT(worst_pixel, 1e-9);
+}
+
 // The predicted rulings are the outline of the rendered silhouette: every contour point that the
 // visibility test keeps lies on the boundary of RenderSilhouette's mask (0 and 255 within 1.5 px).
 TEST(ExtremalContour, RulingsProjectOntoRenderedSilhouetteBoundary) {

@@ -91,7 +91,7 @@ void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, bool 
   world_from_cone_.resize(P);  // per part, once (not per camera)
   for (int p = 0; p < P; ++p) world_from_cone_[p] = fk_.world_from_part[p] * model_.parts()[p].cone.part_from_cone;
   Eigen::Vector2d pixel;
-  Eigen::Matrix<double, 2, 6> J;
+  Eigen::Matrix<double, 2, 6> J = Eigen::Matrix<double, 2, 6>::Zero();
   const Eigen::Matrix<double, 1, 6> zero = Eigen::Matrix<double, 1, 6>::Zero();
   for (int c = 0; c < Ncam; ++c) {
     const calib::Camera& cam = rig_.cameras[c];
@@ -112,12 +112,14 @@ void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, bool 
         const double theta = gen.theta[r];
         const Eigen::Matrix<double, 1, 6> dtheta =
             (with_jacobian && options.use_sliding) ? SlidingThetaJacobian(cone, theta, world_from_cone, C) : zero;
+        const RulingLine line(cone, world_from_cone, theta);
         for (int i = with_ends ? -1 : 0; i < (with_ends ? S + 1 : S); ++i) {
           // A ruling's end enters the cost only through its frozen reverse matches: skip the unmatched ones.
           if (ends_matched_only && (i < 0 || i >= S) && !matcher_.has_matches(ReverseIndex(ri + r, i))) continue;
           const double z = i < 0 ? cone.z1 : i >= S ? cone.z2 : RulingSampleZ(cone, i, S);
-          if (!ContourPointJacobian(cone, world_from_cone, cam, theta, z, with_jacobian && options.use_sliding, dtheta,
-                                    &pixel, &J))
+          // Without the Jacobian (visibility updates, the LM's trial costs) the pixel alone; J stays as it was.
+          if (!(with_jacobian ? RulingPointJacobian(line, cam, z, options.use_sliding, dtheta, &pixel, &J)
+                              : RulingPointPixel(line, cam, z, &pixel)))
             continue;
           fn(c, p, ri + r, i, theta, pixel, J);
         }

@@ -89,15 +89,23 @@ void PredictedSilhouettes::Compute(const BodyModel& model, const KinematicsData&
   points_in_world_.resize(2 * S);
   auto& pts = points_in_world_;
   auto& cap = scratch_cap_;
+  if (static_cast<int>(unit_circle_.size()) != S) {
+    // Circumscribed polygon of the ellipse (scale 1/cos(pi/S)) so that the hull covers the ellipse.
+    const double grow = 1.0 / std::cos(M_PI / S);
+    unit_circle_.resize(S);
+    for (int i = 0; i < S; ++i) {
+      const double th = 2 * M_PI * i / S;
+      unit_circle_[i] = grow * Eigen::Vector2d(std::cos(th), std::sin(th));
+    }
+  }
   for (int p = 0; p < num_parts_; ++p) {
     const Cone& cone = model.parts()[p].cone;
     const Eigen::Isometry3d world_from_cone = fk.world_from_part[p] * cone.part_from_cone;
-    for (int i = 0; i < S; ++i) {
-      const double th = 2 * M_PI * i / S;
-      // Circumscribed polygon of the ellipse (scale 1/cos(pi/S)) so that the hull covers the ellipse.
-      const double grow = 1.0 / std::cos(M_PI / S);
-      pts[i] = world_from_cone * (cone.SurfacePoint(th, cone.z1).cwiseProduct(Eigen::Vector3d(grow, grow, 1)));
-      pts[S + i] = world_from_cone * (cone.SurfacePoint(th, cone.z2).cwiseProduct(Eigen::Vector3d(grow, grow, 1)));
+    const double s1 = 1.0 + cone.k * cone.z1, s2 = 1.0 + cone.k * cone.z2;
+    for (int i = 0; i < S; ++i) {  // Cone::SurfacePoint(theta_i, z) scaled by grow in x and y
+      const Eigen::Vector2d& u = unit_circle_[i];
+      pts[i] = world_from_cone * Eigen::Vector3d(cone.a * u.x() * s1, cone.b * u.y() * s1, cone.z1);
+      pts[S + i] = world_from_cone * Eigen::Vector3d(cone.a * u.x() * s2, cone.b * u.y() * s2, cone.z2);
     }
     for (int c = 0; c < num_cameras_; ++c) {
       const calib::Camera& cam = rig.cameras[c];

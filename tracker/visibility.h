@@ -66,6 +66,7 @@ class PredictedSilhouettes {
   int num_cameras_ = 0, num_parts_ = 0;
   std::vector<ConvexPolygon> hull_, cap1_, cap2_;
   std::vector<Eigen::Vector2d> scratch_, scratch_hull_, scratch_cap_;
+  std::vector<Eigen::Vector2d> unit_circle_;  // grow * (cos, sin) of the S sample angles
   std::vector<Eigen::Vector3d> points_in_world_;
 };
 
