@@ -16,25 +16,21 @@ double ConvexPolygon::Depth(const Eigen::Vector2d& p) const {
   return depth;
 }
 
-bool ConvexPolygon::InsideBy(const Eigen::Vector2d& p, double margin) const {
-  if (num_vertices < 3) return false;
-  if (p.x() < min_x + margin || p.x() > max_x - margin || p.y() < min_y + margin || p.y() > max_y - margin)
-    return false;
-  for (int i = 0; i < num_vertices; ++i) {
-    const Eigen::Vector3d& e = edges[i];
-    if (e.x() * p.x() + e.y() * p.y() - e.z() <= margin) return false;
-  }
-  return true;
-}
-
 static double Cross(const Eigen::Vector2d& o, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
   return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
 }
 
+static bool XThenY(const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
+}
+
 void ConvexHull(std::vector<Eigen::Vector2d>* points, int n, std::vector<Eigen::Vector2d>* hull, int* hull_size) {
-  auto& P = *points;
-  std::sort(P.begin(), P.begin() + n,
-            [](const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y()); });
+  std::sort(points->begin(), points->begin() + n, XThenY);
+  ConvexHullOfSorted(*points, n, hull, hull_size);
+}
+
+void ConvexHullOfSorted(const std::vector<Eigen::Vector2d>& P, int n, std::vector<Eigen::Vector2d>* hull,
+                        int* hull_size) {
   if (static_cast<int>(hull->size()) < 2 * n + 1) hull->resize(2 * n + 1);
   auto& H = *hull;
   int k = 0;
@@ -86,6 +82,7 @@ void PredictedSilhouettes::Compute(const BodyModel& model, const KinematicsData&
   const int S = samples_;
   scratch_.resize(2 * S);
   scratch_cap_.resize(S);
+  sorted_.resize(2 * S);
   points_in_world_.resize(2 * S);
   auto& pts = points_in_world_;
   auto& cap = scratch_cap_;
@@ -116,15 +113,16 @@ void PredictedSilhouettes::Compute(const BodyModel& model, const KinematicsData&
         hull_[idx].num_vertices = cap1_[idx].num_vertices = cap2_[idx].num_vertices = 0;
         continue;
       }
-      // Caps first (they use the unsorted samples), then the whole hull.
-      std::copy(scratch_.begin(), scratch_.begin() + S, cap.begin());
+      // The caps, each sorted in place, then the whole hull from the two sorted halves merged (no third sort).
       int n = 0;
-      ConvexHull(&cap, S, &scratch_hull_, &n);
+      std::copy(scratch_.begin(), scratch_.begin() + 2 * S, sorted_.begin());
+      ConvexHull(&sorted_, S, &scratch_hull_, &n);
       MakeConvexPolygon(scratch_hull_, n, &cap1_[idx]);
-      std::copy(scratch_.begin() + S, scratch_.begin() + 2 * S, cap.begin());
+      std::copy(sorted_.begin() + S, sorted_.begin() + 2 * S, cap.begin());
       ConvexHull(&cap, S, &scratch_hull_, &n);
       MakeConvexPolygon(scratch_hull_, n, &cap2_[idx]);
-      ConvexHull(&scratch_, 2 * S, &scratch_hull_, &n);
+      std::merge(sorted_.begin(), sorted_.begin() + S, cap.begin(), cap.begin() + S, scratch_.begin(), XThenY);
+      ConvexHullOfSorted(scratch_, 2 * S, &scratch_hull_, &n);
       MakeConvexPolygon(scratch_hull_, n, &hull_[idx]);
     }
   }

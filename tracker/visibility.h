@@ -36,7 +36,16 @@ struct ConvexPolygon {
   bool valid() const { return num_vertices >= 3; }
   // Smallest signed distance to the edges: > 0 inside (pixels).
   double Depth(const Eigen::Vector2d& p) const;
-  bool InsideBy(const Eigen::Vector2d& p, double margin) const;
+  bool InsideBy(const Eigen::Vector2d& p, double margin) const {  // inline: the visibility test's inner loop
+    if (num_vertices < 3) return false;
+    if (p.x() < min_x + margin || p.x() > max_x - margin || p.y() < min_y + margin || p.y() > max_y - margin)
+      return false;
+    for (int i = 0; i < num_vertices; ++i) {
+      const Eigen::Vector3d& e = edges[i];
+      if (e.x() * p.x() + e.y() * p.y() - e.z() <= margin) return false;
+    }
+    return true;
+  }
 };
 
 class PredictedSilhouettes {
@@ -66,12 +75,16 @@ class PredictedSilhouettes {
   int num_cameras_ = 0, num_parts_ = 0;
   std::vector<ConvexPolygon> hull_, cap1_, cap2_;
   std::vector<Eigen::Vector2d> scratch_, scratch_hull_, scratch_cap_;
+  std::vector<Eigen::Vector2d> sorted_;       // the caps' samples, each cap sorted (ConvexHull)
   std::vector<Eigen::Vector2d> unit_circle_;  // grow * (cos, sin) of the S sample angles
   std::vector<Eigen::Vector3d> points_in_world_;
 };
 
 // Andrew's monotone chain: convex hull of points (counter-clockwise for y up, i.e. clockwise on screen).
 void ConvexHull(std::vector<Eigen::Vector2d>* points, int n, std::vector<Eigen::Vector2d>* hull, int* hull_size);
+// The same for points already sorted by x, then y (the first n of P).
+void ConvexHullOfSorted(const std::vector<Eigen::Vector2d>& P, int n, std::vector<Eigen::Vector2d>* hull,
+                        int* hull_size);
 // Builds the half-planes of a convex polygon given by its hull vertices.
 void MakeConvexPolygon(const std::vector<Eigen::Vector2d>& hull, int n, ConvexPolygon* polygon);
 
