@@ -92,6 +92,9 @@ const char* kUsage =
     "  --rematch-px P       LM: also update the visibility / reverse matches after any step whose predicted RMS\n"
     "                       effect on the residuals exceeds P px (visibility_update_displacement_px; default\n"
     "                       0.5; 0: off)\n"
+    "  --visibility-updates N  LM: re-run the visibility test (and the reverse matches) after at most N accepted\n"
+    "                       steps per solve, beyond --rematch-px (TrackerOptions::max_visibility_updates; default 2;\n"
+    "                       -1: after every one)\n"
     "  --stop-px P          LM: stop when a step's predicted RMS effect on the residuals is below P px and no\n"
     "                       joint moved more than --stop-joint-deg (default 0.115) (replaces --ftol; 0: off)\n"
     "  --min-lambda L       LM damping floor (TrackerOptions::lm_min_lambda; initialisation and tracking)\n"
@@ -278,6 +281,10 @@ int RunEval(int argc, char** argv) {
     } else if (a == "--init-candidates") {
       if (!ParseInt(v, &n) || n < 1 || n > 64) return Fail("--init-candidates expects an integer in [1, 64], got '" + v + "'");
       o.tracker.init_heading_candidates = static_cast<int>(n);
+    } else if (a == "--visibility-updates") {
+      if (!ParseInt(v, &n) || n < -1 || n > 1000)
+        return Fail("--visibility-updates expects an integer >= -1 (-1: after every accepted step), got '" + v + "'");
+      o.tracker.max_visibility_updates = static_cast<int>(n);
     } else if (a == "--frames" || a == "--start" || a == "--cameras" || a == "--seed" || a == "--max-iterations" ||
                a == "--twist-reset" || a == "--subject-fit") {
       if (!ParseInt(v, &n) || n < 0 || n > 100000000) return Fail(a + " expects a non-negative integer, got '" + v + "'");
