@@ -130,7 +130,7 @@ inline bool Camera::Project(const Eigen::Vector3d& point_in_world, Eigen::Vector
 }
 
 inline bool Camera::ProjectWithJacobian(const Eigen::Vector3d& point_in_world, Eigen::Vector2d* pixel,
-                                 Eigen::Matrix<double, 2, 3>* d_pixel_d_point) const {
+                                        Eigen::Matrix<double, 2, 3>* d_pixel_d_point) const {
   const Eigen::Vector3d p = cam_from_world_ * point_in_world;
   if (p.z() <= 1e-3) return false;
   const double iz = 1.0 / p.z();

@@ -117,7 +117,7 @@ void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, bool 
           // A ruling's end enters the cost only through its frozen reverse matches: skip the unmatched ones.
           if (ends_matched_only && (i < 0 || i >= S) && !matcher_.has_matches(ReverseIndex(ri + r, i))) continue;
           const double z = i < 0 ? cone.z1 : i >= S ? cone.z2 : RulingSampleZ(cone, i, S);
-          // Without the Jacobian (visibility updates, the LM's trial costs) the pixel alone; J stays as it was.
+          // Without the Jacobian (visibility updates, the LM's trial costs) the pixel alone; J stays zero.
           if (!(with_jacobian ? RulingPointJacobian(line, cam, z, options.use_sliding, dtheta, &pixel, &J)
                               : RulingPointPixel(line, cam, z, &pixel)))
             continue;
