@@ -5,6 +5,7 @@ find_package(yaml-cpp REQUIRED)
 
 add_library(conetrack_daemon
   async_recovery.cc
+  backlog_policy.cc
   config.cc
   control_commands.cc
   console.cc
@@ -34,4 +35,5 @@ conetrack_test(NAME daemon_sources_test SOURCES sources_test.cc LIBS conetrack_d
 conetrack_test(NAME daemon_pose_message_test SOURCES pose_message_test.cc LIBS conetrack_daemon TIMEOUT 60)
 conetrack_test(NAME daemon_recording_format_test SOURCES recording_format_test.cc LIBS conetrack_daemon TIMEOUT 60)
 conetrack_test(NAME daemon_sockets_test SOURCES pose_stream_test.cc LIBS conetrack_daemon TIMEOUT 120)
+conetrack_test(NAME daemon_backlog_policy_test SOURCES backlog_policy_test.cc LIBS conetrack_daemon TIMEOUT 60)
 conetrack_test(NAME daemon_async_recovery_test SOURCES async_recovery_test.cc LIBS conetrack_daemon TIMEOUT 120)

@@ -1,5 +1,6 @@
 #include "daemon/pipeline.h"
 
+#include "daemon/backlog_policy.h"
 #include "drivers/frame.h"
 
 #include <time.h>
@@ -262,41 +263,19 @@ void Pipeline::TrackerLoop() {
   std::shared_ptr<Work> w;
   // CONETRACK_RECOVERY_TRACE=1: the tracker's slow sets on stderr (diagnosis).
   const bool trace = std::getenv("CONETRACK_RECOVERY_TRACE") != nullptr;
-  // The backlog bridges stalls, not sustained overload (see pipeline.h):
-  // after a fit longer than three frame periods that ends tracking, the sets
-  // queued behind it are kept and tracked in order ("draining") until the
-  // backlog is down to queue_depth; it stops draining and drops the oldest
-  // down to queue_depth when the backlog grows by more than a second of sets
-  // beyond its depth at that fit instead, or is not drained after twice as
-  // long as the stall lasted (the tracker cannot catch up), or when the pipeline
-  // stops. A full backlog drops its oldest set (as every queue does).
-  // Otherwise each pop first drops all but the newest queue_depth sets, as a
-  // queue of depth queue_depth would.
-  const int depth = std::max(1, config_.pipeline.queue_depth);
-  const double stall_ms = 3000.0 / std::max(1.0, config_.trigger.fps);
-  // How much a draining backlog may grow beyond its depth at the last slow fit
-  // (one second of sets: the cores are shared with a running recovery, the
-  // silhouette stage and, in simulation, the renderer) before it counts as
-  // not catching up.
-  const int grow_slack = std::max(2, static_cast<int>(config_.trigger.fps));
-  bool draining = false;
-  int drain_start_depth = 0;
-  int64_t drain_deadline_ns = 0;
+  // The backlog bridges stalls, not sustained overload (daemon/backlog_policy.h).
+  BacklogPolicy backlog(config_.pipeline.queue_depth, config_.trigger.fps);
   for (;;) {
     if (!options_.deterministic) {
-      // Stopping: what is still queued is not waited for (counted as dropped).
-      if (stop_) draining = false;
       const int size = q_tracker_.size();
-      if (draining && (size <= depth || size > drain_start_depth + grow_slack ||
-                       drivers::HostNowNs() > drain_deadline_ns)) {
-        draining = false;
-        if (size > depth) {
-          backlog_flushes_.fetch_add(1);
-          if (trace) std::fprintf(stderr, "tracker: backlog cut back from %d sets (drain started at %d)\n", size,
-                                  drain_start_depth);
-        }
+      bool cut_back = false;
+      if (backlog.ShouldTrim(size, drivers::HostNowNs(), stop_, &cut_back)) q_tracker_.TrimTo(backlog.depth());
+      if (cut_back) {
+        backlog_flushes_.fetch_add(1);
+        if (trace)
+          std::fprintf(stderr, "tracker: backlog cut back from %d sets (drain started at %d)\n", size,
+                       backlog.drain_start_size());
       }
-      if (!draining) q_tracker_.TrimTo(depth);
     }
     if (!q_tracker_.Pop(&w, kPoll)) {
       if (q_tracker_.closed() && q_tracker_.size() == 0) break;
@@ -330,21 +309,9 @@ void Pipeline::TrackerLoop() {
     w->track = tracker_->Track(w->masks, w->set->ground_truth);
     const double track_ms = Ms(drivers::HostNowNs() - t0);
     cost_tracker_.Add(track_ms);
-    // Only a slow fit that ends tracking is bridged (a failed initialisation
-    // is retried on the newest set, not on the sets queued behind it), and
-    // only the first of a drain: a second slow fit while draining must not
-    // move the limits, or repeated slow fits would hold the backlog full.
-    if (!options_.deterministic && !draining && track_ms > stall_ms && q_tracker_.size() > depth &&
-        w->track.status == TrackStatus::kTracking) {
+    if (!options_.deterministic &&
+        backlog.OnFit(track_ms, w->track.status == TrackStatus::kTracking, q_tracker_.size(), drivers::HostNowNs()))
       stalls_bridged_.fetch_add(1);
-      draining = true;
-      drain_start_depth = q_tracker_.size();
-      // A drain may last twice as long as the stall it follows (at least 2 s):
-      // a tracker faster than the frame rate drains the sets of a stall in a
-      // fraction of it (idle: 36 sets of a 1.2 s initialisation in ~0.35 s),
-      // but hand-overs (their catch-up waits) and recoveries share the cores.
-      drain_deadline_ns = drivers::HostNowNs() + static_cast<int64_t>(std::max(2 * track_ms, 2000.0) * 1e6);
-    }
     if (trace && track_ms > 100)
       std::fprintf(stderr, "tracker: set %llu took %.0f ms (status %s, backlog %d)\n",
                    static_cast<unsigned long long>(n), track_ms, TrackStatusName(w->track.status), q_tracker_.size());
