@@ -11,8 +11,9 @@
 // The tracker's input queue holds up to pipeline.tracker_backlog sets: the
 // sets that arrive while the tracker is busy with a slow fit (the start-up
 // initialisation, a hand-over's catch-up; any fit longer than three frame
-// periods) wait instead of being dropped, and are tracked in order at
-// tracking speed afterwards. A sustained overload (fits slower than the frame
+// periods, or longer than one while the recent fits average under half of
+// one) wait instead of being dropped, and are tracked in order at tracking
+// speed afterwards (the rules: daemon/backlog_policy.h). A sustained overload (fits slower than the frame
 // period, no stall) is not queued: the tracker then takes the newest
 // queue_depth sets as before and drops the rest, so the latency stays
 // bounded by the stages' costs; a backlog that grows instead of draining, or
