@@ -42,6 +42,7 @@ conetrack_test(NAME tracker_track_report_utrecht_test SOURCES utrecht_accuracy_t
 
 # Synthetic rig, motions, BVH import, evaluation (synth/eval engineer).
 target_sources(conetrack_tracker PRIVATE
+  convex_hull.cc
   render.cc
   motion.cc
   synthetic_scene.cc

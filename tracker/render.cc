@@ -6,6 +6,8 @@
 #include <cstring>
 #include <numeric>
 
+#include "tracker/convex_hull.h"
+
 namespace conetrack::tracker {
 namespace {
 
@@ -16,35 +18,6 @@ using Eigen::Vector3d;
 constexpr double kChordTolerancePx = 0.02;
 // Maximum length (undistorted pixels) of a boundary segment mapped through the distortion.
 constexpr double kResampleStepPx = 1.0;
-
-double Cross(const Vector2d& o, const Vector2d& a, const Vector2d& b) {
-  return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
-}
-
-// Andrew's monotone chain. Counter-clockwise (in a y-up sense), no collinear points.
-void ConvexHull(std::vector<Vector2d>* pts, std::vector<Vector2d>* hull) {
-  auto& p = *pts;
-  hull->clear();
-  if (p.size() < 3) {
-    *hull = p;
-    return;
-  }
-  std::sort(p.begin(), p.end(), [](const Vector2d& a, const Vector2d& b) {
-    return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
-  });
-  std::vector<Vector2d>& h = *hull;
-  h.resize(2 * p.size());
-  size_t k = 0;
-  for (size_t i = 0; i < p.size(); ++i) {
-    while (k >= 2 && Cross(h[k - 2], h[k - 1], p[i]) <= 0) --k;
-    h[k++] = p[i];
-  }
-  for (size_t i = p.size() - 1, t = k + 1; i > 0; --i) {
-    while (k >= t && Cross(h[k - 2], h[k - 1], p[i - 1]) <= 0) --k;
-    h[k++] = p[i - 1];
-  }
-  h.resize(k > 1 ? k - 1 : k);
-}
 
 // Sutherland-Hodgman clip of a polygon against the axis-aligned box [lo, hi].
 void ClipToBox(const Vector2d& lo, const Vector2d& hi, std::vector<Vector2d>* poly) {
@@ -170,7 +143,9 @@ bool OutlineWithBox(const BodyModel& model, const KinematicsData& fk, int part, 
         ws.pts_norm.push_back(c.head<2>() / kNearPlaneM);
       }
   }
-  ConvexHull(&ws.pts_norm, &ws.hull);
+  int hull_size = 0;
+  ConvexHull(&ws.pts_norm, static_cast<int>(ws.pts_norm.size()), &ws.hull, &hull_size);
+  ws.hull.resize(hull_size);
   ClipToBox(box_lo, box_hi, &ws.hull);
   if (ws.hull.size() < 3) return false;
 

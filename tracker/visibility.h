@@ -23,6 +23,7 @@
 #include "calib/camera.h"
 #include "tracker/body_model.h"
 #include "tracker/chamfer.h"
+#include "tracker/convex_hull.h"
 #include "tracker/kinematics.h"
 
 namespace conetrack::tracker {
@@ -75,16 +76,11 @@ class PredictedSilhouettes {
   int num_cameras_ = 0, num_parts_ = 0;
   std::vector<ConvexPolygon> hull_, cap1_, cap2_;
   std::vector<Eigen::Vector2d> scratch_, scratch_hull_, scratch_cap_;
-  std::vector<Eigen::Vector2d> sorted_;       // the caps' samples, each cap sorted (ConvexHull)
+  std::vector<Eigen::Vector2d> sorted_;       // the caps' samples, each cap sorted (convex_hull.h)
   std::vector<Eigen::Vector2d> unit_circle_;  // grow * (cos, sin) of the S sample angles
   std::vector<Eigen::Vector3d> points_in_world_;
 };
 
-// Andrew's monotone chain: convex hull of points (counter-clockwise for y up, i.e. clockwise on screen).
-void ConvexHull(std::vector<Eigen::Vector2d>* points, int n, std::vector<Eigen::Vector2d>* hull, int* hull_size);
-// The same for points already sorted by x, then y (the first n of P).
-void ConvexHullOfSorted(const std::vector<Eigen::Vector2d>& P, int n, std::vector<Eigen::Vector2d>* hull,
-                        int* hull_size);
 // Builds the half-planes of a convex polygon given by its hull vertices.
 void MakeConvexPolygon(const std::vector<Eigen::Vector2d>& hull, int n, ConvexPolygon* polygon);
 
