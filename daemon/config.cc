@@ -271,15 +271,14 @@ DaemonConfig ParseConfig(const std::string& yaml_text, const std::string& source
     t.Read("twist_soft_limit", &cfg.tracker.twist_soft_limit, 0, 1e7);
     t.Read("init_small_twist", &cfg.tracker.init_small_twist);
     t.Read("coverage_recovery", &cfg.tracker.coverage_recovery);
-    t.Read("rms_jump_recovery", &cfg.tracker.rms_jump_recovery, 0, 100);
-    t.Read("second_start", &cfg.tracker.second_start, 0, 100);
-    if (cfg.tracker.second_start > 0 && cfg.tracker.second_start < 1)
-      t.Fail(t.node()["second_start"], "tracker.second_start", "0 (off) or a factor of at least 1 (of the running RMS)",
-             Section::Describe(t.node()["second_start"]));
-    if (cfg.tracker.rms_jump_recovery > 0 && cfg.tracker.rms_jump_recovery < 1)
-      t.Fail(t.node()["rms_jump_recovery"], "tracker.rms_jump_recovery",
-             "0 (off) or a factor of at least 1 (of the running RMS)",
-             Section::Describe(t.node()["rms_jump_recovery"]));
+    // Factors of the running RMS: 0 (off) or at least 1.
+    for (auto [key, value] : {std::pair<const char*, double*>{"rms_jump_recovery", &cfg.tracker.rms_jump_recovery},
+                              {"second_start", &cfg.tracker.second_start}}) {
+      t.Read(key, value, 0, 100);
+      if (*value > 0 && *value < 1)
+        t.Fail(t.node()[key], std::string("tracker.") + key, "0 (off) or a factor of at least 1 (of the running RMS)",
+               Section::Describe(t.node()[key]));
+    }
     t.Read("async_recovery", &cfg.tracker.async_recovery);
     t.Read("async_reinitialise", &cfg.tracker.async_reinitialise);
     t.Read("recovery_buffer", &cfg.tracker.recovery_buffer, 1, 100000);

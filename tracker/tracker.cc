@@ -106,6 +106,7 @@ class TrackerImpl {
     images.resize(rig.cameras.size());
     problem.SetDistanceImages(&images);
     outlines.resize(rig.cameras.size());
+    saved_outlines.resize(rig.cameras.size());
     if (options.reverse_weight > 0) problem.SetObservedOutlines(&outlines);
     pose = Pose::Zero(model);
     torso_parts = TorsoParts(model);
@@ -134,10 +135,11 @@ class TrackerImpl {
   int TryJumpRecovery(const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
                       FrameResult* res);
   // The frame fitted again from `from` and compared with *fitted on the distance images around `from`: true (and
-  // *fitted, *st replaced) when the new fit has the lower RMS. Otherwise, with restore_at, the images around
-  // *restore_at are computed again. Adds the LM iterations to *iterations.
+  // *fitted, *st replaced) when the new fit has the lower RMS. Otherwise, with restore, the distance images (and
+  // outline samples) of before the call are put back (kept aside, not computed again). Adds the LM iterations to
+  // *iterations.
   bool RefitFrom(const Pose& from, const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
-                 FrameResult* res, int* iterations, const Pose* restore_at);
+                 FrameResult* res, int* iterations, bool restore);
   // TrackerOptions::second_start_rms_factor: the frame fitted again from the previous solution (`pose`); the lower
   // RMS wins. Returns the LM iterations spent.
   int TrySecondStart(const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
@@ -202,6 +204,10 @@ class TrackerImpl {
   CoverageStats coverage_stats;
   std::vector<DistanceImage> images;
   std::vector<std::vector<Eigen::Vector2d>> outlines;  // reverse term: observed outline samples per camera
+  // RefitFrom's spare buffers: the images and outlines of before a refit that may be rejected (swapped, not copied;
+  // the problem keeps pointing at `images` and `outlines`).
+  std::vector<DistanceImage> saved_images;
+  std::vector<std::vector<Eigen::Vector2d>> saved_outlines;
   Pose pose, prev_pose, prev2_pose, start;
   bool has_pose = false, has_prev = false, has_prev2 = false;  // prev2: the frame before prev (acceleration)
   double running_rms = -1;
@@ -261,8 +267,12 @@ int TrackerImpl::TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, 
 }
 
 bool TrackerImpl::RefitFrom(const Pose& from, const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted,
-                            FitStats* st, FrameResult* res, int* iterations, const Pose* restore_at) {
+                            FitStats* st, FrameResult* res, int* iterations, bool restore) {
   // Both fits on the distance images around `from` (it may lie outside the box of the images *st was measured on).
+  if (restore) {
+    std::swap(images, saved_images);
+    std::swap(outlines, saved_outlines);
+  }
   Pose alt = from;
   PrepareImages(alt, masks);
   FitStats alt_st, cur_st;
@@ -275,8 +285,9 @@ bool TrackerImpl::RefitFrom(const Pose& from, const std::vector<cv::Mat>& masks,
     *st = alt_st;
     return true;
   }
-  if (restore_at) {
-    PrepareImages(*restore_at, masks);
+  if (restore) {
+    std::swap(images, saved_images);
+    std::swap(outlines, saved_outlines);
     problem.UpdateVisibility(*fitted);
   }
   return false;
@@ -287,7 +298,7 @@ int TrackerImpl::TrySecondStart(const std::vector<cv::Mat>& masks, const LmOptio
   int iterations = 0;
   // When the first fit stays: back to the images around the predicted start, on which *st was measured (the later
   // reset re-fits compare against it).
-  res->second_start = RefitFrom(pose, masks, lo, fitted, st, res, &iterations, &start) ? 2 : 1;
+  res->second_start = RefitFrom(pose, masks, lo, fitted, st, res, &iterations, true) ? 2 : 1;
   return iterations;
 }
 
@@ -297,7 +308,7 @@ int TrackerImpl::TryJumpRecovery(const std::vector<cv::Mat>& masks, const LmOpti
   ++res->lm_solves;
   int iterations = rec.iterations;
   if (!rec.ok || !(rec.disagreement < rec.swap_disagreement)) return iterations;
-  if (RefitFrom(rec.pose, masks, lo, fitted, st, res, &iterations, nullptr)) res->recovered = true;
+  if (RefitFrom(rec.pose, masks, lo, fitted, st, res, &iterations, false)) res->recovered = true;
   return iterations;
 }
 
