@@ -97,15 +97,80 @@ void PredictedSilhouettes::Compute(const BodyModel& model, const KinematicsData&
       MakeConvexPolygon(scratch_hull_, n, &hull_[idx]);
     }
   }
+  BuildGrids();
+}
+
+void PredictedSilhouettes::BuildGrids() {
+  grid_on_ = num_parts_ <= 64;
+  if (!grid_on_) return;
+  grids_.resize(num_cameras_);
+  size_t total = 0;
+  constexpr double kMaxExtentPx = 1e5;  // a part projected absurdly far (behind-camera limits): no grid cells
+  for (int c = 0; c < num_cameras_; ++c) {
+    double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+    for (int q = 0; q < num_parts_; ++q) {
+      const ConvexPolygon& h = hull_[Index(c, q)];
+      if (!h.valid()) continue;
+      x0 = std::min(x0, h.min_x), y0 = std::min(y0, h.min_y);
+      x1 = std::max(x1, h.max_x), y1 = std::max(y1, h.max_y);
+    }
+    PartGrid& g = grids_[c];
+    g.first = total;
+    g.width = g.height = 0;
+    if (!(x1 >= x0 && y1 >= y0) || x1 - x0 > kMaxExtentPx || y1 - y0 > kMaxExtentPx) {
+      // No part (an empty grid: no point can be hidden by another part) or a huge one (Hidden tests them all).
+      g.width = x1 >= x0 ? -1 : 0;
+      continue;
+    }
+    g.x0 = x0 - kGridSlackPx, g.y0 = y0 - kGridSlackPx;
+    // One cell more than needed on the far side: rounding can never put a point of a grown box outside the grid.
+    g.width = static_cast<int>((x1 - x0 + 2 * kGridSlackPx) / kGridCellPx) + 2;
+    g.height = static_cast<int>((y1 - y0 + 2 * kGridSlackPx) / kGridCellPx) + 2;
+    total += static_cast<size_t>(g.width) * g.height;
+  }
+  cells_.assign(total, 0);
+  for (int c = 0; c < num_cameras_; ++c) {
+    const PartGrid& g = grids_[c];
+    if (g.width <= 0) continue;
+    const double inv = 1.0 / kGridCellPx;
+    for (int q = 0; q < num_parts_; ++q) {
+      const ConvexPolygon& h = hull_[Index(c, q)];
+      if (!h.valid()) continue;
+      // The same cell function as Hidden's lookup, on the grown box's corners (monotone: every cell between).
+      const int i0 = static_cast<int>((h.min_x - kGridSlackPx - g.x0) * inv);
+      const int i1 = std::min(static_cast<int>((h.max_x + kGridSlackPx - g.x0) * inv), g.width - 1);
+      const int j0 = static_cast<int>((h.min_y - kGridSlackPx - g.y0) * inv);
+      const int j1 = std::min(static_cast<int>((h.max_y + kGridSlackPx - g.y0) * inv), g.height - 1);
+      const uint64_t bit = uint64_t{1} << q;
+      for (int j = std::max(j0, 0); j <= j1; ++j)
+        for (int i = std::max(i0, 0); i <= i1; ++i) cells_[g.first + static_cast<size_t>(j) * g.width + i] |= bit;
+    }
+  }
 }
 
 bool PredictedSilhouettes::Hidden(int cam, int part, const Eigen::Vector2d& pixel, double margin,
                                   const std::vector<bool>* occluders, double cap_margin) const {
   const int base = cam * num_parts_;
-  for (int q = 0; q < num_parts_; ++q) {
-    if (q == part) continue;
-    if (occluders && !(*occluders)[q]) continue;
-    if (hull_[base + q].InsideBy(pixel, margin)) return true;
+  const PartGrid* g = grid_on_ ? &grids_[cam] : nullptr;
+  // The grid answers for margins >= -kGridSlackPx and finite pixels (a NaN pixel passes every test of InsideBy).
+  if (g && g->width >= 0 && margin >= -kGridSlackPx && std::isfinite(pixel.x()) && std::isfinite(pixel.y())) {
+    const double fx = (pixel.x() - g->x0) / kGridCellPx, fy = (pixel.y() - g->y0) / kGridCellPx;
+    if (fx >= 0 && fy >= 0 && fx < g->width && fy < g->height) {
+      uint64_t set = cells_[g->first + static_cast<size_t>(fy) * g->width + static_cast<size_t>(fx)];
+      set &= ~(uint64_t{1} << part);
+      while (set) {
+        const int q = __builtin_ctzll(set);
+        set &= set - 1;
+        if (occluders && !(*occluders)[q]) continue;
+        if (hull_[base + q].InsideBy(pixel, margin)) return true;
+      }
+    }
+  } else {
+    for (int q = 0; q < num_parts_; ++q) {
+      if (q == part) continue;
+      if (occluders && !(*occluders)[q]) continue;
+      if (hull_[base + q].InsideBy(pixel, margin)) return true;
+    }
   }
   return cap1_[base + part].InsideBy(pixel, cap_margin) || cap2_[base + part].InsideBy(pixel, cap_margin);
 }

@@ -18,6 +18,7 @@
 
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
+#include <cstdint>
 #include <vector>
 
 #include "calib/camera.h"
@@ -62,6 +63,10 @@ class PredictedSilhouettes {
   bool Hidden(int cam, int part, const Eigen::Vector2d& pixel, double margin_px,
               const std::vector<bool>* occluders = nullptr, double cap_margin_px = 1.0) const;
   const ConvexPolygon& PartPolygon(int cam, int part) const { return hull_[Index(cam, part)]; }
+  // The polygon of the part's end cap at z1 (end 0) or z2 (end 1).
+  const ConvexPolygon& CapPolygon(int cam, int part, int end) const {
+    return end == 0 ? cap1_[Index(cam, part)] : cap2_[Index(cam, part)];
+  }
   // Bounding box of the predicted body in a camera (integer pixels, may be empty), parts where use[part].
   cv::Rect BoundingBox(int cam, const std::vector<bool>* use = nullptr) const;
   // Fills 255 where the predicted silhouette (parts where use[part]) covers the pixel centre; *mask is CV_8UC1 of
@@ -72,9 +77,23 @@ class PredictedSilhouettes {
 
  private:
   int Index(int cam, int part) const { return cam * num_parts_ + part; }
+  // Hidden()'s candidate occluders: per camera a grid of kGridCellPx cells over the parts' boxes grown by
+  // kGridSlackPx, each cell a bit set of the parts whose grown box touches it. A polygon can hold a point by a
+  // margin >= -kGridSlackPx only inside its box grown by kGridSlackPx, so for those margins the parts outside the
+  // point's cell (or every part, for a point outside the grid) cannot hide it: the same answer as testing them all.
+  static constexpr double kGridCellPx = 16.0, kGridSlackPx = 4.0;
+  struct PartGrid {
+    double x0 = 0, y0 = 0;  // image position of cell (0, 0)'s corner
+    int width = 0, height = 0;
+    size_t first = 0;  // cell (i, j) is cells_[first + j * width + i]
+  };
+  void BuildGrids();
   int samples_;
   int num_cameras_ = 0, num_parts_ = 0;
   std::vector<ConvexPolygon> hull_, cap1_, cap2_;
+  bool grid_on_ = false;  // num_parts_ <= 64
+  std::vector<PartGrid> grids_;
+  std::vector<uint64_t> cells_;
   std::vector<Eigen::Vector2d> scratch_, scratch_hull_, scratch_cap_;
   std::vector<Eigen::Vector2d> sorted_;       // the caps' samples, each cap sorted (convex_hull.h)
   std::vector<Eigen::Vector2d> unit_circle_;  // grow * (cos, sin) of the S sample angles
