@@ -16,6 +16,8 @@
 #include <unistd.h>
 #include <vector>
 
+#include <opencv2/core/utility.hpp>
+
 #include "command.h"
 #include "tracker/evaluation.h"
 
@@ -214,6 +216,9 @@ std::string ParseCalibError(const std::string& spec, tracker::CalibrationErrorOp
 }
 
 int RunEval(int argc, char** argv) {
+  // tracker_ms_per_frame is the one-core figure of the issue: OpenCV's own threads (distance transforms) off.
+  // Measured both ways on 16_07: 7.55 / 7.85 ms with the default pool, 7.73 / 7.85 ms on one thread.
+  cv::setNumThreads(1);
   tracker::EvalOptions o;
   o.report_dir = "eval_report";
   bool quiet = false;
