@@ -110,6 +110,35 @@ TEST(Chamfer, RegionOfInterestMatchesFullImage) {
   EXPECT_EQ(gb.norm(), 0.0);
 }
 
+// The outline (the zero pixels of outline()) is the set of mask pixels with a background 4-neighbour, a pixel
+// beyond the image counting as background and one beyond the ROI read from the mask; any non-zero value is
+// foreground. Random masks, ROIs inside the image and touching each of its borders.
+TEST(Chamfer, OutlineIsTheMaskPixelsWithABackgroundNeighbour) {
+  std::mt19937 rng(3);
+  std::uniform_int_distribution<int> value(0, 3);
+  for (int trial = 0; trial < 40; ++trial) {
+    const int W = 20 + static_cast<int>(rng() % 40), H = 20 + static_cast<int>(rng() % 40);
+    cv::Mat mask(H, W, CV_8UC1);
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) mask.at<unsigned char>(y, x) = value(rng) == 0 ? 0 : 1 + rng() % 255;
+    const int x0 = trial % 4 == 0 ? 0 : static_cast<int>(rng() % (W / 2));
+    const int y0 = trial % 4 == 1 ? 0 : static_cast<int>(rng() % (H / 2));
+    const int x1 = trial % 4 == 2 ? W : x0 + 2 + static_cast<int>(rng() % (W - x0 - 1));
+    const int y1 = trial % 4 == 3 ? H : y0 + 2 + static_cast<int>(rng() % (H - y0 - 1));
+    const cv::Rect roi(x0, y0, std::min(x1, W) - x0, std::min(y1, H) - y0);
+    DistanceImage di;
+    di.Compute(mask, roi, true);
+    auto fg = [&](int x, int y) { return x >= 0 && y >= 0 && x < W && y < H && mask.at<unsigned char>(y, x) != 0; };
+    for (int y = 0; y < roi.height; ++y)
+      for (int x = 0; x < roi.width; ++x) {
+        const int gx = roi.x + x, gy = roi.y + y;
+        const bool on = fg(gx, gy) && !(fg(gx - 1, gy) && fg(gx + 1, gy) && fg(gx, gy - 1) && fg(gx, gy + 1));
+        ASSERT_EQ(di.outline().at<unsigned char>(y, x), on ? 0 : 255)
+            << "trial " << trial << " roi " << roi << " pixel " << gx << " " << gy;
+      }
+  }
+}
+
 TEST(Chamfer, EmptyMaskIsFarEverywhere) {
   cv::Mat mask = cv::Mat::zeros(50, 60, CV_8UC1);
   DistanceImage di;
