@@ -56,6 +56,7 @@ const char* kUsage =
     "  --subject-fit N      calibrate the tracking model on the first N frames first (overall scale, then the\n"
     "                       lengths and radii of the symmetric part groups; tracker/subject_fit.h), then track\n"
     "                       with it (default 0: the model as given)\n"
+    "  --subject-per-side   with --subject-fit: left and right parts calibrated apart (for an asymmetric body)\n"
     "  --symmetric-mismatch the same factors for both sides of each left / right pair (another subject's\n"
     "                       proportions instead of an asymmetric body)\n"
     "  --noise SPEC         silhouette noise: 'none', 'default' (= jitter=1,holes=3,blobs=2) or a list\n"
@@ -253,6 +254,8 @@ int RunEval(int argc, char** argv) {
       o.tracker.use_sliding = false;
     } else if (a == "--compare-sliding") {
       o.compare_sliding = true;
+    } else if (a == "--subject-per-side") {
+      o.subject_fit.per_side = true;
     } else if (a == "--symmetric-mismatch") {
       o.scene.shape_mismatch_symmetric = true;
     } else if (a == "--keep-bvh-roll") {

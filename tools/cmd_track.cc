@@ -88,6 +88,8 @@ const char* kUsage =
     "  --axes-groups LIST   --fit-axes for these groups only (e.g. head,neck; the torso is split only when\n"
     "                       pelvis, abdomen or thorax is listed)\n"
     "  --extend-moves       subject fit: repeat an accepted step while the score keeps falling\n"
+    "  --subject-per-side   subject fit: left and right parts apart (l_thigh, r_thigh, ...; --axes-groups\n"
+    "                       then names the sides' groups)\n"
     "  --axis-change F      subject fit: a, b scales within 1 +- F (default 0.35)\n"
     "  --fit-axes / --no-fit-axes  subject fit: pelvis, abdomen, thorax apart and the half-axes a, b of head,\n"
     "                       neck, trunk and thighs separately\n"
@@ -160,7 +162,7 @@ int RunTrack(int argc, char** argv) {
       posture_headings = defaults.posture.headings, bootstrap_screen = defaults.bootstrap_screen,
       bootstrap_select = defaults.bootstrap_select;
   bool fit_axes = defaults.subject_fit.fit_axes, select_parts = defaults.select_parts,
-       extend_moves = defaults.subject_fit.extend_moves;
+       extend_moves = defaults.subject_fit.extend_moves, per_side = defaults.subject_fit.per_side;
   double axis_change = defaults.subject_fit.max_axis_change;
   std::vector<std::string> axes_groups = defaults.subject_fit.axes_groups;
   std::vector<double> girths = defaults.posture.girths;
@@ -277,6 +279,7 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--static-remove") static_fill = false;
     else if (a == "--fit-axes") fit_axes = true;
     else if (a == "--extend-moves") extend_moves = true;
+    else if (a == "--subject-per-side") per_side = true;
     else if (a == "--girths" || a == "--bootstrap-frame-variants") {
       const bool counts = a == "--bootstrap-frame-variants";
       if (i + 1 >= argc)
@@ -417,6 +420,7 @@ int RunTrack(int argc, char** argv) {
   o.bootstrap_select = bootstrap_select;
   o.subject_fit.fit_axes = fit_axes;
   o.subject_fit.extend_moves = extend_moves;
+  o.subject_fit.per_side = per_side;
   o.posture.girths = girths;
   o.subject_fit.axes_groups = axes_groups;
   o.subject_fit.split_torso = false;

@@ -138,6 +138,8 @@ bool EvalOptions::IsValid(std::string* error) const {
   if (!scene.IsValid(&e)) return fail("synthetic scene: " + e);
   if (subject_fit_frames < 0) return fail("--subject-fit must be >= 0 frames, got " + std::to_string(subject_fit_frames));
   if (subject_fit_frames > 0 && !subject_fit.IsValid(&e)) return fail("subject fit: " + e);
+  if (subject_fit_frames == 0 && subject_fit.per_side)
+    return fail("--subject-per-side calibrates the subject: it needs --subject-fit N (N > 0)");
   if (error) error->clear();
   return true;
 }

@@ -161,6 +161,12 @@ TEST(EvaluationTest, OptionsAreCheckedWithClearMessages) {
   EXPECT_FALSE(o.IsValid(&err));
   EXPECT_NE(err.find("shape_mismatch"), std::string::npos) << err;
   o = EvalOptions();
+  o.subject_fit.per_side = true;  // without --subject-fit
+  EXPECT_FALSE(o.IsValid(&err));
+  EXPECT_NE(err.find("--subject-per-side"), std::string::npos) << err;
+  o.subject_fit_frames = 8;
+  EXPECT_TRUE(o.IsValid(&err)) << err;
+  o = EvalOptions();
   o.motion = "/nonexistent/clip.bvh";
   try {
     RunEvaluation(o);

@@ -151,12 +151,12 @@ double ScoreSubjectModel(const BodyModel& model, const calib::Rig& rig, const Tr
   return (1 - iou) + rms_weight * rms;
 }
 
-std::vector<SubjectFitResult::Group> SubjectPartGroups(const BodyModel& model, bool split_torso) {
+std::vector<SubjectFitResult::Group> SubjectPartGroups(const BodyModel& model, bool split_torso, bool per_side) {
   std::map<std::string, std::vector<int>> by_name;
   std::vector<std::string> order;
   for (int p = 0; p < model.num_parts(); ++p) {
     std::string name = model.parts()[p].name;
-    if (name.rfind("l_", 0) == 0 || name.rfind("r_", 0) == 0) name = name.substr(2);
+    if (!per_side && (name.rfind("l_", 0) == 0 || name.rfind("r_", 0) == 0)) name = name.substr(2);
     if (!split_torso && (name == "pelvis" || name == "abdomen" || name == "thorax")) name = "torso";
     if (!by_name.count(name)) order.push_back(name);
     by_name[name].push_back(p);
@@ -185,7 +185,7 @@ SubjectFitResult FitSubject(const BodyModel& base, const calib::Rig& rig, const 
   std::string error;
   if (!fo.IsValid(&error)) throw std::invalid_argument(error);
   if (masks.empty()) throw std::invalid_argument("FitSubject: no frame to fit");
-  SubjectFitResult res{base, 1.0, SubjectPartGroups(base, fo.fit_axes && fo.split_torso), 0, 0, 0, 0, 0, start, 0, ""};
+  SubjectFitResult res{base, 1.0, SubjectPartGroups(base, fo.fit_axes && fo.split_torso, fo.per_side), 0, 0, 0, 0, 0, start, 0, ""};
   std::ostringstream log;
   log.precision(4);
   auto score = [&](const BodyModel& m, double* iou = nullptr, double* rms = nullptr, Pose* first = nullptr) {

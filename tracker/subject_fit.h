@@ -105,6 +105,9 @@ struct SubjectFitOptions {
   bool split_torso = true;  // with fit_axes: pelvis, abdomen and thorax as groups of their own
   double max_axis_change = 0.35;              // a and b scales stay within 1 +- this (on top of the radius)
   bool extend_moves = false;                  // an accepted step is repeated while the score keeps falling
+  // Left and right parts as groups of their own ("l_thigh", "r_thigh") instead of one symmetric group ("thigh"):
+  // for a body whose two sides differ (axes_groups then name the side's groups, e.g. "l_thigh").
+  bool per_side = false;
   std::vector<std::string> axes_groups = {"head", "neck", "thorax", "abdomen", "pelvis", "thigh"};
   bool IsValid(std::string* error) const;
 };
@@ -138,8 +141,10 @@ double ScoreSubjectModel(const BodyModel& model, const calib::Rig& rig, const Tr
                          double* mean_iou = nullptr, double* mean_rms_px = nullptr, Pose* first_pose = nullptr);
 
 // The symmetric part groups of a model whose parts are named like the default
-// adult ("l_thigh"/"r_thigh" -> "thigh"; pelvis, abdomen and thorax -> "torso" unless split_torso).
-std::vector<SubjectFitResult::Group> SubjectPartGroups(const BodyModel& model, bool split_torso = false);
+// adult ("l_thigh"/"r_thigh" -> "thigh"; pelvis, abdomen and thorax -> "torso" unless split_torso); with
+// per_side every left and right part is a group of its own.
+std::vector<SubjectFitResult::Group> SubjectPartGroups(const BodyModel& model, bool split_torso = false,
+                                                       bool per_side = false);
 
 // Fits the overall scale (and the part groups) of `base` to the frames `masks`, starting at `start` (a pose
 // of the base model that explains the first frame, e.g. from the automatic initialisation).

@@ -151,6 +151,22 @@ TEST(TrackReport, SubjectPartGroupsSplitTorso) {
   EXPECT_EQ(total, m.num_parts());
 }
 
+TEST(TrackReport, SubjectPartGroupsPerSide) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  int total = 0, sided = 0;
+  for (const auto& g : SubjectPartGroups(m, false, true)) {
+    total += static_cast<int>(g.parts.size());
+    EXPECT_NE(g.name, "thigh");
+    if (g.name == "l_thigh" || g.name == "r_thigh") {
+      ASSERT_EQ(g.parts.size(), 1u);
+      EXPECT_EQ(m.parts()[g.parts[0]].name, g.name);
+    }
+    if (g.name.rfind("l_", 0) == 0 || g.name.rfind("r_", 0) == 0) ++sided;
+  }
+  EXPECT_EQ(sided, 14);  // clavicle, upper arm, forearm, hand, thigh, shin, foot on each side
+  EXPECT_EQ(total, m.num_parts());
+}
+
 TEST(TrackReport, DetectsUtrechtUpAxis) {
   const char* data = std::getenv("CONETRACK_DATA");
   const std::string dir = data ? std::string(data) + "/utrecht" : "";
