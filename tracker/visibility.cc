@@ -105,23 +105,28 @@ void PredictedSilhouettes::BuildGrids() {
   if (!grid_on_) return;
   grids_.resize(num_cameras_);
   size_t total = 0;
-  constexpr double kMaxExtentPx = 1e5;  // a part projected absurdly far (behind-camera limits): no grid cells
+  // Parts spread over more than this (a part near a camera's plane) or with a non-finite box: no grid for that
+  // camera, Hidden tests every part (at most 256 x 256 cells per camera).
+  constexpr double kMaxExtentPx = 4096;
   for (int c = 0; c < num_cameras_; ++c) {
     double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+    bool finite = true;
     for (int q = 0; q < num_parts_; ++q) {
       const ConvexPolygon& h = hull_[Index(c, q)];
       if (!h.valid()) continue;
+      finite = finite && std::isfinite(h.min_x) && std::isfinite(h.min_y) && std::isfinite(h.max_x) &&
+               std::isfinite(h.max_y);
       x0 = std::min(x0, h.min_x), y0 = std::min(y0, h.min_y);
       x1 = std::max(x1, h.max_x), y1 = std::max(y1, h.max_y);
     }
     PartGrid& g = grids_[c];
     g.first = total;
     g.width = g.height = 0;
-    if (!(x1 >= x0 && y1 >= y0) || x1 - x0 > kMaxExtentPx || y1 - y0 > kMaxExtentPx) {
-      // No part (an empty grid: no point can be hidden by another part) or a huge one (Hidden tests them all).
-      g.width = x1 >= x0 ? -1 : 0;
+    if (!finite || x1 - x0 > kMaxExtentPx || y1 - y0 > kMaxExtentPx) {
+      g.width = -1;  // Hidden tests every part
       continue;
     }
+    if (!(x1 >= x0 && y1 >= y0)) continue;  // no part: an empty grid, no point is hidden by another part
     g.x0 = x0 - kGridSlackPx, g.y0 = y0 - kGridSlackPx;
     // One cell more than needed on the far side: rounding can never put a point of a grown box outside the grid.
     g.width = static_cast<int>((x1 - x0 + 2 * kGridSlackPx) / kGridCellPx) + 2;
@@ -132,7 +137,7 @@ void PredictedSilhouettes::BuildGrids() {
   for (int c = 0; c < num_cameras_; ++c) {
     const PartGrid& g = grids_[c];
     if (g.width <= 0) continue;
-    const double inv = 1.0 / kGridCellPx;
+    const double inv = kInvGridCellPx;
     for (int q = 0; q < num_parts_; ++q) {
       const ConvexPolygon& h = hull_[Index(c, q)];
       if (!h.valid()) continue;
@@ -154,7 +159,8 @@ bool PredictedSilhouettes::Hidden(int cam, int part, const Eigen::Vector2d& pixe
   const PartGrid* g = grid_on_ ? &grids_[cam] : nullptr;
   // The grid answers for margins >= -kGridSlackPx and finite pixels (a NaN pixel passes every test of InsideBy).
   if (g && g->width >= 0 && margin >= -kGridSlackPx && std::isfinite(pixel.x()) && std::isfinite(pixel.y())) {
-    const double fx = (pixel.x() - g->x0) / kGridCellPx, fy = (pixel.y() - g->y0) / kGridCellPx;
+    // The same cell function as BuildGrids' (a product with the same factor: monotone in the pixel).
+    const double fx = (pixel.x() - g->x0) * kInvGridCellPx, fy = (pixel.y() - g->y0) * kInvGridCellPx;
     if (fx >= 0 && fy >= 0 && fx < g->width && fy < g->height) {
       uint64_t set = cells_[g->first + static_cast<size_t>(fy) * g->width + static_cast<size_t>(fx)];
       set &= ~(uint64_t{1} << part);

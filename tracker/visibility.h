@@ -81,10 +81,10 @@ class PredictedSilhouettes {
   // kGridSlackPx, each cell a bit set of the parts whose grown box touches it. A polygon can hold a point by a
   // margin >= -kGridSlackPx only inside its box grown by kGridSlackPx, so for those margins the parts outside the
   // point's cell (or every part, for a point outside the grid) cannot hide it: the same answer as testing them all.
-  static constexpr double kGridCellPx = 16.0, kGridSlackPx = 4.0;
+  static constexpr double kGridCellPx = 16.0, kGridSlackPx = 4.0, kInvGridCellPx = 1.0 / kGridCellPx;
   struct PartGrid {
     double x0 = 0, y0 = 0;  // image position of cell (0, 0)'s corner
-    int width = 0, height = 0;
+    int width = 0, height = 0;  // width -1: no grid, Hidden tests every part
     size_t first = 0;  // cell (i, j) is cells_[first + j * width + i]
   };
   void BuildGrids();
