@@ -116,6 +116,8 @@ const char* kUsage =
     "  --reverse-weight W   weight of the reverse (observed-outline-to-model) term of the tracking solves\n"
     "                       (TrackerOptions::reverse_weight; default 0: off)\n"
     "  --track-reverse-weight W  the same for the per-frame tracking only (the bootstrap keeps --reverse-weight)\n"
+    "  --c2f-relative F     coarse-to-fine fallback skipped when the fit ends below F x the running RMS (0: off,\n"
+    "                       the default)\n"
     "  --rematch-px P       LM: also update the visibility / reverse matches after any step whose predicted RMS\n"
     "                       effect on the residuals exceeds P px (visibility_update_displacement_px; default 0)\n"
     "  --twist-soft-limit W soft limits on the twists of the tracking solves, with the twist reset (TrackerOptions::\n"
@@ -179,6 +181,7 @@ int RunTrack(int argc, char** argv) {
   double reverse_weight = defaults.tracker.reverse_weight;
   double track_reverse_weight = defaults.tracking_reverse_weight;
   double rematch_px = defaults.tracker.visibility_update_displacement_px;
+  double c2f_relative = defaults.tracker.coarse_to_fine_relative;
   double twist_soft_limit = defaults.tracker.twist_soft_limit_weight;
   tracker::RobustLoss robust = tracker::TrackerOptions{}.robust_loss;
   std::optional<tracker::RobustLoss> track_robust = defaults.tracking_robust_loss;
@@ -343,6 +346,7 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--jump-reject") { if (!real0(i, "--jump-reject", &jump_reject)) return 2; }
     else if (a == "--reverse-weight") { if (!real0(i, "--reverse-weight", &reverse_weight)) return 2; }
     else if (a == "--rematch-px") { if (!real0(i, "--rematch-px", &rematch_px)) return 2; }
+    else if (a == "--c2f-relative") { if (!real0(i, "--c2f-relative", &c2f_relative)) return 2; }
     else if (a == "--twist-soft-limit") { if (!real0(i, "--twist-soft-limit", &twist_soft_limit)) return 2; }
     else if (a == "--track-reverse-weight") {
       if (!real0(i, "--track-reverse-weight", &track_reverse_weight)) return 2;
@@ -404,6 +408,7 @@ int RunTrack(int argc, char** argv) {
   o.tracker.constant_velocity = constant_velocity;
   o.tracker.reverse_weight = reverse_weight;
   o.tracker.visibility_update_displacement_px = rematch_px;
+  o.tracker.coarse_to_fine_relative = c2f_relative;
   o.tracker.twist_soft_limit_weight = twist_soft_limit;
   o.tracking_reverse_weight = track_reverse_weight;
   if (prior_weight > 0) o.temporal_prior_weight = prior_weight;
