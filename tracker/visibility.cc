@@ -156,6 +156,8 @@ void PredictedSilhouettes::BuildGrids() {
 bool PredictedSilhouettes::Hidden(int cam, int part, const Eigen::Vector2d& pixel, double margin,
                                   const std::vector<bool>* occluders, double cap_margin) const {
   const int base = cam * num_parts_;
+  // Whether another part q (an occluder, when a list is given) holds the pixel by more than the margin.
+  auto hides = [&](int q) { return (!occluders || (*occluders)[q]) && hull_[base + q].InsideBy(pixel, margin); };
   const PartGrid* g = grid_on_ ? &grids_[cam] : nullptr;
   // The grid answers for margins >= -kGridSlackPx and finite pixels (a NaN pixel passes every test of InsideBy).
   if (g && g->width >= 0 && margin >= -kGridSlackPx && std::isfinite(pixel.x()) && std::isfinite(pixel.y())) {
@@ -163,20 +165,12 @@ bool PredictedSilhouettes::Hidden(int cam, int part, const Eigen::Vector2d& pixe
     const double fx = (pixel.x() - g->x0) * kInvGridCellPx, fy = (pixel.y() - g->y0) * kInvGridCellPx;
     if (fx >= 0 && fy >= 0 && fx < g->width && fy < g->height) {
       uint64_t set = cells_[g->first + static_cast<size_t>(fy) * g->width + static_cast<size_t>(fx)];
-      set &= ~(uint64_t{1} << part);
-      while (set) {
-        const int q = __builtin_ctzll(set);
-        set &= set - 1;
-        if (occluders && !(*occluders)[q]) continue;
-        if (hull_[base + q].InsideBy(pixel, margin)) return true;
-      }
+      for (set &= ~(uint64_t{1} << part); set; set &= set - 1)
+        if (hides(__builtin_ctzll(set))) return true;
     }
   } else {
-    for (int q = 0; q < num_parts_; ++q) {
-      if (q == part) continue;
-      if (occluders && !(*occluders)[q]) continue;
-      if (hull_[base + q].InsideBy(pixel, margin)) return true;
-    }
+    for (int q = 0; q < num_parts_; ++q)
+      if (q != part && hides(q)) return true;
   }
   return cap1_[base + part].InsideBy(pixel, cap_margin) || cap2_[base + part].InsideBy(pixel, cap_margin);
 }
