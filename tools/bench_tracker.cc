@@ -15,7 +15,7 @@
 //    and of the solver's screw-space J^T J accumulation (Evaluate with_jacobian).
 //
 // Usage: bench_tracker [--frames N] [--bvh FILE] [--no-sliding] [--no-visibility]
-//                      [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W] [--twist-soft-limit W]
+//                      [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W] [--uniform-rest] [--twist-soft-limit W]
 //                      [--twist-reset N] [--no-limit-reset] [--jump-recovery F]
 //                      [--floor F] [--min-lambda L] [--ftol T] [--max-iterations N] [--margin PX]
 //                      [--visibility-updates N] [--rematch-px P] [--no-jacobian-check] [--coverage F]
@@ -72,7 +72,7 @@ double Median(std::vector<double> v) {
 [[noreturn]] void Usage(const char* why) {
   std::fprintf(stderr,
                "bench_tracker: %s\nusage: bench_tracker [--frames N] [--bvh FILE] [--no-sliding] [--no-visibility]\n"
-               "                     [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W] [--floor F]\n"
+               "                     [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W] [--uniform-rest] [--floor F]\n"
                "                     [--twist-soft-limit W] [--twist-reset N] [--no-limit-reset] [--jump-recovery F] [--second-start F]\n"
                "                     [--min-lambda L] [--ftol T] [--max-iterations N] [--margin PX]\n"
                "                     [--visibility-updates N] [--rematch-px P] [--no-jacobian-check] [--csv FILE]\n"
@@ -106,6 +106,7 @@ int main(int argc, char** argv) {
     else if (a == "--prior") options.prior_weight = std::atof(value().c_str());
     else if (a == "--rest") options.rest_prior_weight = std::atof(value().c_str());
     else if (a == "--rest-observed") options.rest_prior_observed_px2 = std::atof(value().c_str());
+    else if (a == "--uniform-rest") options.rest_prior_model_scales = false;
     else if (a == "--twist-soft-limit") options.twist_soft_limit_weight = std::atof(value().c_str());
     else if (a == "--twist-reset") options.twist_reset_interval = std::atoi(value().c_str());
     else if (a == "--no-limit-reset") options.limit_reset = false;

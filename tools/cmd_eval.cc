@@ -72,6 +72,8 @@ const char* kUsage =
     "  --rest W / --prior W / --ftol T  tracker rest prior weight, prior to the start pose, LM function tolerance\n"
     "                       (initialisation, recovery; default 3e-3)\n"
     "  --rest-observed S    rest prior scaled by S / (S + J^T J diagonal) per DOF (0: uniform)\n"
+    "  --rest-scales model|uniform  rest prior of each DOF scaled by the model's `rest` factor (default: model)\n"
+    "                       or the same for every DOF (TrackerOptions::rest_prior_model_scales)\n"
     "  --twist-soft-limit W soft limits on the twists of the tracking solves: 1/2 W e^2 (px^2/rad^2) in the\n"
     "                       outer --twist-soft-margin F (default 0.2) of each twist's range (TrackerOptions::\n"
     "                       twist_soft_limit_weight; default 1000; 0: off)\n"
@@ -244,6 +246,11 @@ int RunEval(int argc, char** argv) {
       o.tracker.init_prefer_small_twist = true;
     } else if (a == "--no-init-small-twist") {
       o.tracker.init_prefer_small_twist = false;
+    } else if (a == "--rest-scales") {
+      if (i + 1 >= argc) return Fail("--rest-scales needs model or uniform");
+      const std::string v = argv[++i];
+      if (v != "model" && v != "uniform") return Fail("--rest-scales takes model or uniform, got '" + v + "'");
+      o.tracker.rest_prior_model_scales = v == "model";
     } else if (a == "--no-limit-reset") {
       o.tracker.limit_reset = false;
     } else if (a == "--no-coverage-recovery") {

@@ -76,6 +76,8 @@ const char* kUsage =
     "  --prior-weight W     temporal prior of the tracking (not the bootstrap): pull of each joint angle towards\n"
     "                       the previous frame's value (px^2/rad^2; the tracker's default is 100)\n"
     "  --rest-prior W       pull of each joint angle towards the zero pose (TrackerOptions::rest_prior_weight)\n"
+    "  --rest-scales uniform|model  that pull the same for every DOF (default here) or scaled by the model's\n"
+    "                       per-DOF `rest` factor (TrackerOptions::rest_prior_model_scales; eval's default)\n"
     "  --max-iterations N   LM iterations per frame\n"
     "  --static-remove      cut static objects out of the tracker's masks (default: fill them with the\n"
     "                       model's own prediction)\n"
@@ -183,6 +185,7 @@ int RunTrack(int argc, char** argv) {
   double rematch_px = defaults.tracker.visibility_update_displacement_px;
   double c2f_relative = defaults.tracker.coarse_to_fine_relative;
   double twist_soft_limit = defaults.tracker.twist_soft_limit_weight;
+  bool rest_model_scales = defaults.tracker.rest_prior_model_scales;
   tracker::RobustLoss robust = tracker::TrackerOptions{}.robust_loss;
   std::optional<tracker::RobustLoss> track_robust = defaults.tracking_robust_loss;
   std::vector<tracker::RobustLoss> bootstrap_losses = defaults.bootstrap_losses;
@@ -276,6 +279,12 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--no-static-model") static_model = false;
     else if (a == "--prior-weight") { if (!real(i, "--prior-weight", &prior_weight)) return 2; }
     else if (a == "--rest-prior") { if (!real(i, "--rest-prior", &rest_prior)) return 2; }
+    else if (a == "--rest-scales") {
+      if (i + 1 >= argc) return Fail("--rest-scales needs uniform or model");
+      const std::string v = argv[++i];
+      if (v != "model" && v != "uniform") return Fail("--rest-scales takes uniform or model, got '" + v + "'");
+      rest_model_scales = v == "model";
+    }
     else if (a == "--max-iterations") { if (!integer(i, "--max-iterations", &max_iterations)) return 2; }
     else if (a == "--no-coarse-to-fine") coarse_to_fine = false;
     else if (a == "--bootstrap-coverage") bootstrap_coverage = true;
@@ -410,6 +419,7 @@ int RunTrack(int argc, char** argv) {
   o.tracker.visibility_update_displacement_px = rematch_px;
   o.tracker.coarse_to_fine_relative = c2f_relative;
   o.tracker.twist_soft_limit_weight = twist_soft_limit;
+  o.tracker.rest_prior_model_scales = rest_model_scales;
   o.tracking_reverse_weight = track_reverse_weight;
   if (prior_weight > 0) o.temporal_prior_weight = prior_weight;
   if (rest_prior > 0) o.tracker.rest_prior_weight = rest_prior;

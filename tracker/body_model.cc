@@ -36,6 +36,18 @@ class LineReader {
     const std::string w = Word(kw);
     if (w != kw) Fail(std::string("expected '") + kw + "', found '" + w + "'");
   }
+  // Consumes the next word when it is `kw`; returns whether it was (nothing read at the end of the line).
+  bool OptionalKeyword(const char* kw) {
+    const std::streampos at = in_.tellg();
+    std::string w;
+    if (!(in_ >> w)) {
+      in_.clear();
+      return false;
+    }
+    if (w == kw) return true;
+    in_.seekg(at);
+    return false;
+  }
   double Number(const char* what) {
     const std::string w = Word(what);
     char* end = nullptr;
@@ -140,6 +152,10 @@ BodyModel BodyModel::Parse(const std::string& text, const std::string& source) {
         r.Fail("limits must contain 0 (the zero pose), got [" + Fmt(d.lower_rad / kDeg) + ", " +
                Fmt(d.upper_rad / kDeg) + "]");
       if (d.upper_rad - d.lower_rad > 2 * M_PI + 1e-9) r.Fail("limits span more than 360 degrees");
+      if (r.OptionalKeyword("rest")) {
+        d.rest_prior_scale = r.Number("the rest prior factor");
+        if (!(d.rest_prior_scale >= 0)) r.Fail("the rest prior factor must be >= 0, got " + Fmt(d.rest_prior_scale));
+      }
       r.End();
       m.parts_[pi].dofs.push_back(static_cast<int>(m.dofs_.size()));
       m.dofs_.push_back(d);
@@ -304,7 +320,9 @@ std::string BodyModel::ToText() const {
       const Dof& d = dofs_[di];
       const Eigen::Vector3d& ax = d.axis_in_part;
       o << "dof " << p.name << " " << d.name.substr(p.name.size() + 1) << " " << Fmt(ax.x()) << "," << Fmt(ax.y())
-        << "," << Fmt(ax.z()) << " " << Fmt(d.lower_rad / kDeg) << " " << Fmt(d.upper_rad / kDeg) << "\n";
+        << "," << Fmt(ax.z()) << " " << Fmt(d.lower_rad / kDeg) << " " << Fmt(d.upper_rad / kDeg);
+      if (d.rest_prior_scale != 1.0) o << " rest " << Fmt(d.rest_prior_scale);
+      o << "\n";
     }
     const Cone& c = p.cone;
     const Eigen::Vector3d from = c.part_from_cone * Eigen::Vector3d(0, 0, c.z1);

@@ -27,7 +27,7 @@
 //   name   <model name>
 //   height <metres>                      (standing height, used by Scaled())
 //   part   <name> <parent|-> joint <x> <y> <z>      (zero-pose joint position, world, m)
-//   dof    <part> <dof name> <x|y|z|ax,ay,az> <lower_deg> <upper_deg>
+//   dof    <part> <dof name> <x|y|z|ax,ay,az> <lower_deg> <upper_deg> [rest <factor>]
 //   cone   <part> from <x y z> to <x y z> radii <a> <b> scale <end/start> xaxis <x y z>
 // `dof` lines of a part are applied in file order: R = R(axis1, l1) R(axis2, l2) ...
 // (intrinsic, each axis in the part frame rotated by the previous ones). The
@@ -35,6 +35,9 @@
 // `cone` gives its start and end on the axis in part coordinates, the half-axes
 // at the start (a along the cone's x axis, b along its y axis), the ratio of the
 // end's radii to the start's (1 + k L), and a hint for the cone's x axis.
+// `rest` scales the tracker's pull of this DOF towards the zero pose
+// (TrackerOptions::rest_prior_weight; default 1, >= 0): 0 or small for a DOF the
+// silhouettes observe well, which the pull could only bias.
 //
 // Thread-safety: immutable after construction; share freely.
 #pragma once
@@ -75,6 +78,7 @@ struct Dof {
   int part = -1;                     // the part this DOF moves
   Eigen::Vector3d axis_in_part;      // unit axis, part frame before this DOF's own rotation
   double lower_rad = -M_PI, upper_rad = M_PI;
+  double rest_prior_scale = 1.0;     // the file's `rest` factor (>= 0): scales the tracker's rest prior on this DOF
 };
 
 struct Part {

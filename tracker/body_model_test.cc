@@ -55,7 +55,30 @@ TEST(BodyModel, TextRoundTrip) {
   for (int d = 0; d < m.num_joint_dofs(); ++d) {
     EXPECT_EQ(m.dofs()[d].name, r.dofs()[d].name);
     EXPECT_NEAR(m.dofs()[d].lower_rad, r.dofs()[d].lower_rad, 1e-9);
+    EXPECT_EQ(m.dofs()[d].rest_prior_scale, r.dofs()[d].rest_prior_scale) << m.dofs()[d].name;
   }
+}
+
+// The optional `rest` factor of a dof line: default 1; the default model frees the hands' swings (0) and eases
+// the spine's bending (0.1); any other DOF keeps 1. ToText writes it only where it is not 1.
+TEST(BodyModel, RestPriorScalesOfTheDofs) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  for (const auto& d : m.dofs()) {
+    const std::string& n = d.name;
+    const bool hand_swing = n == "l_hand.flex" || n == "l_hand.dev" || n == "r_hand.flex" || n == "r_hand.dev";
+    const bool spine_bend = n == "abdomen.flex" || n == "abdomen.side" || n == "thorax.flex" || n == "thorax.side";
+    EXPECT_EQ(d.rest_prior_scale, hand_swing ? 0.0 : spine_bend ? 0.1 : 1.0) << n;
+  }
+  const std::string text =
+      "conetrack-body 1\npart pelvis - joint 0 0 1\ncone pelvis from 0 0 0 to 0 0 0.2 radii 0.1 0.1 scale 1 xaxis 1 0 0\n"
+      "part a pelvis joint 0 0 0.8\ndof a flex x -10 10 rest 0.25\ndof a side y -10 10\n"
+      "cone a from 0 0 0 to 0 0 -0.3 radii 0.05 0.05 scale 1 xaxis 1 0 0\n";
+  const BodyModel a = BodyModel::Parse(text, "rest.body");
+  EXPECT_EQ(a.dofs()[a.DofIndex("a.flex")].rest_prior_scale, 0.25);
+  EXPECT_EQ(a.dofs()[a.DofIndex("a.side")].rest_prior_scale, 1.0);
+  const std::string out = a.ToText();
+  EXPECT_NE(out.find(" rest 0.25\n"), std::string::npos) << out;
+  EXPECT_EQ(out.find(" rest 1"), std::string::npos) << out;
 }
 
 TEST(BodyModel, ScalesToHeight) {
@@ -140,6 +163,13 @@ TEST(BodyModel, MalformedFilesNameFileAndLine) {
   ExpectError(head + "dof pelvis rx x -10 10\n", "bad.body:4: the root part has the 6 free parameters");
   ExpectError(head + "part a pelvis joint 0 0 0\ndof a flex w -10 10\n", "bad.body:5: expected an axis");
   ExpectError(head + "part a pelvis joint 0 0 0\ndof a flex x 10 20\n", "bad.body:5: limits must contain 0");
+  ExpectError(head + "part a pelvis joint 0 0 0\ndof a flex x -10 10 rest -1\n",
+              "bad.body:5: the rest prior factor must be >= 0, got -1");
+  ExpectError(head + "part a pelvis joint 0 0 0\ndof a flex x -10 10 rest\n", "bad.body:5: expected the rest prior factor");
+  ExpectError(head + "part a pelvis joint 0 0 0\ndof a flex x -10 10 rest nan\n",
+              "bad.body:5: expected a number for the rest prior factor, found 'nan'");
+  ExpectError(head + "part a pelvis joint 0 0 0\ndof a flex x -10 10 weight 2\n", "bad.body:5: unexpected 'weight' at end of line");
+  ExpectError(head + "part a pelvis joint 0 0 0\ndof a flex x -10 10 rest 0.5 0.5\n", "bad.body:5: unexpected '0.5' at end of line");
   ExpectError(head + "part a pelvis joint 0 0 0\n", "bad.body: part 'a' has no 'cone' line");
   ExpectError(head + "cone pelvis from 0 0 0 to 0 0 0.2 radii 0.1 0.1 scale 1 xaxis 1 0 0\n", "bad.body:4: part 'pelvis' already has a cone (line 3)");
   ExpectError(head + "part a pelvis joint 0 0 0\ncone a from 0 0 0 to 0 0 0.2 radii -1 0.1 scale 1 xaxis 1 0 0\n",

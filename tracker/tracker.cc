@@ -117,7 +117,8 @@ class TrackerImpl {
     rest_prior.assign(model.num_joint_dofs(), 0.0);
     for (int d = 0; d < model.num_joint_dofs(); ++d) {
       const double h = 0.5 * (model.dofs()[d].upper_rad - model.dofs()[d].lower_rad);
-      rest_prior[d] = options.rest_prior_weight / std::max(h * h, 1e-4);
+      const double scale = options.rest_prior_model_scales ? model.dofs()[d].rest_prior_scale : 1.0;
+      rest_prior[d] = scale * options.rest_prior_weight / std::max(h * h, 1e-4);
     }
     twist_soft_limit = TwistSoftLimitWeights(model, options);
     twist_reset_frame.assign(model.num_joint_dofs(), -(1L << 40));

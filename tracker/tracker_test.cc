@@ -454,6 +454,10 @@ TEST(Tracker, ReverseTermUnfoldsAFoldedForearmWithoutRecovery) {
     o.max_visibility_updates = -1;  // re-match after every accepted step (ICP), as many steps as it takes
     o.max_iterations = 40;
     o.roi_margin_px = 60;  // the outline samples come from the distance transform's box: it must hold the forearm
+    // The uniform rest prior: with the model's factors the hand's flexion is free, and from this start the forward
+    // fit alone unfolds the forearm too (8.0 deg, 3.1 mm; with the reverse term 1.5 deg, 4.0 mm), so the control
+    // would no longer show what the reverse term adds.
+    o.rest_prior_model_scales = false;
     Tracker tracker(model, rig, o);
     tracker.SetPose(folded);
     const FrameResult r = tracker.Track(masks);
@@ -512,6 +516,46 @@ TEST(Tracker, ObservabilityScaledRestPriorSparesObservedDofs) {
     EXPECT_LT(err[1][k], 0.5 * err[0][k]) << k;
     EXPECT_LT(err[1][k], 1.0) << k;  // the abdomen flexion shares its effect with the thorax: 0.6 deg seen
   }
+}
+
+// The model's per-DOF rest factors (rest_prior_model_scales): the default model frees the hands' flexion and
+// deviation (factor 0) and eases the spine's bending (0.1), which a strong uniform rest prior pulls towards 0
+// although the silhouettes see them (the hand's deviation 18.4 deg off at weight 300, 0.04 with the factors). The
+// hand's flexion turns about the same axis as the elbow's, which keeps factor 1: with the elbow pulled (3.3 deg),
+// the free hand flexion takes part of that error (2.9 deg against 1.3), so it is printed, not asserted.
+TEST(Tracker, ModelRestScalesSpareTheDofsTheyFree) {
+  const BodyModel model = BodyModel::DefaultAdult();
+  const calib::Rig rig = calib::MakeRingRig();
+  Pose truth = PlausiblePose(model, 0.9);
+  truth.joint_angles_rad[model.DofIndex("r_hand.flex")] = 35 * M_PI / 180;
+  truth.joint_angles_rad[model.DofIndex("r_hand.dev")] = 25 * M_PI / 180;
+  truth.joint_angles_rad[model.DofIndex("thorax.side")] = 12 * M_PI / 180;
+  const auto masks = Render(model, rig, truth);
+  const char* names[] = {"r_hand.flex", "r_hand.dev", "thorax.side", "r_forearm.flex"};
+  double err[2][4];
+  for (int scaled = 0; scaled < 2; ++scaled) {
+    TrackerOptions o;
+    o.rest_prior_weight = 300;
+    o.rest_prior_model_scales = scaled == 1;
+    o.max_iterations = 40;
+    o.function_tolerance = 1e-6;
+    o.auto_reinitialise = false;
+    Tracker tracker(model, rig, o);
+    tracker.SetPose(truth);
+    const FrameResult r = tracker.Track(masks);
+    for (int k = 0; k < 4; ++k) {
+      const int d = model.DofIndex(names[k]);
+      err[scaled][k] = std::abs(r.pose.joint_angles_rad[d] - truth.joint_angles_rad[d]) * 180 / M_PI;
+    }
+    std::printf("rest prior %s: off by r_hand.flex %.3f, r_hand.dev %.3f, thorax.side %.3f, r_forearm.flex %.3f deg, "
+                "rms %.3f px\n", scaled ? "model scales" : "uniform", err[scaled][0], err[scaled][1], err[scaled][2],
+                err[scaled][3], r.rms_px);
+  }
+  for (int k = 1; k < 3; ++k) {
+    EXPECT_LT(err[1][k], 0.2 * err[0][k]) << names[k];
+    EXPECT_LT(err[1][k], 0.5) << names[k];
+  }
+  EXPECT_GT(err[1][3], 0.5 * err[0][3]);  // factor 1: still pulled
 }
 
 // A clean, well-tracked frame is not flagged.
