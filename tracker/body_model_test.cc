@@ -59,15 +59,15 @@ TEST(BodyModel, TextRoundTrip) {
   }
 }
 
-// The optional `rest` factor of a dof line: default 1; the default model frees the hands' swings (0) and eases
-// the spine's bending (0.1); any other DOF keeps 1. ToText writes it only where it is not 1.
+// The optional `rest` factor of a dof line: default 1; the default model eases the hands' swings and the spine's
+// bending (0.1); any other DOF keeps 1. ToText writes it only where it is not 1.
 TEST(BodyModel, RestPriorScalesOfTheDofs) {
   const BodyModel m = BodyModel::DefaultAdult();
   for (const auto& d : m.dofs()) {
     const std::string& n = d.name;
     const bool hand_swing = n == "l_hand.flex" || n == "l_hand.dev" || n == "r_hand.flex" || n == "r_hand.dev";
     const bool spine_bend = n == "abdomen.flex" || n == "abdomen.side" || n == "thorax.flex" || n == "thorax.side";
-    EXPECT_EQ(d.rest_prior_scale, hand_swing ? 0.0 : spine_bend ? 0.1 : 1.0) << n;
+    EXPECT_EQ(d.rest_prior_scale, hand_swing || spine_bend ? 0.1 : 1.0) << n;
   }
   const std::string text =
       "conetrack-body 1\npart pelvis - joint 0 0 1\ncone pelvis from 0 0 0 to 0 0 0.2 radii 0.1 0.1 scale 1 xaxis 1 0 0\n"

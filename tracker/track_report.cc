@@ -750,9 +750,10 @@ TrackSessionOptions TrackSessionDefaults() {
   // ... nor the initializer's twist-branch choice, which scores with those soft limits (session 10; the
   // initializer's start loses to the posture templates on Utrecht anyway).
   o.tracker.init_prefer_small_twist = false;
-  // ... and the uniform rest prior: the model's per-DOF `rest` factors (the hands' and spine's swings free) help
+  // ... and the uniform rest prior: the model's per-DOF `rest` factors (the hands' and spine's swings eased) help
   // the synthetic CMU clips but not the seated person, whose hands lie on the thighs where no view separates them
-  // (session 15: Utrecht 1.850 -> 2.123 px, max 1.96 -> 5.30, p99 step 8.9 -> 76.6 mm; the hands alone 2.379 px).
+  // (session 15, tracker/BENCHMARKS.md AB1: Utrecht 1.850 -> 2.609 px, max 1.96 -> 5.17, p99 joint step 8.9 -> 62.5
+  // mm; with the hands at factor 0: 2.379 px, with the spine too: 2.123 px, p99 76.6 mm).
   o.tracker.rest_prior_model_scales = false;
   // Two whole bootstraps, Huber and Cauchy, the better end score kept (session 9: Utrecht 426 frames 2.035 ->
   // 1.85 px, IoU 0.874/0.820/0.871/0.829 -> 0.887/0.835/0.887/0.847, p99 step 14.2 -> 8.9 mm; over 4 bootstrap

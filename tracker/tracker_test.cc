@@ -454,10 +454,6 @@ TEST(Tracker, ReverseTermUnfoldsAFoldedForearmWithoutRecovery) {
     o.max_visibility_updates = -1;  // re-match after every accepted step (ICP), as many steps as it takes
     o.max_iterations = 40;
     o.roi_margin_px = 60;  // the outline samples come from the distance transform's box: it must hold the forearm
-    // The uniform rest prior: with the model's factors the hand's flexion is free, and from this start the forward
-    // fit alone unfolds the forearm too (8.0 deg, 3.1 mm; with the reverse term 1.5 deg, 4.0 mm), so the control
-    // would no longer show what the reverse term adds.
-    o.rest_prior_model_scales = false;
     Tracker tracker(model, rig, o);
     tracker.SetPose(folded);
     const FrameResult r = tracker.Track(masks);
@@ -471,7 +467,7 @@ TEST(Tracker, ReverseTermUnfoldsAFoldedForearmWithoutRecovery) {
       EXPECT_GT(MpjpeMm(model, r.pose, truth), 20.0);
     } else {
       EXPECT_GT(r.num_reverse_matches, 500);
-      EXPECT_LT(err, 25.0);  // 14.9 deg measured: the hand's flexion takes part of it
+      EXPECT_LT(err, 25.0);  // 1.3 deg measured (14.5 with the uniform rest prior: the hand's flexion takes part)
       EXPECT_LT(MpjpeMm(model, r.pose, truth), 6.0);
     }
   }
@@ -518,11 +514,12 @@ TEST(Tracker, ObservabilityScaledRestPriorSparesObservedDofs) {
   }
 }
 
-// The model's per-DOF rest factors (rest_prior_model_scales): the default model frees the hands' flexion and
-// deviation (factor 0) and eases the spine's bending (0.1), which a strong uniform rest prior pulls towards 0
-// although the silhouettes see them (the hand's deviation 18.4 deg off at weight 300, 0.04 with the factors). The
-// hand's flexion turns about the same axis as the elbow's, which keeps factor 1: with the elbow pulled (3.3 deg),
-// the free hand flexion takes part of that error (2.9 deg against 1.3), so it is printed, not asserted.
+// The model's per-DOF rest factors (rest_prior_model_scales): the default model eases the hands' flexion and
+// deviation and the spine's bending (factor 0.1), which a strong uniform rest prior pulls towards 0 although the
+// silhouettes see them (at weight 300 the hand's deviation 18.4 deg off, 4.8 with the factors; the thorax's side
+// bend 2.76 / 0.02). The hand's flexion turns about the same axis as the elbow's, which keeps factor 1: with the
+// elbow pulled (3.0 deg), the eased hand flexion takes part of that error (3.3 deg against 1.3), so it is printed,
+// not asserted.
 TEST(Tracker, ModelRestScalesSpareTheDofsTheyFree) {
   const BodyModel model = BodyModel::DefaultAdult();
   const calib::Rig rig = calib::MakeRingRig();
@@ -551,10 +548,7 @@ TEST(Tracker, ModelRestScalesSpareTheDofsTheyFree) {
                 "rms %.3f px\n", scaled ? "model scales" : "uniform", err[scaled][0], err[scaled][1], err[scaled][2],
                 err[scaled][3], r.rms_px);
   }
-  for (int k = 1; k < 3; ++k) {
-    EXPECT_LT(err[1][k], 0.2 * err[0][k]) << names[k];
-    EXPECT_LT(err[1][k], 0.5) << names[k];
-  }
+  for (int k = 1; k < 3; ++k) EXPECT_LT(err[1][k], 0.4 * err[0][k]) << names[k];
   EXPECT_GT(err[1][3], 0.5 * err[0][3]);  // factor 1: still pulled
 }
 
