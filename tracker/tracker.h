@@ -110,7 +110,7 @@ struct TrackerOptions {
   // hands' flexion and deviation and the spine's flexion and side bending). false: uniform. Clean CMU
   // (tracker/BENCHMARKS.md, session 15, AB1): angle 2.56 / 2.21 / 1.72 / 3.46 / 2.37 -> 1.78 / 1.31 / 1.23 / 3.67 /
   // 1.90 deg (07_01, 09_01, 16_07, 05_04, 115_06), the 15 initialisation runs 42.58 -> 35.16 deg, noisy 35.33 ->
-  // 32.94. `conetrack track` keeps it off (Utrecht 1.850 -> 2.1-2.4 px with it: TrackSessionDefaults()).
+  // 32.94. `conetrack track` keeps it off (Utrecht 1.850 -> 2.609 px with it: TrackSessionDefaults()).
   bool rest_prior_model_scales = true;
   // > 0: the rest prior of each DOF is scaled by s / (s + H_jj) at the frame's start pose, s this value
   // (px^2/rad^2), H_jj the DOF's chamfer J^T J diagonal (LmOptions::rest_prior_observed_px2). 0: uniform.

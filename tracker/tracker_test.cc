@@ -520,7 +520,7 @@ TEST(Tracker, ObservabilityScaledRestPriorSparesObservedDofs) {
 // bend 2.76 / 0.02). The hand's flexion turns about the same axis as the elbow's, which keeps factor 1: with the
 // elbow pulled (3.0 deg), the eased hand flexion takes part of that error (3.3 deg against 1.3), so it is printed,
 // not asserted.
-TEST(Tracker, ModelRestScalesSpareTheDofsTheyFree) {
+TEST(Tracker, ModelRestScalesEaseThePullOnTheirDofs) {
   const BodyModel model = BodyModel::DefaultAdult();
   const calib::Rig rig = calib::MakeRingRig();
   Pose truth = PlausiblePose(model, 0.9);
