@@ -68,6 +68,8 @@ tracker:
                           # twist / limit re-fits from 0 that come with it (tracker/README.md); 0: all off
   init_small_twist: true  # initialisation: re-fit each forearm from its mirrored twist branch and from twist 0,
                           # keep the smaller twist among equally good fits (+100-150 ms); false: off
+  rest_model_scales: true # the body model file's per-DOF `rest` factors scale the pull towards the zero pose
+                          # (the default model eases the hands' and spine's swings); false: the same for all DOFs
   coverage_recovery: true # re-fit limbs / re-initialise on such a frame (0.1-1.5 s); false: only flag it
   rms_jump_recovery: 0    # also on a fit whose RMS jumps above this factor x the running RMS (>= 1; e.g. 2.5: a
                           # fast arm stretch the prediction misses), inline: needs async_recovery: false (below);

@@ -270,6 +270,7 @@ DaemonConfig ParseConfig(const std::string& yaml_text, const std::string& source
     t.Read("coverage_hull_l", &cfg.tracker.coverage_hull_l, 0, 1000);
     t.Read("twist_soft_limit", &cfg.tracker.twist_soft_limit, 0, 1e7);
     t.Read("init_small_twist", &cfg.tracker.init_small_twist);
+    t.Read("rest_model_scales", &cfg.tracker.rest_model_scales);
     t.Read("coverage_recovery", &cfg.tracker.coverage_recovery);
     // Factors of the running RMS: 0 (off) or at least 1.
     for (auto [key, value] : {std::pair<const char*, double*>{"rms_jump_recovery", &cfg.tracker.rms_jump_recovery},
@@ -421,6 +422,7 @@ std::string ConfigToYaml(const DaemonConfig& c) {
     << YAML::Key << "coverage_hull_l" << YAML::Value << c.tracker.coverage_hull_l
     << YAML::Key << "twist_soft_limit" << YAML::Value << c.tracker.twist_soft_limit
     << YAML::Key << "init_small_twist" << YAML::Value << c.tracker.init_small_twist
+    << YAML::Key << "rest_model_scales" << YAML::Value << c.tracker.rest_model_scales
     << YAML::Key << "coverage_recovery" << YAML::Value
     << c.tracker.coverage_recovery << YAML::Key << "rms_jump_recovery" << YAML::Value << c.tracker.rms_jump_recovery
     << YAML::Key << "second_start" << YAML::Value << c.tracker.second_start

@@ -112,6 +112,11 @@ struct TrackerConfig {
   // PreferSmallTwist): each forearm of the chosen start re-fitted from its mirrored twist branch and from twist 0,
   // the branch of the smaller twist kept among equally good fits (+100-150 ms per initialisation).
   bool init_small_twist = true;
+  // The model file's per-DOF rest factors (TrackerOptions::rest_prior_model_scales; the default model eases the
+  // hands' flexion / deviation and the spine's bending to 0.1 of the rest prior; tracker/BENCHMARKS.md "Session
+  // 15", AB1), or false: the same rest prior for every DOF. Sessions recorded before the key existed replay with
+  // false.
+  bool rest_model_scales = true;
   // On such a frame: re-fit the least supported limb chains / re-initialise (0.05-1.5 s; off the tracking
   // thread with async_recovery, else inline on that frame), or false: only flag it.
   bool coverage_recovery = true;

@@ -48,6 +48,7 @@ TEST(Config, RoundTripsThroughYaml) {
   c.tracker.coverage_hull_l = 2.5;
   c.tracker.twist_soft_limit = 250;
   c.tracker.init_small_twist = false;
+  c.tracker.rest_model_scales = false;
   c.tracker.coverage_recovery = false;
   c.tracker.rms_jump_recovery = 2.5;
   c.tracker.second_start = 1.5;
@@ -64,6 +65,7 @@ TEST(Config, RoundTripsThroughYaml) {
   EXPECT_DOUBLE_EQ(d.tracker.coverage_hull_l, 2.5);
   EXPECT_DOUBLE_EQ(d.tracker.twist_soft_limit, 250);
   EXPECT_FALSE(d.tracker.init_small_twist);
+  EXPECT_FALSE(d.tracker.rest_model_scales);
   EXPECT_FALSE(d.tracker.coverage_recovery);
   EXPECT_DOUBLE_EQ(d.tracker.rms_jump_recovery, 2.5);
   EXPECT_DOUBLE_EQ(d.tracker.second_start, 1.5);

@@ -500,6 +500,7 @@ nlohmann::json Pipeline::Reload(const DaemonConfig& c) {
       differs(c.tracker.coverage_hull_l, config_.tracker.coverage_hull_l) ||
       differs(c.tracker.twist_soft_limit, config_.tracker.twist_soft_limit) ||
       differs(c.tracker.init_small_twist, config_.tracker.init_small_twist) ||
+      differs(c.tracker.rest_model_scales, config_.tracker.rest_model_scales) ||
       differs(c.tracker.coverage_recovery, config_.tracker.coverage_recovery) ||
       differs(c.tracker.rms_jump_recovery, config_.tracker.rms_jump_recovery) ||
       differs(c.tracker.second_start, config_.tracker.second_start) ||

@@ -113,6 +113,8 @@ TEST(ConfigFromSession, OlderSessionsKeepTheirTrackerBehaviour) {
   EXPECT_DOUBLE_EQ(now.tracker.second_start, LoadDefaultConfig().tracker.second_start);
   EXPECT_GT(now.tracker.second_start, 0);
   EXPECT_TRUE(now.tracker.init_small_twist);
+  EXPECT_FALSE(old.tracker.rest_model_scales);
+  EXPECT_TRUE(now.tracker.rest_model_scales);
   EXPECT_GT(now.tracker.rematch_px, 0);
   EXPECT_FALSE(old.tracker.async_recovery);
   // Explicitly configured: kept.

@@ -34,6 +34,7 @@ TrackerStage::TrackerStage(tracker::BodyModel model, calib::Rig rig, const Track
   options_.coverage_hull_lost_m3 = config.coverage_hull_l / 1000;
   options_.twist_soft_limit_weight = config.twist_soft_limit;
   options_.init_prefer_small_twist = config.init_small_twist;
+  options_.rest_prior_model_scales = config.rest_model_scales;
   options_.coverage_recovery = config.coverage_recovery;
   options_.rms_jump_recovery_factor = config.rms_jump_recovery;
   options_.second_start_rms_factor = config.second_start;
