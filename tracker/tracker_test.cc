@@ -481,6 +481,22 @@ TEST(Tracker, ReverseTermUnfoldsAFoldedForearmWithoutRecovery) {
   EXPECT_FALSE(bad.IsValid(&err));
 }
 
+// One Track() from the truth with a strong rest prior (weight 300, 10x the default) and a tight LM: the two
+// rest-prior tests below; `model_scales`: TrackerOptions::rest_prior_model_scales.
+FrameResult TrackWithStrongRestPrior(const BodyModel& model, const calib::Rig& rig, const Pose& truth,
+                                     const std::vector<cv::Mat>& masks, bool model_scales, double observed_px2) {
+  TrackerOptions o;
+  o.rest_prior_weight = 300;
+  o.rest_prior_model_scales = model_scales;
+  o.rest_prior_observed_px2 = observed_px2;
+  o.max_iterations = 40;
+  o.function_tolerance = 1e-6;
+  o.auto_reinitialise = false;
+  Tracker tracker(model, rig, o);
+  tracker.SetPose(truth);
+  return tracker.Track(masks);
+}
+
 // The rest prior scaled by observability (rest_prior_observed_px2): a strong uniform rest prior biases an
 // observed DOF (the abdomen's 8 deg flexion, the right elbow's 50 deg) towards 0; scaled by s / (s + H_jj), it
 // leaves them where the silhouettes put them, while an unobserved DOF (a forearm twist) keeps the full pull.
@@ -491,15 +507,7 @@ TEST(Tracker, ObservabilityScaledRestPriorSparesObservedDofs) {
   const auto masks = Render(model, rig, truth);
   double err[2][2];
   for (int scaled = 0; scaled < 2; ++scaled) {
-    TrackerOptions o;
-    o.rest_prior_weight = 300;
-    o.rest_prior_observed_px2 = scaled ? 1000 : 0;
-    o.max_iterations = 40;
-    o.function_tolerance = 1e-6;
-    o.auto_reinitialise = false;
-    Tracker tracker(model, rig, o);
-    tracker.SetPose(truth);
-    const FrameResult r = tracker.Track(masks);
+    const FrameResult r = TrackWithStrongRestPrior(model, rig, truth, masks, false, scaled ? 1000 : 0);
     int k = 0;
     for (const char* n : {"abdomen.flex", "r_forearm.flex"}) {
       const int d = model.DofIndex(n);
@@ -531,15 +539,7 @@ TEST(Tracker, ModelRestScalesEaseThePullOnTheirDofs) {
   const char* names[] = {"r_hand.flex", "r_hand.dev", "thorax.side", "r_forearm.flex"};
   double err[2][4];
   for (int scaled = 0; scaled < 2; ++scaled) {
-    TrackerOptions o;
-    o.rest_prior_weight = 300;
-    o.rest_prior_model_scales = scaled == 1;
-    o.max_iterations = 40;
-    o.function_tolerance = 1e-6;
-    o.auto_reinitialise = false;
-    Tracker tracker(model, rig, o);
-    tracker.SetPose(truth);
-    const FrameResult r = tracker.Track(masks);
+    const FrameResult r = TrackWithStrongRestPrior(model, rig, truth, masks, scaled == 1, 0);
     for (int k = 0; k < 4; ++k) {
       const int d = model.DofIndex(names[k]);
       err[scaled][k] = std::abs(r.pose.joint_angles_rad[d] - truth.joint_angles_rad[d]) * 180 / M_PI;
