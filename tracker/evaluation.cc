@@ -559,6 +559,10 @@ std::string EvalSummaryJson(const EvalResult& r) {
     j["subject_fit"] = sf;
   }
   j["use_sliding"] = r.run.tracker.use_sliding;
+  // The rest prior as tracked (TrackerOptions::rest_prior_weight, rest_prior_model_scales): runs with and without
+  // the model's per-DOF factors are told apart.
+  j["rest_prior"] = {{"weight", r.run.tracker.rest_prior_weight},
+                     {"model_scales", r.run.tracker.rest_prior_model_scales}};
   j["shape_mismatch"] = o.scene.shape_mismatch;
   j["shape_mismatch_symmetric"] = o.scene.shape_mismatch_symmetric;
   j["noise"] = {{"boundary_jitter_px", o.scene.noise.boundary_jitter_px},

@@ -304,6 +304,8 @@ TEST(EvaluationTest, ShortBuiltinClipWritesAConsistentReport) {
   EXPECT_EQ(j["joint_dofs"].get<int>(), 48);
   EXPECT_EQ(j["cameras"].get<int>(), 6);
   EXPECT_EQ(j["image_width"].get<int>(), 800);
+  EXPECT_EQ(j["rest_prior"]["weight"].get<double>(), o.tracker.rest_prior_weight);
+  EXPECT_EQ(j["rest_prior"]["model_scales"].get<bool>(), o.tracker.rest_prior_model_scales);
   const double angle = j["mean_angle_error_deg"], mpjpe = j["mpjpe_mm"], rms = j["rms_px"];
   const double med_it = j["median_iterations"], ms = j["tracker_ms_per_frame"];
   const int lost = j["lost_frames"];
