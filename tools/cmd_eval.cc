@@ -248,9 +248,8 @@ int RunEval(int argc, char** argv) {
       o.tracker.init_prefer_small_twist = false;
     } else if (a == "--rest-scales") {
       if (i + 1 >= argc) return Fail("--rest-scales needs model or uniform");
-      const std::string v = argv[++i];
-      if (v != "model" && v != "uniform") return Fail("--rest-scales takes model or uniform, got '" + v + "'");
-      o.tracker.rest_prior_model_scales = v == "model";
+      if (!tracker::ParseRestScales(argv[++i], &o.tracker.rest_prior_model_scales))
+        return Fail(std::string("--rest-scales takes model or uniform, got '") + argv[i] + "'");
     } else if (a == "--no-limit-reset") {
       o.tracker.limit_reset = false;
     } else if (a == "--no-coverage-recovery") {

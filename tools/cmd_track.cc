@@ -281,9 +281,8 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--rest-prior") { if (!real(i, "--rest-prior", &rest_prior)) return 2; }
     else if (a == "--rest-scales") {
       if (i + 1 >= argc) return Fail("--rest-scales needs uniform or model");
-      const std::string v = argv[++i];
-      if (v != "model" && v != "uniform") return Fail("--rest-scales takes uniform or model, got '" + v + "'");
-      rest_model_scales = v == "model";
+      if (!tracker::ParseRestScales(argv[++i], &rest_model_scales))
+        return Fail(std::string("--rest-scales takes uniform or model, got '") + argv[i] + "'");
     }
     else if (a == "--max-iterations") { if (!integer(i, "--max-iterations", &max_iterations)) return 2; }
     else if (a == "--no-coarse-to-fine") coarse_to_fine = false;

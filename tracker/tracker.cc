@@ -84,6 +84,12 @@ const char* RobustLossName(RobustLoss loss) {
   return "?";
 }
 
+bool ParseRestScales(const std::string& name, bool* model_scales) {
+  if (name != "model" && name != "uniform") return false;
+  *model_scales = name == "model";
+  return true;
+}
+
 const char* TrackStatusName(TrackStatus s) {
   switch (s) {
     case TrackStatus::kInitialising: return "initialising";

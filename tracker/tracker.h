@@ -45,6 +45,10 @@ enum class RobustLoss {
 
 const char* RobustLossName(RobustLoss loss);  // "none", "huber", "cauchy", "truncated"
 
+// The command-line names of TrackerOptions::rest_prior_model_scales (`--rest-scales`): "model" (true) or
+// "uniform" (false). Returns false, leaving *model_scales alone, for any other name.
+bool ParseRestScales(const std::string& name, bool* model_scales);
+
 enum class TwistSoftLimitInit { kNone, kFinalFits, kAllFits };
 
 struct TrackerOptions {
