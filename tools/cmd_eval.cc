@@ -44,6 +44,8 @@ const char* kUsage =
     "                       sessions 1-8); default: it is the forearm twist (retarget.h, step 6)\n"
     "  --keep-foot-roll     keep the CMU feet's roll (inherited from the legs' splayed rest pose) in the truth (the\n"
     "                       truth of sessions 1-8); default: the feet take the swing only (retarget.h, step 7)\n"
+    "  --clamped-truth      clamp each truth angle into its limits on its own (the truth of sessions 1-15);\n"
+    "                       default: a fit outside the limits is re-solved inside them (retarget.h, step 8)\n"
     "  --bvh-scale S        metres per BVH unit (default: detected from the subject's leg length)\n"
     "  --frames N           frames to track (default: builtin: one 21 s cycle; BVH: the whole clip)\n"
     "  --start N            skip the first N frames of the (resampled) motion (default 0)\n"
@@ -270,6 +272,8 @@ int RunEval(int argc, char** argv) {
       o.keep_wrist_roll = true;
     } else if (a == "--keep-foot-roll") {
       o.keep_foot_roll = true;
+    } else if (a == "--clamped-truth") {
+      o.clamped_truth = true;
     } else if (a == "--quiet") {
       quiet = true;
     } else if (a.rfind("--", 0) != 0) {

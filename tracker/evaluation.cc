@@ -257,6 +257,7 @@ LoadedMotion LoadMotion(const EvalOptions& o) {
     ro.roll_free_round_parts = !o.keep_bvh_roll;
     ro.roll_joints = !o.keep_wrist_roll;
     ro.swing_only_parts = !o.keep_foot_roll;
+    ro.bounded_fit = !o.clamped_truth;
     std::optional<RetargetMapping> mapping;
     if (!o.mapping_file.empty()) mapping = LoadRetargetMapping(o.mapping_file);
     RetargetResult r = RetargetBvh(bvh, lm.model, ro, mapping ? &*mapping : nullptr);
@@ -528,6 +529,7 @@ std::string EvalSummaryJson(const EvalResult& r) {
   j["truth_keeps_bvh_roll"] = o.keep_bvh_roll;  // retarget.h step 5 off (the truth before 2026-12-23)
   j["truth_keeps_wrist_roll"] = o.keep_wrist_roll;  // retarget.h step 6 off (the truth of sessions 1-8)
   j["truth_keeps_foot_roll"] = o.keep_foot_roll;    // retarget.h step 7 off (the truth of sessions 1-8)
+  j["truth_clamped_per_angle"] = o.clamped_truth;   // retarget.h step 8 off (the truth of sessions 1-15)
   j["fps"] = o.fps;
   j["cameras"] = static_cast<int>(r.rig.cameras.size());
   if (!r.rig.cameras.empty()) {

@@ -95,6 +95,9 @@ struct EvalOptions {
   // The CMU feet's inherited roll kept in the truth (RetargetOptions::swing_only_parts false): the truth of
   // sessions 1-8. false: the feet take the swing only (retarget.h step 7; default).
   bool keep_foot_roll = false;
+  // Each truth angle clamped into its limits on its own (RetargetOptions::bounded_fit false): the truth of
+  // sessions 1-15.
+  bool clamped_truth = false;
   int frames = 0;                   // 0: builtin: one cycle; BVH: the whole clip
   int start_frame = 0;              // first frame of the motion used
   double fps = 30;

@@ -91,6 +91,71 @@ Eigen::Vector3d ModelBoneDirection(const BodyModel& m, int part) {
   return d.normalized();
 }
 
+// Bounded least squares (method step 8): minimises |r(q)|^2 over the DOFs `vars` of *q within the model's joint
+// limits, from *q (clamped first). Levenberg-Marquardt with numeric central differences and an active set: a
+// variable at a bound whose gradient points out of the box is held there for the step, the others take the
+// damped Gauss-Newton step, which is then projected into the box. Returns the final |r|^2.
+double BoundedLeastSquares(const BodyModel& model, const std::vector<int>& vars,
+                           const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& residual, Eigen::VectorXd* q) {
+  const int n = static_cast<int>(vars.size());
+  auto project = [&](Eigen::VectorXd* x) {
+    for (int v : vars) (*x)[v] = std::clamp((*x)[v], model.dofs()[v].lower_rad, model.dofs()[v].upper_rad);
+  };
+  project(q);
+  Eigen::VectorXd r = residual(*q);
+  double cost = r.squaredNorm();
+  double lambda = 1e-4;
+  constexpr double kH = 1e-6, kAtBound = 1e-9;
+  for (int it = 0; it < 100 && cost > 1e-28; ++it) {
+    Eigen::MatrixXd J(r.size(), n);
+    for (int k = 0; k < n; ++k) {
+      Eigen::VectorXd qp = *q, qm = *q;
+      qp[vars[k]] += kH;
+      qm[vars[k]] -= kH;
+      J.col(k) = (residual(qp) - residual(qm)) / (2 * kH);
+    }
+    const Eigen::VectorXd g = J.transpose() * r;
+    std::vector<int> free;
+    for (int k = 0; k < n; ++k) {
+      const Dof& d = model.dofs()[vars[k]];
+      const double x = (*q)[vars[k]];
+      const bool held = (x <= d.lower_rad + kAtBound && g[k] > 0) || (x >= d.upper_rad - kAtBound && g[k] < 0);
+      if (!held) free.push_back(k);
+    }
+    if (free.empty()) break;
+    const int m = static_cast<int>(free.size());
+    Eigen::MatrixXd A(m, m);
+    Eigen::VectorXd b(m);
+    for (int i = 0; i < m; ++i) {
+      b[i] = g[free[i]];
+      for (int j = 0; j < m; ++j) A(i, j) = J.col(free[i]).dot(J.col(free[j]));
+    }
+    bool improved = false;
+    while (lambda <= 1e8) {
+      Eigen::MatrixXd D = A;
+      D.diagonal().array() += lambda * (1.0 + A.diagonal().array());
+      const Eigen::VectorXd step = -D.ldlt().solve(b);
+      Eigen::VectorXd trial = *q;
+      for (int i = 0; i < m; ++i) trial[vars[free[i]]] += step[i];
+      project(&trial);
+      const Eigen::VectorXd rt = residual(trial);
+      const double ct = rt.squaredNorm();
+      if (ct < cost) {
+        const double moved = (trial - *q).norm();
+        *q = trial;
+        r = rt;
+        improved = cost - ct > 1e-14 * cost && moved > 1e-12;
+        cost = ct;
+        lambda = std::max(1e-9, lambda * 0.3);
+        break;
+      }
+      lambda *= 10;
+    }
+    if (!improved) break;
+  }
+  return cost;
+}
+
 struct ResolvedEntry {
   int part = -1;
   int joint = -1;
@@ -225,7 +290,17 @@ std::string RetargetReport::Summary() const {
   o << "retarget: residuals: joint centres mean " << std::setprecision(1) << mean_joint_residual_mm << " mm, max "
     << max_joint_residual_mm << " mm (includes bone-length differences between model and subject); bone directions mean "
     << std::setprecision(2) << mean_bone_direction_error_deg << " deg, max " << max_bone_direction_error_deg
-    << " deg; " << clamped_angles << " joint-angle values clamped into the limits\n";
+    << " deg; " << clamped_angles << " joint-angle values outside the limits\n";
+  if (!outside_limits_per_dof.empty()) {
+    o << "retarget: most often outside the limits (BVH frames):";
+    for (size_t k = 0; k < outside_limits_per_dof.size() && k < 6; ++k)
+      o << " " << outside_limits_per_dof[k].first << " " << outside_limits_per_dof[k].second;
+    o << "\n";
+  }
+  if (fits_outside_limits > 0)
+    o << "retarget: " << fits_outside_limits << " joint fits left the limits, " << bounded_fits
+      << " of them re-solved inside (step 8); the limits cost those parts " << std::setprecision(2)
+      << mean_limit_residual_deg << " deg of orientation on average, at most " << max_limit_residual_deg << " deg\n";
   if (!bone_direction_error_deg_per_part.empty()) {
     auto worst = bone_direction_error_deg_per_part;
     std::sort(worst.begin(), worst.end(), [](const auto& a, const auto& b) { return a.second > b.second; });
@@ -461,6 +536,9 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
   double sum_res = 0, sum_dir = 0;
   std::vector<double> part_dir_sum(entries.size(), 0.0);
   long n_res = 0, n_dir = 0;
+  std::vector<int> outside_per_dof(model.num_joint_dofs(), 0);
+  double limit_residual_sum = 0;  // method step 8
+  long limit_residual_count = 0;
   // Hinges (elbows, knees: fewer than 3 DOFs). Orientation transfer alone
   // would keep the BVH's own elbow/knee axis, which the model's hinge cannot
   // follow, and swing the forearm/shin off its bone. So a part p whose main
@@ -529,21 +607,27 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
     const auto& r = entries[entry_of_part[part]];
     return Eigen::Vector3d((W * (bone_end(r, TT) - TT[r.joint].translation())).normalized());
   };
-  // Joint solve of a hinge pair (p, c); writes both parts' angles (unclamped) into *q.
-  auto solve_hinge_pair = [&](int p, int c, const Eigen::Matrix3d& parent_world, const Eigen::Matrix3d& Dp,
-                              const Eigen::Matrix3d& Dc, const Eigen::Vector3d& u, const Eigen::Vector3d& v,
-                              Eigen::VectorXd* q) {
-    constexpr double kEps = 0.1;
-    std::vector<int> vars = model.parts()[p].dofs;
-    vars.insert(vars.end(), model.parts()[c].dofs.begin(), model.parts()[c].dofs.end());
+  // The residual of a hinge pair (p, c) (see above) for the parent's world rotation, the orientation-transfer
+  // targets Dp, Dc and the BVH bone directions u, v.
+  auto hinge_residual = [&model](int p, int c, const Eigen::Matrix3d& parent_world, const Eigen::Matrix3d& Dp,
+                                 const Eigen::Matrix3d& Dc, const Eigen::Vector3d& u, const Eigen::Vector3d& v) {
     const Eigen::Vector3d bp = ModelBoneDirection(model, p), bc = ModelBoneDirection(model, c);
-    auto residual = [&](const Eigen::VectorXd& qq) {
+    return [&model, p, c, parent_world, Dp, Dc, u, v, bp, bc](const Eigen::VectorXd& qq) {
+      constexpr double kEps = 0.1;
       const Eigen::Matrix3d Rp = parent_world * JointRotation(model, p, qq);
       const Eigen::Matrix3d Rc = Rp * JointRotation(model, c, qq);
       Eigen::Matrix<double, 12, 1> r;
       r << Rp * bp - u, Rc * bc - v, kEps * RotationVector(Dp.transpose() * Rp), kEps * RotationVector(Dc.transpose() * Rc);
       return r;
     };
+  };
+  // Joint solve of a hinge pair (p, c); writes both parts' angles (unclamped) into *q.
+  auto solve_hinge_pair = [&](int p, int c, const Eigen::Matrix3d& parent_world, const Eigen::Matrix3d& Dp,
+                              const Eigen::Matrix3d& Dc, const Eigen::Vector3d& u, const Eigen::Vector3d& v,
+                              Eigen::VectorXd* q) {
+    std::vector<int> vars = model.parts()[p].dofs;
+    vars.insert(vars.end(), model.parts()[c].dofs.begin(), model.parts()[c].dofs.end());
+    const auto residual = hinge_residual(p, c, parent_world, Dp, Dc, u, v);
     const int n = static_cast<int>(vars.size());
     Eigen::MatrixXd J(12, n);
     double lambda = 1e-6;
@@ -608,6 +692,72 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
           FitJointAngles(model, c, (achieved[parent] * JointRotation(model, p, unclamped)).transpose() * desired_c, false,
                          &unclamped);
           solve_hinge_pair(p, c, achieved[parent], desired, desired_c, bvh_dir(p, T), bvh_dir(c, T), &unclamped);
+        }
+        const int c = hinge_child[p];
+        // Method step 8: a solution outside the limits is replaced by the best one inside them.
+        std::vector<int> vars = model.parts()[p].dofs;
+        if (c >= 0) vars.insert(vars.end(), model.parts()[c].dofs.begin(), model.parts()[c].dofs.end());
+        int outside = 0;
+        for (int d : vars)
+          if (unclamped[d] < model.dofs()[d].lower_rad || unclamped[d] > model.dofs()[d].upper_rad) {
+            ++outside;
+            if (options.clamp_to_limits && options.bounded_fit) ++outside_per_dof[d];
+          }
+        if (outside > 0 && options.clamp_to_limits && options.bounded_fit) {  // method step 8
+          rep.clamped_angles += outside;
+          std::function<Eigen::VectorXd(const Eigen::VectorXd&)> target;
+          if (c >= 0) {
+            const auto pair = hinge_residual(p, c, achieved[parent], desired, transferred(entries[entry_of_part[c]], T),
+                                             bvh_dir(p, T), bvh_dir(c, T));
+            target = [pair](const Eigen::VectorXd& qq) { return Eigen::VectorXd(pair(qq)); };
+          } else {
+            target = [&model, p, relative](const Eigen::VectorXd& qq) {
+              return Eigen::VectorXd(RotationVector(JointRotation(model, p, qq).transpose() * relative));
+            };
+          }
+          const Eigen::VectorXd* previous = raw.poses.empty() ? nullptr : &raw.poses.back().joint_angles_rad;
+          const int nv = static_cast<int>(vars.size());
+          auto residual = [&](const Eigen::VectorXd& qq) {
+            const Eigen::VectorXd t = target(qq);
+            Eigen::VectorXd r(t.size() + (previous ? nv : 0));
+            r.head(t.size()) = t;
+            if (previous)
+              for (int k = 0; k < nv; ++k) r[t.size() + k] = options.bounded_fit_continuity * (qq[vars[k]] - (*previous)[vars[k]]);
+            return r;
+          };
+          const Eigen::VectorXd free_solution = unclamped;
+          Eigen::VectorXd best = unclamped;
+          double best_cost = BoundedLeastSquares(model, vars, residual, &best);
+          if (previous) {
+            Eigen::VectorXd from_previous = unclamped;
+            for (int d : vars) from_previous[d] = (*previous)[d];
+            const double cost = BoundedLeastSquares(model, vars, residual, &from_previous);
+            if (cost < best_cost) best = from_previous, best_cost = cost;
+          }
+          Eigen::VectorXd clamped = unclamped;
+          for (int d : vars) clamped[d] = std::clamp(clamped[d], model.dofs()[d].lower_rad, model.dofs()[d].upper_rad);
+          // What the limits cost: the largest angle between a part's world orientation and the free solution's.
+          const Eigen::Matrix3d free_world = achieved[parent] * JointRotation(model, p, free_solution);
+          auto limit_cost_deg = [&](const Eigen::VectorXd& qq) {
+            const Eigen::Matrix3d world = achieved[parent] * JointRotation(model, p, qq);
+            double deg = RotationVector(free_world.transpose() * world).norm() / kDeg;
+            if (c >= 0) {
+              const Eigen::Matrix3d free_c = free_world * JointRotation(model, c, free_solution);
+              deg = std::max(deg, RotationVector(free_c.transpose() * (world * JointRotation(model, c, qq))).norm() / kDeg);
+            }
+            return deg;
+          };
+          const double cost_clamped = limit_cost_deg(clamped), cost_bounded = limit_cost_deg(best);
+          const bool use_bounded = cost_clamped - cost_bounded >= options.bounded_fit_min_gain_deg;
+          const double cost = use_bounded ? cost_bounded : cost_clamped;
+          for (int d : vars) unclamped[d] = use_bounded ? best[d] : clamped[d];
+          rep.bounded_fits += use_bounded;
+          limit_residual_sum += cost;
+          ++limit_residual_count;
+          ++rep.fits_outside_limits;
+          rep.max_limit_residual_deg = std::max(rep.max_limit_residual_deg, cost);
+        }
+        if (c >= 0) {
           for (int d : model.parts()[c].dofs) pose.joint_angles_rad[d] = unclamped[d];  // clamped when c is reached
           solved_with_parent[c] = true;
         }
@@ -616,7 +766,11 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
         double value = unclamped[d];
         if (options.clamp_to_limits) {
           value = std::clamp(unclamped[d], model.dofs()[d].lower_rad, model.dofs()[d].upper_rad);
-          if (value != unclamped[d]) ++rep.clamped_angles;
+          if (value != unclamped[d]) {
+            ++rep.clamped_angles;
+            ++outside_per_dof[d];
+            if (options.bounded_fit) throw std::logic_error("retarget: a bounded fit left a joint angle outside its limits");
+          }
         }
         pose.joint_angles_rad[d] = value;
       }
@@ -644,6 +798,11 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
   }
   rep.mean_joint_residual_mm = 1000 * sum_res / std::max<long>(1, n_res);
   rep.mean_bone_direction_error_deg = sum_dir / std::max<long>(1, n_dir);
+  rep.mean_limit_residual_deg = limit_residual_sum / std::max<long>(1, limit_residual_count);
+  for (int d = 0; d < model.num_joint_dofs(); ++d)
+    if (outside_per_dof[d] > 0) rep.outside_limits_per_dof.emplace_back(model.dofs()[d].name, outside_per_dof[d]);
+  std::stable_sort(rep.outside_limits_per_dof.begin(), rep.outside_limits_per_dof.end(),
+                   [](const auto& a, const auto& b) { return a.second > b.second; });
   for (size_t k = 0; k < entries.size(); ++k)
     rep.bone_direction_error_deg_per_part.emplace_back(model.parts()[entries[k].part].name,
                                                        part_dir_sum[k] / std::max(1, rep.bvh_frames_used));

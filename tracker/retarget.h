@@ -66,8 +66,26 @@
 //     constant foot twist of +-17 deg (sd 1.5 on 07_01 and 16_07, mirrored
 //     between the feet) that no capture measured, on a nearly round section
 //     (0.045 x 0.040 m) that the tracker's rest prior holds at about half.
+//  8. Bounded fits (RetargetOptions::bounded_fit): the fits of steps 3-7
+//     are free (closed-form Tait-Bryan angles, the hinge pairs' least
+//     squares), and a capture often leaves the model's limits (a hand bent
+//     past its deviation, a foot pointed past its flexion). Clamping each
+//     angle on its own keeps the other two of a ball joint as the free fit
+//     left them, which can turn the part far from anything the capture did:
+//     on CMU 05_04 the right hand flipped by 113-168 deg between frames and
+//     a bone was 114 deg off its BVH direction. A fit that leaves the limits
+//     is also solved inside them (bounded least squares on the same
+//     residual, from the clamped angles and from the previous BVH frame's,
+//     plus a weak pull towards the previous frame's angles); the bounded
+//     solution replaces the clamped one when it brings the parts' world
+//     orientations at least bounded_fit_min_gain_deg nearer the free
+//     solution's. Milder cases keep the clamped angles, and with them the
+//     capture's own values of the DOFs that stayed inside (on the five CMU
+//     clips only 05_04 has fits that gain 1 deg or more: 59 of 2351; its bone
+//     directions' largest error 114 -> 45 deg).
 // Residuals are reported: model joint centres against the BVH joint
-// positions (mm) and model bone directions against the BVH bones (degrees).
+// positions (mm) and model bone directions against the BVH bones (degrees),
+// the DOFs most often outside the limits, and what the limits cost (step 8).
 //
 // Zero-length links (the CMU conversion's Hips -> LowerBack, Spine1 -> Neck,
 // LeftHand -> LeftFingerBase) are never used as bone ends: the first
@@ -137,6 +155,15 @@ struct RetargetOptions {
   double target_fps = 30;          // 0: keep the BVH rate
   bool recentre = true;            // centre the horizontal range of the root on the origin
   bool clamp_to_limits = true;
+  // Method step 8: with clamp_to_limits, a joint fit whose free solution leaves the limits is solved again inside
+  // them (bounded least squares on the same residual, from the clamped solution and from the previous BVH frame's
+  // angles, the lower cost kept), with a weak pull bounded_fit_continuity * (angle - previous frame's angle) per
+  // DOF (rad) that settles directions the residual leaves flat. The bounded solution is kept when the largest
+  // angle between a part's world orientation and the free solution's is at least bounded_fit_min_gain_deg smaller
+  // than with the clamped angles. false: each angle clamped on its own (the truth of sessions 1-15).
+  bool bounded_fit = true;
+  double bounded_fit_continuity = 0.01;
+  double bounded_fit_min_gain_deg = 5;
   bool roll_free_round_parts = true;  // method step 5; false: the BVH's roll too (exact model round trips)
   bool roll_joints = true;         // method step 6; false: the mapping's roll joints are ignored (the truth of sessions
                                    // 1-8: the CMU wrist roll in the hand twist)
@@ -162,7 +189,14 @@ struct RetargetReport {
   double mean_bone_direction_error_deg = 0, max_bone_direction_error_deg = 0;
   // Mean bone-direction error per mapped part (degrees), in mapping order.
   std::vector<std::pair<std::string, double>> bone_direction_error_deg_per_part;
-  int clamped_angles = 0;          // joint-angle values moved into the limits
+  int clamped_angles = 0;          // joint-angle values the free fit put outside the limits
+  std::vector<std::pair<std::string, int>> outside_limits_per_dof;  // DOF name, values outside; most first
+  // Method step 8 (RetargetOptions::bounded_fit): the joint fits (a part, or a hinge pair) whose free solution left
+  // the limits, those of them re-solved inside the limits, and the orientation the limits cost (the largest angle
+  // between a part's world rotation and the free solution's; mean over those fits, and the largest; degrees).
+  int fits_outside_limits = 0;
+  int bounded_fits = 0;
+  double mean_limit_residual_deg = 0, max_limit_residual_deg = 0;
   std::vector<std::string> warnings;
   std::string Summary() const;     // a few human-readable lines
 };

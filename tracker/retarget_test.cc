@@ -307,6 +307,76 @@ TEST(RetargetTest, RollJointsMoveTheWristRollIntoTheForearm) {
   }
 }
 
+// Bounded fits (method step 8): a BVH whose right hand turns outside the model's limits (flexion 100-170 deg,
+// twist up to 75, deviation up to 55, on frames of the built-in motion). Every truth angle is inside the limits
+// with the step on and off; the hand's world orientation is never farther from the BVH's with the step than with
+// each angle clamped on its own, and on some frames it is nearer by more than bounded_fit_min_gain_deg; the report
+// counts the fits that left the limits and those re-solved. Every other part is the BVH's in both.
+TEST(RetargetTest, BoundedFitsKeepTheTruthNearTheCaptureOutsideTheLimits) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  Motion truth = TestMotion(m);
+  const int rh = m.PartIndex("r_hand");
+  const int flex = m.DofIndex("r_hand.flex"), twist = m.DofIndex("r_hand.twist"), dev = m.DofIndex("r_hand.dev");
+  const double kDegRad = M_PI / 180;
+  const int n = truth.num_frames();
+  for (int f = 0; f < n; ++f) {
+    const double u = static_cast<double>(f) / std::max(1, n - 1);
+    truth.poses[f].joint_angles_rad[flex] = (100 + 70 * u) * kDegRad;
+    truth.poses[f].joint_angles_rad[twist] = 75 * std::sin(7 * u) * kDegRad;
+    truth.poses[f].joint_angles_rad[dev] = 55 * std::cos(5 * u) * kDegRad;
+  }
+  std::string text;
+  const Bvh bvh = BobBvh(m, truth, "bent.bvh", &text);
+  const RetargetMapping mapping = ParseRetargetMapping(text, "bent.map");
+  RetargetOptions ro = ExactOptions();
+  const RetargetResult bounded = RetargetBvh(bvh, m, ro, &mapping);
+  ro.bounded_fit = false;
+  const RetargetResult clamped = RetargetBvh(bvh, m, ro, &mapping);
+  ASSERT_EQ(bounded.motion.num_frames(), n);
+  ASSERT_EQ(clamped.motion.num_frames(), n);
+  KinematicsData a(m), b(m), c(m);
+  int nearer = 0;
+  double max_worse_deg = -1e9, max_gain_deg = 0, max_other_deg = 0;
+  for (int f = 0; f < n; ++f) {
+    for (const RetargetResult* r : {&bounded, &clamped})
+      for (int d = 0; d < m.num_joint_dofs(); ++d) {
+        const double q = r->motion.poses[f].joint_angles_rad[d];
+        ASSERT_GE(q, m.dofs()[d].lower_rad - 1e-12) << m.dofs()[d].name << " frame " << f;
+        ASSERT_LE(q, m.dofs()[d].upper_rad + 1e-12) << m.dofs()[d].name << " frame " << f;
+      }
+    ForwardKinematics(m, truth.poses[f], &a);
+    ForwardKinematics(m, bounded.motion.poses[f], &b);
+    ForwardKinematics(m, clamped.motion.poses[f], &c);
+    auto off_deg = [&](const KinematicsData& k, int p) {
+      return RotationVector(a.world_from_part[p].linear().transpose() * k.world_from_part[p].linear()).norm() / kDegRad;
+    };
+    const double gain = off_deg(c, rh) - off_deg(b, rh);
+    max_worse_deg = std::max(max_worse_deg, -gain);
+    max_gain_deg = std::max(max_gain_deg, gain);
+    nearer += gain > ro.bounded_fit_min_gain_deg;
+    for (int p = 0; p < m.num_parts(); ++p)
+      if (p != rh) max_other_deg = std::max({max_other_deg, off_deg(b, p), off_deg(c, p)});
+  }
+
+  std::printf("bounded fits: %d of %d frames nearer than the clamped truth by > %.0f deg (at most %.1f), never farther "
+              "(at most %.2g deg); %d fits left the limits, %d re-solved; the limits cost %.1f deg on average\n",
+              nearer, n, ro.bounded_fit_min_gain_deg, max_gain_deg, max_worse_deg, bounded.report.fits_outside_limits,
+              bounded.report.bounded_fits, bounded.report.mean_limit_residual_deg);
+  EXPECT_LT(max_worse_deg, 1e-6);
+  EXPECT_GT(nearer, 0);
+  EXPECT_LT(max_other_deg, 1e-5);
+  EXPECT_EQ(bounded.report.fits_outside_limits, n);  // the flexion is outside on every frame
+  EXPECT_GE(bounded.report.bounded_fits, nearer);
+  EXPECT_LT(bounded.report.bounded_fits, n);
+  EXPECT_GE(bounded.report.clamped_angles, n);
+  EXPECT_EQ(clamped.report.bounded_fits, 0);
+  EXPECT_EQ(clamped.report.fits_outside_limits, 0);
+  EXPECT_EQ(bounded.report.clamped_angles, clamped.report.clamped_angles);
+  ASSERT_FALSE(bounded.report.outside_limits_per_dof.empty());
+  EXPECT_EQ(bounded.report.outside_limits_per_dof[0], std::make_pair(std::string("r_hand.flex"), n));
+  EXPECT_NE(bounded.report.Summary().find("re-solved inside"), std::string::npos) << bounded.report.Summary();
+}
+
 // Swing-only parts (method step 7): a mapping's `swing l_foot` drops a foot roll (here a +-15 deg foot twist in the
 // exported BVH): every joint centre and every other part's world orientation stay the BVH's, the foot's bone
 // keeps its direction and the twist is (almost) gone. Off, the twist comes back.
@@ -453,6 +523,25 @@ TEST(RetargetTest, CmuClipsRetargetWithSmallResiduals) {
     // time), and the x-y-z decomposition of such a swing has a twist of its own.
     EXPECT_LT(foot_twist, std::string(name) == "05_04.bvh" ? 15.0 : 0.4 * foot_twist_old);
     EXPECT_LT(r.report.mean_bone_direction_error_deg, old.report.mean_bone_direction_error_deg + 0.5);
+    // Method step 8: the fits re-solved inside the limits bring the bones nearer the capture, never farther. Measured:
+    // only 05_04 has any (59 of 2351 fits outside): bone directions max 114.2 -> 45.1 deg, joint centres max 627 ->
+    // 426 mm; the other clips' truths are those of per-angle clamping.
+    RetargetOptions per_angle;
+    per_angle.bounded_fit = false;
+    const RetargetResult clamped = RetargetBvh(bvh, m, per_angle);
+    std::printf("%s: step 8 re-solved %d of %d fits outside the limits: bone directions max %.2f deg (clamped %.2f), "
+                "joint centres max %.1f mm (%.1f)\n",
+                name, r.report.bounded_fits, r.report.fits_outside_limits, r.report.max_bone_direction_error_deg,
+                clamped.report.max_bone_direction_error_deg, r.report.max_joint_residual_mm,
+                clamped.report.max_joint_residual_mm);
+    EXPECT_LE(r.report.max_bone_direction_error_deg, clamped.report.max_bone_direction_error_deg + 1e-6);
+    EXPECT_LE(r.report.mean_bone_direction_error_deg, clamped.report.mean_bone_direction_error_deg + 1e-6);
+    EXPECT_LE(r.report.max_joint_residual_mm, clamped.report.max_joint_residual_mm + 1e-6);
+    EXPECT_GE(r.report.clamped_angles, r.report.fits_outside_limits);
+    if (std::string(name) == "05_04.bvh") {
+      EXPECT_GT(r.report.bounded_fits, 0);
+      EXPECT_LT(r.report.max_bone_direction_error_deg, 0.5 * clamped.report.max_bone_direction_error_deg);
+    }
   }
 }
 
