@@ -81,8 +81,9 @@
 //     orientations at least bounded_fit_min_gain_deg nearer the free
 //     solution's. Milder cases keep the clamped angles, and with them the
 //     capture's own values of the DOFs that stayed inside (on the five CMU
-//     clips only 05_04 has fits that gain 1 deg or more: 59 of 2351; its bone
-//     directions' largest error 114 -> 45 deg).
+//     clips only 05_04 has fits that gain even 1 deg: 383 of its 2351 fits
+//     outside the limits, 59 by 5 deg or more; its bone directions' largest
+//     error 114 -> 45 deg).
 // Residuals are reported: model joint centres against the BVH joint
 // positions (mm) and model bone directions against the BVH bones (degrees),
 // the DOFs most often outside the limits, and what the limits cost (step 8).
