@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -10,6 +11,7 @@
 #include <sstream>
 
 #include "tracker/plot.h"
+#include "tracker/retarget.h"
 
 namespace conetrack::tracker {
 namespace {
@@ -215,6 +217,58 @@ TEST(EvaluationTest, ModelFileIsUsedAndCheckedWithClearMessages) {
   }
   std::filesystem::remove(good);
   std::filesystem::remove(bad);
+}
+
+// `--clamped-truth` (EvalOptions::clamped_truth) selects the retargeting of sessions 1-15: a BVH whose right hand
+// turns outside the model's limits (flexion 100-170 deg, twist +-75, deviation +-55) gets fits re-solved inside the
+// limits by default (retarget.h step 8) and none with the option; summary.json says which truth was used.
+TEST(EvaluationTest, ClampedTruthSelectsPerAngleClamping) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  Motion bent = BuiltinMotion(m, 30, 30);
+  const int flex = m.DofIndex("r_hand.flex"), twist = m.DofIndex("r_hand.twist"), dev = m.DofIndex("r_hand.dev");
+  for (int f = 0; f < bent.num_frames(); ++f) {
+    const double u = f / 29.0;
+    bent.poses[f].joint_angles_rad[flex] = (100 + 70 * u) * kDeg;
+    bent.poses[f].joint_angles_rad[twist] = 75 * std::sin(7 * u) * kDeg;
+    bent.poses[f].joint_angles_rad[dev] = 55 * std::cos(5 * u) * kDeg;
+  }
+  const auto tmp = std::filesystem::temp_directory_path();
+  const std::string bvh = (tmp / "conetrack_eval_test_bent.bvh").string();
+  std::ofstream(bvh) << MotionToBvh(m, bent);
+  EvalOptions o;
+  o.motion = bvh;
+  o.frames = 2;
+  auto resolved = [](const EvalResult& r) {
+    for (const std::string& line : r.notes)
+      if (line.find("re-solved inside") != std::string::npos) return line;
+    return std::string();
+  };
+  for (const bool clamped : {false, true}) {
+    SCOPED_TRACE(clamped ? "--clamped-truth" : "default");
+    o.clamped_truth = clamped;
+    o.report_dir = (tmp / (clamped ? "conetrack_eval_test_clamped" : "conetrack_eval_test_bounded")).string();
+    std::filesystem::remove_all(o.report_dir);
+    const EvalResult r = RunEvaluation(o);
+    ASSERT_EQ(r.run.frames.size(), 2u);
+    for (const EvalFrame& f : r.run.frames)
+      for (int d = 0; d < r.tracking_model.num_joint_dofs(); ++d) {
+        EXPECT_GE(f.truth.joint_angles_rad[d], r.tracking_model.dofs()[d].lower_rad - 1e-12);
+        EXPECT_LE(f.truth.joint_angles_rad[d], r.tracking_model.dofs()[d].upper_rad + 1e-12);
+      }
+    const std::string line = resolved(r);
+    if (clamped) {
+      EXPECT_EQ(line, "");
+    } else {
+      EXPECT_NE(line, "");
+      EXPECT_EQ(line.find(" 0 of them re-solved"), std::string::npos) << line;
+      std::printf("%s\n", line.c_str());
+    }
+    std::ifstream js(o.report_dir + "/summary.json");
+    ASSERT_TRUE(js);
+    EXPECT_EQ(nlohmann::json::parse(js)["truth_clamped_per_angle"].get<bool>(), clamped);
+    std::filesystem::remove_all(o.report_dir);
+  }
+  std::filesystem::remove(bvh);
 }
 
 TEST(EvaluationTest, NiceTicks) {
