@@ -539,7 +539,6 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
   long n_res = 0, n_dir = 0;
   std::vector<int> outside_per_dof(model.num_joint_dofs(), 0);
   double limit_residual_sum = 0;  // method step 8
-  long limit_residual_count = 0;
   // Hinges (elbows, knees: fewer than 3 DOFs). Orientation transfer alone
   // would keep the BVH's own elbow/knee axis, which the model's hinge cannot
   // follow, and swing the forearm/shin off its bone. So a part p whose main
@@ -658,6 +657,51 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
     }
   };
 
+  // Method step 8 for the fit of part p (with its hinge child c, or -1) over `vars`, whose free solution *q left
+  // the limits: *q becomes the bounded solution of `target` (from the clamped angles and from `previous`, the
+  // previous BVH frame's angles, with the continuity pull towards them), or the clamped angles when the bounded
+  // solution is not bounded_fit_min_gain_deg nearer the free one. Returns what the limits cost (deg): the largest
+  // angle between a part's world orientation (parent at parent_world) and the free solution's.
+  auto solve_inside_limits = [&](int p, int c, const std::vector<int>& vars, const Eigen::Matrix3d& parent_world,
+                                 const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& target,
+                                 const Eigen::VectorXd* previous, Eigen::VectorXd* q) {
+    const int nv = static_cast<int>(vars.size());
+    auto residual = [&](const Eigen::VectorXd& qq) {
+      const Eigen::VectorXd t = target(qq);
+      Eigen::VectorXd r(t.size() + (previous ? nv : 0));
+      r.head(t.size()) = t;
+      if (previous)
+        for (int k = 0; k < nv; ++k) r[t.size() + k] = options.bounded_fit_continuity * (qq[vars[k]] - (*previous)[vars[k]]);
+      return r;
+    };
+    const Eigen::VectorXd free_solution = *q;
+    Eigen::VectorXd best = free_solution;
+    double best_cost = BoundedLeastSquares(model, vars, residual, &best);
+    if (previous) {
+      Eigen::VectorXd from_previous = free_solution;
+      for (int d : vars) from_previous[d] = (*previous)[d];
+      const double cost = BoundedLeastSquares(model, vars, residual, &from_previous);
+      if (cost < best_cost) best = from_previous, best_cost = cost;
+    }
+    Eigen::VectorXd clamped = free_solution;
+    for (int d : vars) clamped[d] = std::clamp(clamped[d], model.dofs()[d].lower_rad, model.dofs()[d].upper_rad);
+    const Eigen::Matrix3d free_world = parent_world * JointRotation(model, p, free_solution);
+    auto limit_cost_deg = [&](const Eigen::VectorXd& qq) {
+      const Eigen::Matrix3d world = parent_world * JointRotation(model, p, qq);
+      double deg = RotationVector(free_world.transpose() * world).norm() / kDeg;
+      if (c >= 0) {
+        const Eigen::Matrix3d free_c = free_world * JointRotation(model, c, free_solution);
+        deg = std::max(deg, RotationVector(free_c.transpose() * (world * JointRotation(model, c, qq))).norm() / kDeg);
+      }
+      return deg;
+    };
+    const double cost_clamped = limit_cost_deg(clamped), cost_bounded = limit_cost_deg(best);
+    const bool use_bounded = cost_clamped - cost_bounded >= options.bounded_fit_min_gain_deg;
+    for (int d : vars) (*q)[d] = use_bounded ? best[d] : clamped[d];
+    rep.bounded_fits += use_bounded;
+    return use_bounded ? cost_bounded : cost_clamped;
+  };
+
   for (int f = skip; f < bvh.num_frames(); ++f) {
     bvh.ForwardKinematics(f, &T);
     Pose pose = Pose::Zero(model);
@@ -716,45 +760,10 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
               return Eigen::VectorXd(RotationVector(JointRotation(model, p, qq).transpose() * relative));
             };
           }
-          const Eigen::VectorXd* previous = raw.poses.empty() ? nullptr : &raw.poses.back().joint_angles_rad;
-          const int nv = static_cast<int>(vars.size());
-          auto residual = [&](const Eigen::VectorXd& qq) {
-            const Eigen::VectorXd t = target(qq);
-            Eigen::VectorXd r(t.size() + (previous ? nv : 0));
-            r.head(t.size()) = t;
-            if (previous)
-              for (int k = 0; k < nv; ++k) r[t.size() + k] = options.bounded_fit_continuity * (qq[vars[k]] - (*previous)[vars[k]]);
-            return r;
-          };
-          const Eigen::VectorXd free_solution = unclamped;
-          Eigen::VectorXd best = unclamped;
-          double best_cost = BoundedLeastSquares(model, vars, residual, &best);
-          if (previous) {
-            Eigen::VectorXd from_previous = unclamped;
-            for (int d : vars) from_previous[d] = (*previous)[d];
-            const double cost = BoundedLeastSquares(model, vars, residual, &from_previous);
-            if (cost < best_cost) best = from_previous, best_cost = cost;
-          }
-          Eigen::VectorXd clamped = unclamped;
-          for (int d : vars) clamped[d] = std::clamp(clamped[d], model.dofs()[d].lower_rad, model.dofs()[d].upper_rad);
-          // What the limits cost: the largest angle between a part's world orientation and the free solution's.
-          const Eigen::Matrix3d free_world = achieved[parent] * JointRotation(model, p, free_solution);
-          auto limit_cost_deg = [&](const Eigen::VectorXd& qq) {
-            const Eigen::Matrix3d world = achieved[parent] * JointRotation(model, p, qq);
-            double deg = RotationVector(free_world.transpose() * world).norm() / kDeg;
-            if (c >= 0) {
-              const Eigen::Matrix3d free_c = free_world * JointRotation(model, c, free_solution);
-              deg = std::max(deg, RotationVector(free_c.transpose() * (world * JointRotation(model, c, qq))).norm() / kDeg);
-            }
-            return deg;
-          };
-          const double cost_clamped = limit_cost_deg(clamped), cost_bounded = limit_cost_deg(best);
-          const bool use_bounded = cost_clamped - cost_bounded >= options.bounded_fit_min_gain_deg;
-          const double cost = use_bounded ? cost_bounded : cost_clamped;
-          for (int d : vars) unclamped[d] = use_bounded ? best[d] : clamped[d];
-          rep.bounded_fits += use_bounded;
+          const double cost = solve_inside_limits(p, c, vars, achieved[parent], target,
+                                                  raw.poses.empty() ? nullptr : &raw.poses.back().joint_angles_rad,
+                                                  &unclamped);
           limit_residual_sum += cost;
-          ++limit_residual_count;
           ++rep.fits_outside_limits;
           rep.max_limit_residual_deg = std::max(rep.max_limit_residual_deg, cost);
         }
@@ -799,7 +808,7 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
   }
   rep.mean_joint_residual_mm = 1000 * sum_res / std::max<long>(1, n_res);
   rep.mean_bone_direction_error_deg = sum_dir / std::max<long>(1, n_dir);
-  rep.mean_limit_residual_deg = limit_residual_sum / std::max<long>(1, limit_residual_count);
+  rep.mean_limit_residual_deg = limit_residual_sum / std::max(1, rep.fits_outside_limits);
   for (int d = 0; d < model.num_joint_dofs(); ++d)
     if (outside_per_dof[d] > 0) rep.outside_limits_per_dof.emplace_back(model.dofs()[d].name, outside_per_dof[d]);
   std::stable_sort(rep.outside_limits_per_dof.begin(), rep.outside_limits_per_dof.end(),
