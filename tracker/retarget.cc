@@ -116,20 +116,20 @@ double BoundedLeastSquares(const BodyModel& model, const std::vector<int>& vars,
       J.col(k) = (residual(qp) - residual(qm)) / (2 * kH);
     }
     const Eigen::VectorXd g = J.transpose() * r;
-    std::vector<int> free;
+    std::vector<int> moving;  // the variables not held at a bound
     for (int k = 0; k < n; ++k) {
       const Dof& d = model.dofs()[vars[k]];
       const double x = (*q)[vars[k]];
       const bool held = (x <= d.lower_rad + kAtBound && g[k] > 0) || (x >= d.upper_rad - kAtBound && g[k] < 0);
-      if (!held) free.push_back(k);
+      if (!held) moving.push_back(k);
     }
-    if (free.empty()) break;
-    const int m = static_cast<int>(free.size());
+    if (moving.empty()) break;
+    const int m = static_cast<int>(moving.size());
     Eigen::MatrixXd A(m, m);
     Eigen::VectorXd b(m);
     for (int i = 0; i < m; ++i) {
-      b[i] = g[free[i]];
-      for (int j = 0; j < m; ++j) A(i, j) = J.col(free[i]).dot(J.col(free[j]));
+      b[i] = g[moving[i]];
+      for (int j = 0; j < m; ++j) A(i, j) = J.col(moving[i]).dot(J.col(moving[j]));
     }
     bool improved = false;
     while (lambda <= 1e8) {
@@ -137,7 +137,7 @@ double BoundedLeastSquares(const BodyModel& model, const std::vector<int>& vars,
       D.diagonal().array() += lambda * (1.0 + A.diagonal().array());
       const Eigen::VectorXd step = -D.ldlt().solve(b);
       Eigen::VectorXd trial = *q;
-      for (int i = 0; i < m; ++i) trial[vars[free[i]]] += step[i];
+      for (int i = 0; i < m; ++i) trial[vars[moving[i]]] += step[i];
       project(&trial);
       const Eigen::VectorXd rt = residual(trial);
       const double ct = rt.squaredNorm();
