@@ -357,7 +357,6 @@ TEST(RetargetTest, BoundedFitsKeepTheTruthNearTheCaptureOutsideTheLimits) {
     for (int p = 0; p < m.num_parts(); ++p)
       if (p != rh) max_other_deg = std::max({max_other_deg, off_deg(b, p), off_deg(c, p)});
   }
-
   std::printf("bounded fits: %d of %d frames nearer than the clamped truth by > %.0f deg (at most %.1f), never farther "
               "(at most %.2g deg); %d fits left the limits, %d re-solved; the limits cost %.1f deg on average\n",
               nearer, n, ro.bounded_fit_min_gain_deg, max_gain_deg, max_worse_deg, bounded.report.fits_outside_limits,
