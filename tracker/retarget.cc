@@ -730,15 +730,13 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
           relative = Eigen::Quaterniond::FromTwoVectors(b, relative * b).toRotationMatrix();
         }
         FitJointAngles(model, p, relative, false, &unclamped);
-        if (hinge_child[p] >= 0) {
-          const int c = hinge_child[p];
-          const int ec = entry_of_part[c];
-          const Eigen::Matrix3d desired_c = transferred(entries[ec], T);
+        const int c = hinge_child[p];
+        const Eigen::Matrix3d desired_c = c >= 0 ? transferred(entries[entry_of_part[c]], T) : Eigen::Matrix3d::Identity();
+        if (c >= 0) {
           FitJointAngles(model, c, (achieved[parent] * JointRotation(model, p, unclamped)).transpose() * desired_c, false,
                          &unclamped);
           solve_hinge_pair(p, c, achieved[parent], desired, desired_c, bvh_dir(p, T), bvh_dir(c, T), &unclamped);
         }
-        const int c = hinge_child[p];
         // Method step 8: a solution outside the limits is replaced by the best one inside them.
         std::vector<int> vars = model.parts()[p].dofs;
         if (c >= 0) vars.insert(vars.end(), model.parts()[c].dofs.begin(), model.parts()[c].dofs.end());
@@ -746,14 +744,13 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
         for (int d : vars)
           if (unclamped[d] < model.dofs()[d].lower_rad || unclamped[d] > model.dofs()[d].upper_rad) {
             ++outside;
-            if (options.clamp_to_limits && options.bounded_fit) ++outside_per_dof[d];
+            if (options.clamp_to_limits) ++outside_per_dof[d];
           }
+        if (options.clamp_to_limits) rep.clamped_angles += outside;
         if (outside > 0 && options.clamp_to_limits && options.bounded_fit) {  // method step 8
-          rep.clamped_angles += outside;
           std::function<Eigen::VectorXd(const Eigen::VectorXd&)> target;
           if (c >= 0) {
-            const auto pair = hinge_residual(p, c, achieved[parent], desired, transferred(entries[entry_of_part[c]], T),
-                                             bvh_dir(p, T), bvh_dir(c, T));
+            const auto pair = hinge_residual(p, c, achieved[parent], desired, desired_c, bvh_dir(p, T), bvh_dir(c, T));
             target = [pair](const Eigen::VectorXd& qq) { return Eigen::VectorXd(pair(qq)); };
           } else {
             target = [&model, p, relative](const Eigen::VectorXd& qq) {
@@ -776,11 +773,8 @@ RetargetResult RetargetBvh(const Bvh& bvh, const BodyModel& model_in, const Reta
         double value = unclamped[d];
         if (options.clamp_to_limits) {
           value = std::clamp(unclamped[d], model.dofs()[d].lower_rad, model.dofs()[d].upper_rad);
-          if (value != unclamped[d]) {
-            ++rep.clamped_angles;
-            ++outside_per_dof[d];
-            if (options.bounded_fit) throw std::logic_error("retarget: a bounded fit left a joint angle outside its limits");
-          }
+          if (value != unclamped[d] && options.bounded_fit)
+            throw std::logic_error("retarget: a bounded fit left a joint angle outside its limits");
         }
         pose.joint_angles_rad[d] = value;
       }
