@@ -128,6 +128,7 @@ const char* kUsage =
     "  --c2f-relative F     coarse-to-fine fallback skipped when the fit ends below F x the running RMS (0: off)\n"
     "  --seed N             seed of the shape mismatch, noise and calibration error (default 1)\n"
     "  --max-iterations N   LM iterations per frame (default: the tracker's)\n"
+    "  --samples-per-ruling N  contour points per ruling (TrackerOptions::samples_per_ruling; default 8)\n"
     "  --overlay-frames L   comma-separated frames that get overlay images (default: 4 evenly spaced)\n"
     "  --report DIR         output folder (default: eval_report)\n"
     "  --quiet              no progress line\n";
@@ -299,6 +300,9 @@ int RunEval(int argc, char** argv) {
     } else if (a == "--init-candidates") {
       if (!ParseInt(v, &n) || n < 1 || n > 64) return Fail("--init-candidates expects an integer in [1, 64], got '" + v + "'");
       o.tracker.init_heading_candidates = static_cast<int>(n);
+    } else if (a == "--samples-per-ruling") {
+      if (!ParseInt(v, &n) || n < 1 || n > 64) return Fail("--samples-per-ruling expects an integer in [1, 64], got '" + v + "'");
+      o.tracker.samples_per_ruling = static_cast<int>(n);
     } else if (a == "--visibility-updates") {
       if (!ParseInt(v, &n) || n < -1 || n > 1000)
         return Fail("--visibility-updates expects an integer >= -1 (-1: after every accepted step), got '" + v + "'");

@@ -1,6 +1,8 @@
 #include "tracker/tracker.h"
 
 #include <chrono>
+#include <cstdio>
+#include <cstdlib>
 #include <stdexcept>
 
 #include "tracker/chamfer.h"
@@ -146,7 +148,19 @@ class TrackerImpl {
   // outline samples) of before the call are put back (kept aside, not computed again). Adds the LM iterations to
   // *iterations.
   bool RefitFrom(const Pose& from, const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
-                 FrameResult* res, int* iterations, bool restore);
+                 FrameResult* res, int* iterations, bool restore, const char* kind);
+  // CONETRACK_ALT_TRACE (set in the environment): one line on stderr per alternative fit of a tracked frame (the
+  // coarse-to-fine fallback, second start, twist / limit reset, jump recovery; frames counted from the tracker's
+  // first Track() call, from 0): the RMS it competed with, its own,
+  // whether it was kept, its LM iterations, and for a reset the DOFs it reset. For tuning those triggers
+  // (tracker/BENCHMARKS.md, session 18).
+  void TraceAlternative(const char* kind, double incumbent_px, double alternative_px, int iterations,
+                        const std::string& what = "") const {
+    if (!trace_alternatives) return;
+    std::fprintf(stderr, "alt: frame %ld %s: rms %.4f -> %.4f px (%s), %d iterations%s%s\n", track_calls - 1, kind,
+                 incumbent_px, alternative_px, alternative_px < incumbent_px ? "kept" : "lost", iterations,
+                 what.empty() ? "" : ", ", what.c_str());
+  }
   // TrackerOptions::second_start_rms_factor: the frame fitted again from the previous solution (`pose`); the lower
   // RMS wins. Returns the LM iterations spent.
   int TrySecondStart(const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
@@ -221,6 +235,8 @@ class TrackerImpl {
   std::vector<double> twist_soft_limit;  // per joint DOF (px^2/rad^2), empty when off
   long frame_index = 0;                  // tracked frames (twist reset bookkeeping)
   std::vector<long> twist_reset_frame;   // per joint DOF: frame_index of its last twist reset
+  const bool trace_alternatives = std::getenv("CONETRACK_ALT_TRACE") != nullptr;
+  long track_calls = 0;  // Track() calls so far (the trace's frame numbers)
   std::vector<int> torso_parts;    // coarse-to-fine fallback: parts and parameters of its first stage
   std::vector<bool> torso_free;
 };
@@ -262,6 +278,12 @@ int TrackerImpl::TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, 
   }
   FitStats alt_st;
   const LmSummary s = lm.Solve(&problem, lo, {}, &alt, &alt_st);
+  if (trace_alternatives) {
+    std::string dofs = "from 0:";
+    for (int d = first; d < nj; ++d)
+      if (twist_reset_frame[d] == frame_index) dofs += " " + model.dofs()[d].name + (twist_soft_limit[d] > 0 ? " (twist)" : " (limit)");
+    TraceAlternative("reset", st->rms_px, alt_st.rms_px, s.iterations, dofs);
+  }
   ++res->lm_solves;
   res->twist_reset = true;
   if (alt_st.rms_px < st->rms_px) {
@@ -273,7 +295,7 @@ int TrackerImpl::TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, 
 }
 
 bool TrackerImpl::RefitFrom(const Pose& from, const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted,
-                            FitStats* st, FrameResult* res, int* iterations, bool restore) {
+                            FitStats* st, FrameResult* res, int* iterations, bool restore, const char* kind) {
   // Both fits on the distance images around `from` (it may lie outside the box of the images *st was measured on).
   if (restore) {
     std::swap(images, saved_images);
@@ -282,10 +304,12 @@ bool TrackerImpl::RefitFrom(const Pose& from, const std::vector<cv::Mat>& masks,
   Pose alt = from;
   PrepareImages(alt, masks);
   FitStats alt_st, cur_st;
-  *iterations += lm.Solve(&problem, lo, {}, &alt, &alt_st).iterations;
+  const int alt_iterations = lm.Solve(&problem, lo, {}, &alt, &alt_st).iterations;
+  *iterations += alt_iterations;
   ++res->lm_solves;
   problem.UpdateVisibility(*fitted);
   problem.Evaluate(*fitted, false, &cur_st);
+  TraceAlternative(kind, cur_st.rms_px, alt_st.rms_px, alt_iterations);
   if (alt_st.rms_px < cur_st.rms_px) {
     *fitted = alt;
     *st = alt_st;
@@ -304,7 +328,7 @@ int TrackerImpl::TrySecondStart(const std::vector<cv::Mat>& masks, const LmOptio
   int iterations = 0;
   // When the first fit stays: back to the images around the predicted start, on which *st was measured (the later
   // reset re-fits compare against it).
-  res->second_start = RefitFrom(pose, masks, lo, fitted, st, res, &iterations, true) ? 2 : 1;
+  res->second_start = RefitFrom(pose, masks, lo, fitted, st, res, &iterations, true, "second start") ? 2 : 1;
   return iterations;
 }
 
@@ -314,7 +338,7 @@ int TrackerImpl::TryJumpRecovery(const std::vector<cv::Mat>& masks, const LmOpti
   ++res->lm_solves;
   int iterations = rec.iterations;
   if (!rec.ok || !(rec.disagreement < rec.swap_disagreement)) return iterations;
-  if (RefitFrom(rec.pose, masks, lo, fitted, st, res, &iterations, false)) res->recovered = true;
+  if (RefitFrom(rec.pose, masks, lo, fitted, st, res, &iterations, false, "jump recovery")) res->recovered = true;
   return iterations;
 }
 
@@ -359,6 +383,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
                                   ") must be CV_8UC1 " + std::to_string(cam.width()) + "x" +
                                   std::to_string(cam.height()));
   }
+  ++track_calls;
   if (!has_pose) return Initialise(masks, TrackStatus::kInitialising);
 
   FrameResult res;
@@ -421,6 +446,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
     iterations += s1.iterations + s2.iterations;
     res.lm_solves += 2;
     res.coarse_to_fine = true;
+    TraceAlternative("coarse-to-fine", st.rms_px, alt_st.rms_px, s1.iterations + s2.iterations);
     if (alt_st.rms_px < st.rms_px) {
       fitted = alt;
       st = alt_st;

@@ -2,7 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <random>
+#include <string>
 
 #include "calib/synthetic_rig.h"
 #include "tracker/extremal_contour.h"
@@ -273,15 +275,26 @@ TEST(Tracker, SecondStartCatchesALimbThatTurned) {
     o.coverage_lost_fraction = 0;
     o.rms_jump_recovery_factor = 0;
     o.second_start_rms_factor = with ? 1.1 : 0;
+    // With the second start, also its line of the alternative-fit trace (read when the tracker is made).
+    if (with) setenv("CONETRACK_ALT_TRACE", "1", 1);
     Tracker tracker(model, rig, o);
+    unsetenv("CONETRACK_ALT_TRACE");
     tracker.SetPose(with_flex(flex[0]));
     FrameResult r;
+    testing::internal::CaptureStderr();
     for (size_t f = 0; f < masks.size(); ++f) {
       r = tracker.Track(masks[f]);
       if (f + 1 < masks.size()) {
         ASSERT_EQ(r.status, TrackStatus::kTracking) << "frame " << f;
         EXPECT_LT(MpjpeMm(model, r.pose, with_flex(flex[f])), 10.0) << "frame " << f << " with " << with;
       }
+    }
+    const std::string trace = testing::internal::GetCapturedStderr();
+    if (with) {
+      EXPECT_NE(trace.find("alt: frame 4 second start: rms "), std::string::npos) << trace;
+      EXPECT_NE(trace.find("px (kept)"), std::string::npos) << trace;
+    } else {
+      EXPECT_EQ(trace.find("alt: "), std::string::npos) << "no trace without CONETRACK_ALT_TRACE: " << trace;
     }
     mpjpe[with] = MpjpeMm(model, r.pose, with_flex(flex.back())), rms[with] = r.rms_px, second[with] = r.second_start;
     std::printf("second start %d: %s, %.3f px, %.1f mm, second_start %d, %d iterations in %d solves\n", with,
