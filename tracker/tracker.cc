@@ -149,11 +149,11 @@ class TrackerImpl {
   // *iterations.
   bool RefitFrom(const Pose& from, const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
                  FrameResult* res, int* iterations, bool restore, const char* kind);
-  // CONETRACK_ALT_TRACE (set in the environment): one line on stderr per alternative fit of a tracked frame (the
-  // coarse-to-fine fallback, second start, twist / limit reset, jump recovery; frames counted from the tracker's
-  // first Track() call, from 0): the RMS it competed with, its own,
-  // whether it was kept, its LM iterations, and for a reset the DOFs it reset. For tuning those triggers
-  // (tracker/BENCHMARKS.md, session 18).
+  // CONETRACK_ALT_TRACE (set in the environment when the tracker is made): one line on stderr per alternative fit
+  // of a tracked frame (the coarse-to-fine fallback, second start, twist / limit reset, jump recovery; frames
+  // counted from the tracker's first Track() call, from 0): the RMS it competed with, its own, whether it was kept,
+  // its LM iterations, and for a reset the DOFs it reset. For tuning those triggers (tracker/BENCHMARKS.md,
+  // session 18).
   void TraceAlternative(const char* kind, double incumbent_px, double alternative_px, int iterations,
                         const std::string& what = "") const {
     if (!trace_alternatives) return;
@@ -281,7 +281,8 @@ int TrackerImpl::TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, 
   if (trace_alternatives) {
     std::string dofs = "from 0:";
     for (int d = first; d < nj; ++d)
-      if (twist_reset_frame[d] == frame_index) dofs += " " + model.dofs()[d].name + (twist_soft_limit[d] > 0 ? " (twist)" : " (limit)");
+      if (twist_reset_frame[d] == frame_index)
+        dofs += " " + model.dofs()[d].name + (twist_soft_limit[d] > 0 ? " (twist)" : " (limit)");
     TraceAlternative("reset", st->rms_px, alt_st.rms_px, s.iterations, dofs);
   }
   ++res->lm_solves;

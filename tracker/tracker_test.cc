@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <random>
 #include <string>
+#include <vector>
 
 #include "calib/synthetic_rig.h"
 #include "tracker/extremal_contour.h"
@@ -280,16 +281,15 @@ TEST(Tracker, SecondStartCatchesALimbThatTurned) {
     Tracker tracker(model, rig, o);
     unsetenv("CONETRACK_ALT_TRACE");
     tracker.SetPose(with_flex(flex[0]));
-    FrameResult r;
+    std::vector<FrameResult> results;
     testing::internal::CaptureStderr();
-    for (size_t f = 0; f < masks.size(); ++f) {
-      r = tracker.Track(masks[f]);
-      if (f + 1 < masks.size()) {
-        ASSERT_EQ(r.status, TrackStatus::kTracking) << "frame " << f;
-        EXPECT_LT(MpjpeMm(model, r.pose, with_flex(flex[f])), 10.0) << "frame " << f << " with " << with;
-      }
-    }
+    for (size_t f = 0; f < masks.size(); ++f) results.push_back(tracker.Track(masks[f]));
     const std::string trace = testing::internal::GetCapturedStderr();
+    const FrameResult& r = results.back();
+    for (size_t f = 0; f + 1 < masks.size(); ++f) {
+      ASSERT_EQ(results[f].status, TrackStatus::kTracking) << "frame " << f;
+      EXPECT_LT(MpjpeMm(model, results[f].pose, with_flex(flex[f])), 10.0) << "frame " << f << " with " << with;
+    }
     if (with) {
       EXPECT_NE(trace.find("alt: frame 4 second start: rms "), std::string::npos) << trace;
       EXPECT_NE(trace.find("px (kept)"), std::string::npos) << trace;
