@@ -79,6 +79,7 @@ const char* kUsage =
     "  --rest-scales uniform|model  that pull the same for every DOF (default here) or scaled by the model's\n"
     "                       per-DOF `rest` factor (TrackerOptions::rest_prior_model_scales; eval's default)\n"
     "  --max-iterations N   LM iterations per frame\n"
+    "  --samples-per-ruling N  contour points per ruling (TrackerOptions::samples_per_ruling; default 8)\n"
     "  --static-remove      cut static objects out of the tracker's masks (default: fill them with the\n"
     "                       model's own prediction)\n"
     "  --bootstrap-candidates N  starting poses carried through the whole bootstrap (default 1)\n"
@@ -176,6 +177,7 @@ int RunTrack(int argc, char** argv) {
   double prior_weight = defaults.temporal_prior_weight, rest_prior = -1, jump_reject = defaults.jump_reject_mm,
          jump_gain = defaults.jump_min_gain_px;
   int max_iterations = -1;
+  int samples_per_ruling = -1;
   double posture_hull_weight = defaults.posture.hull_weight, posture_hull_step = defaults.posture.hull_step;
   bool hull_shape = defaults.hull_shape, hull_before = defaults.hull_shape_before_fit;
   tracker::HullShapeOptions hull_options = defaults.hull_shape_options;
@@ -285,6 +287,11 @@ int RunTrack(int argc, char** argv) {
         return Fail(std::string("--rest-scales takes uniform or model, got '") + argv[i] + "'");
     }
     else if (a == "--max-iterations") { if (!integer(i, "--max-iterations", &max_iterations)) return 2; }
+    else if (a == "--samples-per-ruling") {
+      if (!integer(i, "--samples-per-ruling", &samples_per_ruling)) return 2;
+      if (samples_per_ruling < 1 || samples_per_ruling > 64)
+        return Fail("--samples-per-ruling expects an integer in [1, 64], got " + std::to_string(samples_per_ruling));
+    }
     else if (a == "--no-coarse-to-fine") coarse_to_fine = false;
     else if (a == "--bootstrap-coverage") bootstrap_coverage = true;
     else if (a == "--static-remove") static_fill = false;
@@ -423,6 +430,7 @@ int RunTrack(int argc, char** argv) {
   if (prior_weight > 0) o.temporal_prior_weight = prior_weight;
   if (rest_prior > 0) o.tracker.rest_prior_weight = rest_prior;
   if (max_iterations > 0) o.tracker.max_iterations = max_iterations;
+  if (samples_per_ruling > 0) o.tracker.samples_per_ruling = samples_per_ruling;
   if (!coarse_to_fine) o.tracker.coarse_to_fine_rms_px = 0;
   o.jump_reject_mm = jump_reject;
   o.bootstrap_coverage = bootstrap_coverage;
