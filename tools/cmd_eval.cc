@@ -68,6 +68,7 @@ const char* kUsage =
     "  --coverage F         tracker: lost-track threshold on the unexplained silhouette fraction\n"
     "                       (TrackerOptions::coverage_lost_fraction, default 0.05; 0: test off)\n"
     "  --no-coverage-recovery  only flag coverage failures, do not re-fit the chains\n"
+    "  --coverage-dilate PX observed foreground within PX of the prediction counts as explained (default 2)\n"
     "  --coverage-hull-l L  also flag a fit whose unexplained foreground forms a solid of more than L litres seen\n"
     "                       by every camera (TrackerOptions::coverage_hull_lost_m3; default 1; 0: off), measured when the\n"
     "                       unexplained fraction exceeds --coverage-hull-min F (default 0.02)\n"
@@ -324,7 +325,7 @@ int RunEval(int argc, char** argv) {
                a == "--min-lambda" || a == "--track-min-lambda" || a == "--acceleration" ||
                a == "--extrapolate-extra-deg" || a == "--track-ftol" || a == "--reverse-weight" ||
                a == "--reverse-cap" || a == "--rematch-px" || a == "--coverage-hull-l" ||
-               a == "--coverage-hull-min" || a == "--twist-soft-limit" || a == "--twist-soft-margin" ||
+               a == "--coverage-hull-min" || a == "--coverage-dilate" || a == "--twist-soft-limit" || a == "--twist-soft-margin" ||
                a == "--jump-recovery" || a == "--jump-recovery-floor" || a == "--second-start") {
       if (!ParseDouble(v, &d) || !(d >= 0)) return Fail(a + " expects a number >= 0, got '" + v + "'");
       if (a == "--extrapolate") o.tracker.lm_extrapolation_max = d;
@@ -349,6 +350,7 @@ int RunEval(int argc, char** argv) {
       if (a == "--rematch-px") o.tracker.visibility_update_displacement_px = d;
       if (a == "--coverage-hull-l") o.tracker.coverage_hull_lost_m3 = d / 1000;
       if (a == "--coverage-hull-min") o.tracker.coverage_hull_min_fraction = d;
+      if (a == "--coverage-dilate") o.tracker.coverage_dilate_px = d;
       if (a == "--twist-soft-limit") o.tracker.twist_soft_limit_weight = d;
       if (a == "--twist-soft-margin") o.tracker.twist_soft_limit_margin = d;
     } else if (a == "--twist-soft-init") {

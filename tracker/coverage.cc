@@ -31,7 +31,10 @@ void SilhouetteCoverage::Compute(const PredictedSilhouettes& sil, const std::vec
     box &= cv::Rect(0, 0, mask.cols, mask.rows);
     if (box.area() == 0) continue;
     const cv::Size size((box.width + step - 1) / step, (box.height + step - 1) / step);
-    sil.Rasterise(c, use, box.tl(), step, size, &predicted_);
+    // The tolerance band grows the raster its thresholds were tuned on (edges included); the IoU takes the
+    // silhouette's own area.
+    sil.Rasterise(c, use, box.tl(), step, size, &predicted_, PredictedSilhouettes::RasterMode::kCentresAndEdges);
+    sil.Rasterise(c, use, box.tl(), step, size, &exact_, PredictedSilhouettes::RasterMode::kCentres);
     const cv::Mat* tolerant = &predicted_;
     if (r > 0) {
       cv::dilate(predicted_, dilated_, kernel_);
@@ -42,7 +45,7 @@ void SilhouetteCoverage::Compute(const PredictedSilhouettes& sil, const std::vec
     unexplained_[c].create(size, CV_8UC1);
     for (int j = 0; j < size.height; ++j) {
       const unsigned char* o = mask.ptr<unsigned char>(box.y + j * step) + box.x;
-      const unsigned char* p = predicted_.ptr<unsigned char>(j);
+      const unsigned char* p = exact_.ptr<unsigned char>(j);
       const unsigned char* t = tolerant->ptr<unsigned char>(j);
       unsigned char* u = unexplained_[c].ptr<unsigned char>(j);
       for (int i = 0; i < size.width; ++i) {

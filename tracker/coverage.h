@@ -8,7 +8,9 @@
 //   unexplained_c = |O_c \ dilate(P_c, r)| / |O_c|
 // per camera c, with O_c the observed foreground, P_c the union of the predicted part silhouettes
 // (visibility.h, convex hulls of the cones' end ellipses) and r = dilate_px the tolerance for the boundary
-// band that shape mismatch and silhouette jitter leave (1-2 px). IoU_c = |O_c & P_c| / |O_c | P_c| is given too.
+// band that shape mismatch and silhouette jitter leave (1-2 px; dilated from the raster with the polygon edges'
+// pixels, visibility.h RasterMode, on which the thresholds were tuned). IoU_c = |O_c & P_c| / |O_c | P_c| is given
+// too, with P_c the grid pixels whose centres the polygons hold (reported only: no lost-track test uses it).
 // Both are counted on a grid of step `step` px inside a box: the predicted body's box grown by
 // max(min_margin_px, margin_fraction x its height) (an arm's length: a missing limb lies there), clipped to the
 // image. Observed foreground outside that box is not counted. The summary `unexplained` is the mean over the
@@ -58,7 +60,7 @@ class SilhouetteCoverage {
 
  private:
   CoverageOptions options_;
-  cv::Mat predicted_, dilated_, kernel_;
+  cv::Mat predicted_, exact_, dilated_, kernel_;  // predicted_: edges included (the band's base); exact_: the IoU's
   std::vector<cv::Rect> boxes_;
   std::vector<cv::Mat> unexplained_;
 };

@@ -28,7 +28,7 @@ TEST(SilhouetteCoverage, ExactPoseExplainsItsSilhouette) {
   ASSERT_EQ(st.unexplained_per_camera.size(), s.rig.cameras.size());
   EXPECT_LT(st.unexplained, 0.005);
   EXPECT_LT(st.max_unexplained, 0.01);
-  EXPECT_GT(st.iou, 0.8);  // the hulls of the end ellipses cover a little more than the rendered cones
+  EXPECT_GT(st.iou, 0.95);  // the hulls of 12 samples per end ellipse, inside the rendered cones by < 0.5 px
   for (int px : st.observed_px_per_camera) EXPECT_GT(px, 3000);
 }
 

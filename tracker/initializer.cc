@@ -12,6 +12,8 @@ namespace conetrack::tracker {
 namespace {
 
 constexpr int kStep = 2;  // subsampling of the silhouette-disagreement score
+// The disagreement's predicted silhouettes: the raster its thresholds were tuned on (visibility.h).
+constexpr PredictedSilhouettes::RasterMode kRaster = PredictedSilhouettes::RasterMode::kCentresAndEdges;
 // A mirrored swap or a chain re-fit must lower the disagreement by this much to be kept: smaller gains are within
 // what the hull-based score cannot resolve (clean 115_06, frame 0: 0.1523 -> 0.1517 with a worse arm, 19 -> 29 mm;
 // the wrong leg of 09_01 frame 0: 0.257 -> 0.118).
@@ -105,7 +107,7 @@ double Initializer::Disagreement(const Pose& pose, const std::vector<bool>* use)
   double diff = 0, uni = 0;
   for (size_t c = 0; c < rig_.cameras.size(); ++c) {
     const cv::Mat& obs = observed_small_[c];
-    silhouettes_.Rasterise(static_cast<int>(c), use, rois_[c].tl(), kStep, obs.size(), &predicted_small_);
+    silhouettes_.Rasterise(static_cast<int>(c), use, rois_[c].tl(), kStep, obs.size(), &predicted_small_, kRaster);
     for (int y = 0; y < obs.rows; ++y) {
       const unsigned char* o = obs.ptr<unsigned char>(y);
       const unsigned char* p = predicted_small_.ptr<unsigned char>(y);
@@ -260,8 +262,8 @@ std::vector<double> Initializer::ChainSupport(const Pose& pose, const std::vecto
   for (size_t c = 0; c < rig_.cameras.size(); ++c) {
     const cv::Mat& obs = observed_small_[c];
     for (int k = 0; k < K; ++k)
-      silhouettes_.Rasterise(static_cast<int>(c), &use[k], rois_[c].tl(), kStep, obs.size(), &chain_small_[k]);
-    silhouettes_.Rasterise(static_cast<int>(c), &rest, rois_[c].tl(), kStep, obs.size(), &predicted_small_);
+      silhouettes_.Rasterise(static_cast<int>(c), &use[k], rois_[c].tl(), kStep, obs.size(), &chain_small_[k], kRaster);
+    silhouettes_.Rasterise(static_cast<int>(c), &rest, rois_[c].tl(), kStep, obs.size(), &predicted_small_, kRaster);
     for (int y = 0; y < obs.rows; ++y) {
       const unsigned char* o = obs.ptr<unsigned char>(y);
       const unsigned char* r = predicted_small_.ptr<unsigned char>(y);

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 namespace conetrack::tracker {
 
@@ -208,22 +209,50 @@ cv::Rect PredictedSilhouettes::BoundingBox(int cam, const std::vector<bool>* use
 }
 
 void PredictedSilhouettes::Rasterise(int cam, const std::vector<bool>* use, cv::Point offset, int step, cv::Size size,
-                                     cv::Mat* mask) const {
+                                     cv::Mat* mask, RasterMode mode) const {
   mask->create(size, CV_8UC1);
   mask->setTo(0);
-  std::vector<cv::Point> poly;
-  constexpr int kShift = 4;  // sub-pixel vertices for fillConvexPoly
+  if (mode == RasterMode::kCentresAndEdges) {
+    std::vector<cv::Point> poly;
+    constexpr int kShift = 4;  // sub-pixel vertices for fillConvexPoly
+    for (int p = 0; p < num_parts_; ++p) {
+      if (use && !(*use)[p]) continue;
+      const ConvexPolygon& h = hull_[Index(cam, p)];
+      if (!h.valid()) continue;
+      poly.resize(h.num_vertices);
+      for (int i = 0; i < h.num_vertices; ++i) {
+        const double x = (h.vertices[i].x() - offset.x) / step, y = (h.vertices[i].y() - offset.y) / step;
+        poly[i] = cv::Point(static_cast<int>(std::lround(std::clamp(x, -1e4, 1e4) * (1 << kShift))),
+                            static_cast<int>(std::lround(std::clamp(y, -1e4, 1e4) * (1 << kShift))));
+      }
+      cv::fillConvexPoly(*mask, poly.data(), h.num_vertices, cv::Scalar(255), cv::LINE_8, kShift);
+    }
+    return;
+  }
+  // kCentres: scanlines: on row j (centre y = offset.y + step j) a convex polygon n . p >= d covers the x where every edge
+  // holds: x >= (d - ny y) / nx for nx > 0, x <= (d - ny y) / nx for nx < 0, and ny y >= d for nx = 0.
   for (int p = 0; p < num_parts_; ++p) {
     if (use && !(*use)[p]) continue;
     const ConvexPolygon& h = hull_[Index(cam, p)];
     if (!h.valid()) continue;
-    poly.resize(h.num_vertices);
-    for (int i = 0; i < h.num_vertices; ++i) {
-      const double x = (h.vertices[i].x() - offset.x) / step, y = (h.vertices[i].y() - offset.y) / step;
-      poly[i] = cv::Point(static_cast<int>(std::lround(std::clamp(x, -1e4, 1e4) * (1 << kShift))),
-                          static_cast<int>(std::lround(std::clamp(y, -1e4, 1e4) * (1 << kShift))));
+    const int j0 = std::max(0, static_cast<int>(std::ceil((h.min_y - offset.y) / step)));
+    const int j1 = std::min(size.height - 1, static_cast<int>(std::floor((h.max_y - offset.y) / step)));
+    for (int j = j0; j <= j1; ++j) {
+      const double y = offset.y + static_cast<double>(step) * j;
+      double x_lo = h.min_x, x_hi = h.max_x;
+      bool empty = false;
+      for (int e = 0; e < h.num_vertices && !empty; ++e) {
+        const Eigen::Vector3d& n = h.edges[e];
+        const double c = n.z() - n.y() * y;  // the edge holds where nx x >= c
+        if (n.x() > 0) x_lo = std::max(x_lo, c / n.x());
+        else if (n.x() < 0) x_hi = std::min(x_hi, c / n.x());
+        else empty = c > 0;
+      }
+      if (empty || !(x_lo <= x_hi)) continue;
+      const int i0 = std::max(0, static_cast<int>(std::ceil((x_lo - offset.x) / step)));
+      const int i1 = std::min(size.width - 1, static_cast<int>(std::floor((x_hi - offset.x) / step)));
+      if (i0 <= i1) std::memset(mask->ptr<unsigned char>(j) + i0, 255, static_cast<size_t>(i1 - i0 + 1));
     }
-    cv::fillConvexPoly(*mask, poly.data(), h.num_vertices, cv::Scalar(255), cv::LINE_8, kShift);
   }
 }
 

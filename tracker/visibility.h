@@ -71,9 +71,15 @@ class PredictedSilhouettes {
   }
   // Bounding box of the predicted body in a camera (integer pixels, may be empty), parts where use[part].
   cv::Rect BoundingBox(int cam, const std::vector<bool>* use = nullptr) const;
-  // Fills 255 where the predicted silhouette (parts where use[part]) covers the pixel centre; *mask is CV_8UC1 of
-  // `size` whose pixel (i, j) is image pixel (offset.x + i * step, offset.y + j * step).
-  void Rasterise(int cam, const std::vector<bool>* use, cv::Point offset, int step, cv::Size size, cv::Mat* mask) const;
+  // How Rasterise covers a grid pixel: kCentres when the polygon holds its centre (the silhouette's area, exactly);
+  // kCentresAndEdges also when a polygon edge passes through it (cv::fillConvexPoly: about half a grid pixel more
+  // all round, 10-15 % more area for a limb at step 2). The coverage test's tolerance band and the initializer's
+  // silhouette disagreement were tuned on kCentresAndEdges (tracker/BENCHMARKS.md, session 18, AE5).
+  enum class RasterMode { kCentres, kCentresAndEdges };
+  // Fills 255 where the predicted silhouette (parts where use[part]) covers the grid pixel (see RasterMode); *mask
+  // is CV_8UC1 of `size` whose pixel (i, j) is image pixel (offset.x + i * step, offset.y + j * step).
+  void Rasterise(int cam, const std::vector<bool>* use, cv::Point offset, int step, cv::Size size, cv::Mat* mask,
+                 RasterMode mode = RasterMode::kCentres) const;
   int num_cameras() const { return num_cameras_; }
   int num_parts() const { return num_parts_; }
 

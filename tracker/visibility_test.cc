@@ -5,7 +5,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <random>
 
@@ -85,6 +87,84 @@ TEST(PredictedSilhouettes, HiddenOfANanPixelIsTheTestOfEveryPart) {
   for (const Eigen::Vector2d& px : {Eigen::Vector2d(nan, 300), Eigen::Vector2d(400, nan)})
     for (int part = 0; part < scene.model.num_parts(); ++part)
       EXPECT_EQ(scene.sil.Hidden(0, part, px, -2.0), HiddenByDefinition(scene.sil, 0, part, px, -2.0, nullptr, 1.0));
+}
+
+// Rasterise against its definition: a grid pixel is set exactly when its centre (offset + step * (i, j)) lies in
+// (or on) a used part's polygon, i.e. Depth >= 0. The whole body's box, on grids of step 1, 2 and 3, with and
+// without a part subset; and the silhouette of the exact rendering, for scale. kCentresAndEdges adds pixels
+// within a grid pixel of the polygons, and never drops one.
+TEST(PredictedSilhouettes, RasteriseFillsThePixelsWhoseCentresAreInside) {
+  RingScene scene;
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(0, 1);
+  const int P = scene.model.num_parts(), C = static_cast<int>(scene.rig.cameras.size());
+  long set = 0, cells = 0, edge_extra = 0, edge_base = 0;
+  for (int trial = 0; trial < 6; ++trial) {
+    const Pose pose = RandomPose(scene.model, rng);
+    const std::vector<cv::Mat> rendered = scene.Render(pose);
+    scene.Predict(pose);
+    std::vector<bool> use(P);
+    for (int q = 0; q < P; ++q) use[q] = u(rng) < 0.6;
+    for (int c = 0; c < C; ++c) {
+      const cv::Rect box = scene.sil.BoundingBox(c);
+      if (box.area() == 0) continue;
+      for (int step : {1, 2, 3})
+        for (const std::vector<bool>* subset : {static_cast<const std::vector<bool>*>(nullptr),
+                                                static_cast<const std::vector<bool>*>(&use)}) {
+          const cv::Point offset(box.x - 5, box.y - 5);
+          const cv::Size size((box.width + 10) / step, (box.height + 10) / step);
+          cv::Mat mask;
+          scene.sil.Rasterise(c, subset, offset, step, size, &mask);
+          ASSERT_EQ(mask.size(), size);
+          long wrong = 0, rendered_diff = 0;
+          for (int j = 0; j < size.height; ++j)
+            for (int i = 0; i < size.width; ++i) {
+              const Eigen::Vector2d centre(offset.x + step * i, offset.y + step * j);
+              bool inside = false;
+              for (int q = 0; q < P && !inside; ++q)
+                inside = (!subset || (*subset)[q]) && scene.sil.PartPolygon(c, q).Depth(centre) >= 0;
+              const bool got = mask.at<unsigned char>(j, i) != 0;
+              wrong += got != inside;
+              set += got;
+              ++cells;
+              if (!subset && centre.x() < rendered[c].cols && centre.y() < rendered[c].rows)
+                rendered_diff += got != (rendered[c].at<unsigned char>(static_cast<int>(centre.y()),
+                                                                      static_cast<int>(centre.x())) != 0);
+            }
+          EXPECT_EQ(wrong, 0) << "trial " << trial << " camera " << c << " step " << step
+                              << (subset ? " (subset)" : "");
+          // kCentresAndEdges: those pixels and the ones the polygons' edges cross, within a grid pixel of them.
+          cv::Mat with_edges;
+          scene.sil.Rasterise(c, subset, offset, step, size, &with_edges,
+                              PredictedSilhouettes::RasterMode::kCentresAndEdges);
+          long missing = 0, far = 0, extra = 0;
+          for (int j = 0; j < size.height; ++j)
+            for (int i = 0; i < size.width; ++i) {
+              const bool exact = mask.at<unsigned char>(j, i) != 0, edged = with_edges.at<unsigned char>(j, i) != 0;
+              missing += exact && !edged;
+              if (!edged || exact) continue;
+              ++extra;
+              const Eigen::Vector2d centre(offset.x + step * i, offset.y + step * j);
+              double depth = -1e30;
+              for (int q = 0; q < P; ++q)
+                if (!subset || (*subset)[q]) depth = std::max(depth, scene.sil.PartPolygon(c, q).Depth(centre));
+              far += depth < -step;
+            }
+          EXPECT_EQ(missing, 0) << "trial " << trial << " camera " << c << " step " << step;
+          EXPECT_EQ(far, 0) << "trial " << trial << " camera " << c << " step " << step;
+          if (!subset) edge_extra += extra, edge_base += cv::countNonZero(mask);
+          if (!subset && step == 1) {
+            // The hulls of 12 samples per end ellipse lie inside the exact cones: nearly the rendered mask.
+            const long area = cv::countNonZero(mask);
+            EXPECT_LT(rendered_diff, 0.08 * area) << "trial " << trial << " camera " << c;
+          }
+        }
+    }
+  }
+  EXPECT_GT(set, cells / 20);
+  std::printf("the polygon edges' pixels add %.1f %% to the silhouettes' area (steps 1-3)\n",
+              100.0 * edge_extra / std::max(1L, edge_base));
+  EXPECT_GT(edge_extra, 0);
 }
 
 }  // namespace
