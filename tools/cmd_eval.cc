@@ -325,7 +325,8 @@ int RunEval(int argc, char** argv) {
                a == "--min-lambda" || a == "--track-min-lambda" || a == "--acceleration" ||
                a == "--extrapolate-extra-deg" || a == "--track-ftol" || a == "--reverse-weight" ||
                a == "--reverse-cap" || a == "--rematch-px" || a == "--coverage-hull-l" ||
-               a == "--coverage-hull-min" || a == "--coverage-dilate" || a == "--twist-soft-limit" || a == "--twist-soft-margin" ||
+               a == "--coverage-hull-min" || a == "--coverage-dilate" || a == "--twist-soft-limit" ||
+               a == "--twist-soft-margin" ||
                a == "--jump-recovery" || a == "--jump-recovery-floor" || a == "--second-start") {
       if (!ParseDouble(v, &d) || !(d >= 0)) return Fail(a + " expects a number >= 0, got '" + v + "'");
       if (a == "--extrapolate") o.tracker.lm_extrapolation_max = d;

@@ -262,7 +262,8 @@ std::vector<double> Initializer::ChainSupport(const Pose& pose, const std::vecto
   for (size_t c = 0; c < rig_.cameras.size(); ++c) {
     const cv::Mat& obs = observed_small_[c];
     for (int k = 0; k < K; ++k)
-      silhouettes_.Rasterise(static_cast<int>(c), &use[k], rois_[c].tl(), kStep, obs.size(), &chain_small_[k], kRaster);
+      silhouettes_.Rasterise(static_cast<int>(c), &use[k], rois_[c].tl(), kStep, obs.size(), &chain_small_[k],
+                             kRaster);
     silhouettes_.Rasterise(static_cast<int>(c), &rest, rois_[c].tl(), kStep, obs.size(), &predicted_small_, kRaster);
     for (int y = 0; y < obs.rows; ++y) {
       const unsigned char* o = obs.ptr<unsigned char>(y);

@@ -229,15 +229,21 @@ void PredictedSilhouettes::Rasterise(int cam, const std::vector<bool>* use, cv::
     }
     return;
   }
-  // kCentres: scanlines: on row j (centre y = offset.y + step j) a convex polygon n . p >= d covers the x where every edge
-  // holds: x >= (d - ny y) / nx for nx > 0, x <= (d - ny y) / nx for nx < 0, and ny y >= d for nx = 0.
+  // kCentres, by scanlines: on row j (centre y = offset.y + step j) a convex polygon n . p >= d covers the x where
+  // every edge holds: x >= (d - ny y) / nx for nx > 0, x <= (d - ny y) / nx for nx < 0, and ny y >= d for nx = 0.
+  // Grid indices are clamped as doubles before the casts (far or non-finite vertices cover nothing beyond the grid).
+  auto first_index = [step](double v, double origin, int n) {
+    return static_cast<int>(std::clamp(std::ceil((v - origin) / step), 0.0, static_cast<double>(n)));
+  };
+  auto last_index = [step](double v, double origin, int n) {
+    return static_cast<int>(std::clamp(std::floor((v - origin) / step), -1.0, n - 1.0));
+  };
   for (int p = 0; p < num_parts_; ++p) {
     if (use && !(*use)[p]) continue;
     const ConvexPolygon& h = hull_[Index(cam, p)];
-    if (!h.valid()) continue;
-    const int j0 = std::max(0, static_cast<int>(std::ceil((h.min_y - offset.y) / step)));
-    const int j1 = std::min(size.height - 1, static_cast<int>(std::floor((h.max_y - offset.y) / step)));
-    for (int j = j0; j <= j1; ++j) {
+    if (!h.valid() || !(h.min_y <= h.max_y)) continue;
+    const int j1 = last_index(h.max_y, offset.y, size.height);
+    for (int j = first_index(h.min_y, offset.y, size.height); j <= j1; ++j) {
       const double y = offset.y + static_cast<double>(step) * j;
       double x_lo = h.min_x, x_hi = h.max_x;
       bool empty = false;
@@ -249,8 +255,7 @@ void PredictedSilhouettes::Rasterise(int cam, const std::vector<bool>* use, cv::
         else empty = c > 0;
       }
       if (empty || !(x_lo <= x_hi)) continue;
-      const int i0 = std::max(0, static_cast<int>(std::ceil((x_lo - offset.x) / step)));
-      const int i1 = std::min(size.width - 1, static_cast<int>(std::floor((x_hi - offset.x) / step)));
+      const int i0 = first_index(x_lo, offset.x, size.width), i1 = last_index(x_hi, offset.x, size.width);
       if (i0 <= i1) std::memset(mask->ptr<unsigned char>(j) + i0, 255, static_cast<size_t>(i1 - i0 + 1));
     }
   }

@@ -73,8 +73,8 @@ class PredictedSilhouettes {
   cv::Rect BoundingBox(int cam, const std::vector<bool>* use = nullptr) const;
   // How Rasterise covers a grid pixel: kCentres when the polygon holds its centre (the silhouette's area, exactly);
   // kCentresAndEdges also when a polygon edge passes through it (cv::fillConvexPoly: about half a grid pixel more
-  // all round, 10-15 % more area for a limb at step 2). The coverage test's tolerance band and the initializer's
-  // silhouette disagreement were tuned on kCentresAndEdges (tracker/BENCHMARKS.md, session 18, AE5).
+  // all round; 8.9 % more area on body silhouettes over steps 1-3). The coverage test's tolerance band and the
+  // initializer's silhouette disagreement were tuned on kCentresAndEdges (tracker/BENCHMARKS.md, session 18, AE5).
   enum class RasterMode { kCentres, kCentresAndEdges };
   // Fills 255 where the predicted silhouette (parts where use[part]) covers the grid pixel (see RasterMode); *mask
   // is CV_8UC1 of `size` whose pixel (i, j) is image pixel (offset.x + i * step, offset.y + j * step).
