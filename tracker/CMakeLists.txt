@@ -16,6 +16,10 @@ target_include_directories(conetrack_tracker PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(conetrack_tracker PUBLIC conetrack_calib Eigen3::Eigen ${OpenCV_LIBS})
 install(FILES models/default_adult.body DESTINATION ${CMAKE_INSTALL_DATADIR}/conetrack)
 
+# The distance images' row loops (outline, column sweeps) are written branch-free for the vectoriser; -O2's
+# "very cheap" cost model refuses loops that need a scalar remainder or an aliasing check, which all of these do.
+set_source_files_properties(chamfer.cc PROPERTIES COMPILE_OPTIONS -fvect-cost-model=dynamic)
+
 conetrack_test(NAME tracker_body_model_test SOURCES body_model_test.cc LIBS conetrack_tracker)
 conetrack_test(NAME tracker_kinematics_test SOURCES kinematics_test.cc LIBS conetrack_tracker)
 

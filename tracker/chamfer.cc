@@ -2,8 +2,10 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <cstdint>
 
 namespace conetrack::tracker {
 
@@ -11,15 +13,9 @@ double BilinearWithGradient(const cv::Mat& image, double x, double y, Eigen::Vec
   assert(image.type() == CV_32FC1);
   const int u1 = static_cast<int>(std::floor(x)), u2 = static_cast<int>(std::floor(y));
   assert(u1 >= 0 && u2 >= 0 && u1 + 1 < image.cols && u2 + 1 < image.rows);
-  const double r1 = x - u1, r2 = y - u2;
   const float* row0 = image.ptr<float>(u2) + u1;
   const float* row1 = image.ptr<float>(u2 + 1) + u1;
-  const double c00 = row0[0], c10 = row0[1], c01 = row1[0], c11 = row1[1];
-  if (gradient) {
-    (*gradient)[0] = (1 - r2) * (c10 - c00) + r2 * (c11 - c01);
-    (*gradient)[1] = (1 - r1) * (c01 - c00) + r1 * (c11 - c10);
-  }
-  return (1 - r1) * (1 - r2) * c00 + r1 * (1 - r2) * c10 + (1 - r1) * r2 * c01 + r1 * r2 * c11;
+  return BilinearFromCorners(row0[0], row0[1], row1[0], row1[1], x - u1, y - u2, gradient);
 }
 
 void DistanceImage::Compute(const cv::Mat& mask, cv::Rect roi, bool signed_distance) {
@@ -31,44 +27,101 @@ void DistanceImage::Compute(const cv::Mat& mask, cv::Rect roi, bool signed_dista
   outline_inv_.create(h, w, CV_8UC1);
   if (w < 2 || h < 2) {
     roi_ = cv::Rect();
+    empty_ = true;
+    distance_.release();
     return;
   }
-  // Inner boundary: a mask pixel with a background 4-neighbour. Pixels beyond
-  // the image count as background; pixels beyond the ROI (but inside the image) are read from the mask.
-  bool any = false;
+  // Inner boundary: a mask pixel with a background 4-neighbour. Pixels beyond the image count as background;
+  // pixels beyond the ROI (but inside the image) are read from the mask. Then g, the distance to the nearest
+  // outline pixel in the column, downwards (g = 0 on the outline, min(g above + 1, inf) elsewhere; inf = w + h is
+  // more than any distance in the region). The loops over x are branch-free for the vectoriser.
+  const int32_t inf = w + h;
+  assert(inf < 46340);  // inf^2 fits in int32
+  zeros_.assign(static_cast<size_t>(w) + 2, 0);
+  column_sq_.create(h, w, CV_32SC1);
+  const bool left_in_image = roi_.x > 0, right_in_image = roi_.x + w < mask.cols;
+  unsigned char any = 0;
   for (int y = 0; y < h; ++y) {
     const int gy = roi_.y + y;
-    const unsigned char* m = mask.ptr<unsigned char>(gy) + roi_.x;
-    const unsigned char* up = gy > 0 ? mask.ptr<unsigned char>(gy - 1) + roi_.x : nullptr;
-    const unsigned char* dn = gy + 1 < mask.rows ? mask.ptr<unsigned char>(gy + 1) + roi_.x : nullptr;
-    unsigned char* o = outline_inv_.ptr<unsigned char>(y);
-    for (int x = 0; x < w; ++x) {
-      unsigned char v = 255;
-      if (m[x]) {
-        const int gx = roi_.x + x;
-        const bool left = gx > 0 ? m[x - 1] != 0 : false;
-        const bool right = gx + 1 < mask.cols ? m[x + 1] != 0 : false;
-        const bool u = up ? up[x] != 0 : false;
-        const bool d = dn ? dn[x] != 0 : false;
-        if (!(left && right && u && d)) v = 0, any = true;
-      }
-      o[x] = v;
+    const unsigned char* __restrict m = mask.ptr<unsigned char>(gy) + roi_.x;
+    const unsigned char* __restrict up = gy > 0 ? mask.ptr<unsigned char>(gy - 1) + roi_.x : zeros_.data();
+    const unsigned char* __restrict dn = gy + 1 < mask.rows ? mask.ptr<unsigned char>(gy + 1) + roi_.x : zeros_.data();
+    unsigned char* __restrict o = outline_inv_.ptr<unsigned char>(y);
+    auto edge = [&](int x, bool l, bool r) -> unsigned char {
+      return (m[x] != 0) & ((!l) | (!r) | (up[x] == 0) | (dn[x] == 0));
+    };
+    // Ends: the neighbour beyond the ROI is read from the mask where the image has it.
+    unsigned char e0 = edge(0, left_in_image && m[-1] != 0, m[1] != 0);
+    unsigned char e1 = edge(w - 1, m[w - 2] != 0, right_in_image && m[w] != 0);
+    o[0] = static_cast<unsigned char>(e0 - 1);  // 0 on the outline, 255 elsewhere
+    o[w - 1] = static_cast<unsigned char>(e1 - 1);
+    any |= e0 | e1;
+    for (int x = 1; x < w - 1; ++x) {
+      const unsigned char e = (m[x] != 0) & ((m[x - 1] == 0) | (m[x + 1] == 0) | (up[x] == 0) | (dn[x] == 0));
+      o[x] = static_cast<unsigned char>(e - 1);
+      any |= e;
+    }
+    int32_t* __restrict g = column_sq_.ptr<int32_t>(y);
+    if (y == 0) {
+      for (int x = 0; x < w; ++x) g[x] = o[x] ? inf : 0;
+    } else {
+      const int32_t* __restrict gp = column_sq_.ptr<int32_t>(y - 1);
+      for (int x = 0; x < w; ++x) g[x] = std::min(gp[x] + 1, inf) & -static_cast<int32_t>(o[x] != 0);
     }
   }
-  if (!any) {
+  distance_.create(h, w, CV_32FC1);
+  computed_ = 0;
+  empty_ = !any;
+  if (empty_) {
     // No outline in the region: every point is far.
-    distance_.create(h, w, CV_32FC1);
     distance_.setTo(static_cast<float>(outside_value));
     return;
   }
-  cv::distanceTransform(outline_inv_, distance_, cv::DIST_L2, cv::DIST_MASK_PRECISE, CV_32F);  // exact, and faster than the 5x5 chamfer here
-  if (signed_) {
-    for (int y = 0; y < h; ++y) {
-      const unsigned char* m = mask.ptr<unsigned char>(roi_.y + y) + roi_.x;
-      float* d = distance_.ptr<float>(y);
-      for (int x = 0; x < w; ++x) d[x] = m[x] ? -(d[x] + 0.5f) : d[x] - 0.5f;
+  distance_.setTo(kUnset);
+  mask(roi_).copyTo(inside_);
+  // Upwards: g = min(g, g below + 1), stored squared (the row below's unsquared g kept in below_).
+  below_.resize(static_cast<size_t>(w));
+  {
+    int32_t* __restrict below = below_.data();
+    int32_t* __restrict g = column_sq_.ptr<int32_t>(h - 1);
+    for (int x = 0; x < w; ++x) {
+      below[x] = g[x];
+      g[x] *= g[x];
+    }
+    for (int y = h - 2; y >= 0; --y) {
+      g = column_sq_.ptr<int32_t>(y);
+      for (int x = 0; x < w; ++x) {
+        const int32_t v = std::min(g[x], below[x] + 1);
+        below[x] = v;
+        g[x] = v * v;
+      }
     }
   }
+}
+
+float DistanceImage::Solve(int x, int y) const {
+  const int w = roi_.width;
+  const int32_t* g = column_sq_.ptr<int32_t>(y);
+  int32_t best = g[x];
+  // Columns x - k and x + k cost at least k^2: stop when that reaches the best.
+  for (int k = 1; k * k < best; ++k) {
+    const int32_t k2 = k * k;
+    const bool left = x - k >= 0, right = x + k < w;
+    if (left) best = std::min(best, k2 + g[x - k]);
+    if (right) best = std::min(best, k2 + g[x + k]);
+    if (!left && !right) break;
+  }
+  ++computed_;
+  const float d = std::sqrt(static_cast<float>(best));
+  if (!signed_) return d;
+  return inside_.ptr<unsigned char>(y)[x] ? -(d + 0.5f) : d - 0.5f;
+}
+
+const cv::Mat& DistanceImage::distance() const {
+  if (!empty_)
+    for (int y = 0; y < distance_.rows; ++y)
+      for (int x = 0; x < distance_.cols; ++x) At(x, y);
+  return distance_;
 }
 
 bool DistanceImage::Lookup(double x, double y, double* value, Eigen::Vector2d* gradient) const {
@@ -78,7 +131,9 @@ bool DistanceImage::Lookup(double x, double y, double* value, Eigen::Vector2d* g
     if (gradient) gradient->setZero();
     return false;
   }
-  *value = BilinearWithGradient(distance_, lx, ly, gradient);
+  const int u1 = static_cast<int>(lx), u2 = static_cast<int>(ly);  // floor: lx, ly >= 0
+  *value = BilinearFromCorners(At(u1, u2), At(u1 + 1, u2), At(u1, u2 + 1), At(u1 + 1, u2 + 1), lx - u1, ly - u2,
+                               gradient);
   return true;
 }
 

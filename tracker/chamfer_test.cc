@@ -4,6 +4,7 @@
 
 #include <opencv2/imgproc.hpp>
 #include <algorithm>
+#include <cstring>
 #include <random>
 
 #include "calib/synthetic_rig.h"
@@ -137,6 +138,62 @@ TEST(Chamfer, OutlineIsTheMaskPixelsWithABackgroundNeighbour) {
             << "trial " << trial << " roi " << roi << " pixel " << gx << " " << gy;
       }
   }
+}
+
+// The on-demand distances against the transform they replace: the outline() image through
+// cv::distanceTransform(DIST_L2, DIST_MASK_PRECISE), then the signed shift. Random masks (blobs and speckle),
+// random ROIs, both modes; lookups at random points in random order first (the cache filled on demand), then the
+// whole image. Every value and gradient must be equal bit for bit.
+TEST(Chamfer, OnDemandDistancesEqualOpenCvBitForBit) {
+  std::mt19937 rng(11);
+  long checked = 0;
+  for (int trial = 0; trial < 60; ++trial) {
+    const int W = 8 + static_cast<int>(rng() % 300), H = 8 + static_cast<int>(rng() % 300);
+    cv::Mat mask = cv::Mat::zeros(H, W, CV_8UC1);
+    const int blobs = 1 + static_cast<int>(rng() % 6);
+    for (int b = 0; b < blobs; ++b)
+      cv::ellipse(mask, cv::Point(static_cast<int>(rng() % W), static_cast<int>(rng() % H)),
+                  cv::Size(1 + static_cast<int>(rng() % (W / 2)), 1 + static_cast<int>(rng() % (H / 2))),
+                  static_cast<double>(rng() % 180), 0, 360, cv::Scalar(255), cv::FILLED);
+    if (trial % 3 == 0)
+      for (int k = 0; k < W * H / 50; ++k) mask.at<unsigned char>(rng() % H, rng() % W) ^= 255;
+    const int x0 = static_cast<int>(rng() % (W / 2)), y0 = static_cast<int>(rng() % (H / 2));
+    const cv::Rect roi = trial % 5 == 0 ? cv::Rect(0, 0, W, H)
+                                        : cv::Rect(x0, y0, 2 + static_cast<int>(rng() % (W - x0 - 1)),
+                                                   2 + static_cast<int>(rng() % (H - y0 - 1)));
+    const bool signed_distance = trial % 2 == 0;
+    DistanceImage di;
+    di.Compute(mask, roi, signed_distance);
+    if (cv::countNonZero(di.outline() == 0) == 0) continue;  // no outline: the far-everywhere case, tested below
+    cv::Mat reference;
+    cv::distanceTransform(di.outline(), reference, cv::DIST_L2, cv::DIST_MASK_PRECISE, CV_32F);
+    if (signed_distance)
+      for (int y = 0; y < roi.height; ++y)
+        for (int x = 0; x < roi.width; ++x) {
+          float& d = reference.at<float>(y, x);
+          d = mask.at<unsigned char>(roi.y + y, roi.x + x) ? -(d + 0.5f) : d - 0.5f;
+        }
+    std::uniform_real_distribution<double> ux(roi.x, roi.x + roi.width - 1), uy(roi.y, roi.y + roi.height - 1);
+    for (int k = 0; k < 300; ++k) {
+      const double x = k % 7 == 0 ? std::floor(ux(rng)) : ux(rng), y = k % 5 == 0 ? std::floor(uy(rng)) : uy(rng);
+      if (!(x - roi.x < roi.width - 1 && y - roi.y < roi.height - 1)) continue;
+      double d;
+      Eigen::Vector2d g, gr;
+      ASSERT_TRUE(di.Lookup(x, y, &d, &g));
+      const double dr = BilinearWithGradient(reference, x - roi.x, y - roi.y, &gr);
+      ASSERT_EQ(d, dr) << "trial " << trial << " at " << x << " " << y;
+      ASSERT_EQ(g, gr) << "trial " << trial << " at " << x << " " << y;
+      ++checked;
+    }
+    EXPECT_LE(di.computed_pixels(), 4 * 300);
+    const cv::Mat& full = di.distance();
+    ASSERT_EQ(full.size(), reference.size());
+    EXPECT_EQ(di.computed_pixels() + 0, roi.area()) << "trial " << trial;
+    for (int y = 0; y < roi.height; ++y)
+      ASSERT_EQ(0, std::memcmp(full.ptr<float>(y), reference.ptr<float>(y), sizeof(float) * roi.width))
+          << "trial " << trial << " row " << y << " roi " << roi;
+  }
+  EXPECT_GT(checked, 10000);
 }
 
 TEST(Chamfer, EmptyMaskIsFarEverywhere) {

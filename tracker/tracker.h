@@ -255,8 +255,8 @@ struct FrameResult {
   int num_hidden = 0;                 // predicted points dropped by the visibility test
   double reverse_rms_px = 0;          // reverse term (TrackerOptions::reverse_weight): RMS of its residuals (px)
   int num_reverse_matches = 0;        // ... and its matched observed outline samples (0: off)
-  double ms_distance_transform = 0;   // outline + distance transforms, all cameras
-  double ms_fit = 0;                  // contour prediction + LM
+  double ms_distance_transform = 0;   // outlines + column sweeps of the distance images, all cameras (chamfer.h)
+  double ms_fit = 0;                  // contour prediction + LM (with the distances its lookups compute)
   double ms_total = 0;
   bool initialised = false;           // this frame ran the automatic initialisation
   int lm_solves = 0;                  // LM runs this frame (the coarse-to-fine fallback adds 2; iterations sums them)
