@@ -5,7 +5,8 @@
 # Usage: daemon/measure_demo.sh BASELINE_BIN NEW_BIN [RUNS=3] [FRAMES=300] [OUTDIR=/tmp/conetrackd-measure]
 # Each run writes a poses-only session in OUTDIR (its working directory).
 set -eu
-base=$1; new=$2; runs=${3:-3}; frames=${4:-300}; out=${5:-/tmp/conetrackd-measure}
+[ $# -ge 2 ] && [ -x "$1" ] && [ -x "$2" ] || { echo "usage: $0 BASELINE_BIN NEW_BIN [RUNS] [FRAMES] [OUTDIR] (both executables)" >&2; exit 2; }
+base=$(readlink -f "$1"); new=$(readlink -f "$2"); runs=${3:-3}; frames=${4:-300}; out=${5:-/tmp/conetrackd-measure}
 mkdir -p "$out"; cd "$out"
 printf '| run | build | load avg (1 min) at start | acquired | tracked | of which status tracking | dropped | tracker ms median / p99 | latency ms median / p99 | error vs truth mean / median mm |\n|---|---|---|---|---|---|---|---|---|---|\n'
 i=1
