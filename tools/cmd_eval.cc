@@ -130,6 +130,8 @@ const char* kUsage =
     "  --seed N             seed of the shape mismatch, noise and calibration error (default 1)\n"
     "  --max-iterations N   LM iterations per frame (default: the tracker's)\n"
     "  --samples-per-ruling N  contour points per ruling (TrackerOptions::samples_per_ruling; default 8)\n"
+    "  --roi-margin PX      distance images and observed outline samples in the predicted body's box grown by PX\n"
+    "                       (TrackerOptions::roi_margin_px; default 20)\n"
     "  --overlay-frames L   comma-separated frames that get overlay images (default: 4 evenly spaced)\n"
     "  --report DIR         output folder (default: eval_report)\n"
     "  --quiet              no progress line\n";
@@ -304,6 +306,9 @@ int RunEval(int argc, char** argv) {
     } else if (a == "--samples-per-ruling") {
       if (!ParseInt(v, &n) || n < 1 || n > 64) return Fail("--samples-per-ruling expects an integer in [1, 64], got '" + v + "'");
       o.tracker.samples_per_ruling = static_cast<int>(n);
+    } else if (a == "--roi-margin") {
+      if (!ParseInt(v, &n) || n < 0 || n > 10000) return Fail("--roi-margin expects an integer in [0, 10000], got '" + v + "'");
+      o.tracker.roi_margin_px = static_cast<int>(n);
     } else if (a == "--visibility-updates") {
       if (!ParseInt(v, &n) || n < -1 || n > 1000)
         return Fail("--visibility-updates expects an integer >= -1 (-1: after every accepted step), got '" + v + "'");

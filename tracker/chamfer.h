@@ -36,7 +36,8 @@
 // Thread-safety: Lookup() and distance() fill the cache of the image they are
 // called on, so one DistanceImage must not be read by two threads at once;
 // distinct images are independent. Move-only (a copy would share the cache's
-// buffer with the original). Compute() reuses its buffers.
+// buffer with the original); a moved-from image may only be destroyed or
+// Compute()d again. Compute() reuses its buffers.
 #pragma once
 
 #include <Eigen/Core>
