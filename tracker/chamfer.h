@@ -22,10 +22,11 @@
 // zero gradient (the robust cap then ignores them).
 //
 // On demand. A fit reads only the pixels around its predicted contour points
-// (a few thousand of the ~30 000 of a body box per camera), so Compute() does
-// the linear part of the exact Euclidean transform only: the outline and, per
-// column, the squared vertical distance g^2(x, y) to the nearest outline pixel
-// in that column (two sweeps). A pixel's distance is then the exact minimum
+// (2.9 % of the boxes' pixels on clip 05_04, initialisations included), so
+// Compute() does the linear part of the exact Euclidean transform only: the
+// outline and, per column, the squared vertical distance g^2(x, y) to the
+// nearest outline pixel in that column (two sweeps). A pixel's distance is
+// then the exact minimum
 // D^2(x, y) = min over x' of (x - x')^2 + g^2(x', y), searched outwards from x
 // until (x - x')^2 reaches the best value found, and kept in a cache the first
 // time a lookup reads the pixel. D = sqrt(float(D^2)) is bit for bit what
@@ -83,7 +84,7 @@ class DistanceImage {
   const cv::Mat& outline() const { return outline_inv_; }   // CV_8UC1, roi size, 0 on the outline
   const cv::Rect& roi() const { return roi_; }
   bool signed_distance() const { return signed_; }
-  // The number of pixels computed so far (cached), for benchmarks.
+  // The number of pixels computed so far (cached): a measure of the on-demand saving, for tests and benchmarks.
   int computed_pixels() const { return computed_; }
   double outside_value = 1e3;
 
