@@ -188,7 +188,7 @@ TEST(Chamfer, OnDemandDistancesEqualOpenCvBitForBit) {
     EXPECT_LE(di.computed_pixels(), 4 * 300);
     const cv::Mat& full = di.distance();
     ASSERT_EQ(full.size(), reference.size());
-    EXPECT_EQ(di.computed_pixels() + 0, roi.area()) << "trial " << trial;
+    EXPECT_EQ(di.computed_pixels(), roi.area()) << "trial " << trial;
     for (int y = 0; y < roi.height; ++y)
       ASSERT_EQ(0, std::memcmp(full.ptr<float>(y), reference.ptr<float>(y), sizeof(float) * roi.width))
           << "trial " << trial << " row " << y << " roi " << roi;
