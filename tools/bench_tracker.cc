@@ -4,7 +4,8 @@
 // Renders the built-in motion (or a BVH file retargeted to the model) on the
 // default six-camera 800x600 ring rig, tracks it frame by frame from the
 // previous solution (frame 0: the true pose, or --auto-init), and prints:
-//  - per-frame ms, split into distance transforms (outline + DT, all cameras)
+//  - per-frame ms, split into distance images (outlines and column sweeps, all cameras; the pixels' distances
+//    are computed on demand inside the fit, tracker/chamfer.h)
 //    and fit (contour prediction + visibility + LM), on one core;
 //  - quality: mean absolute joint-angle error over the 48 joint DOFs, MPJPE of
 //    the 19 joint centres, RMS chamfer distance after fitting, median and
@@ -256,7 +257,7 @@ int main(int argc, char** argv) {
                 mean(reverse_rms), reverse_rms.size(), mean(reverse_matches));
   std::printf("coverage test cost (thread CPU, predicted silhouettes + coverage, measured apart): %.3f ms/frame\n",
               mean(coverage_cpu_ms));
-  std::printf("speed (tracking frames, one core): %.2f ms/frame (median %.2f) = distance transforms %.2f + fit %.2f\n",
+  std::printf("speed (tracking frames, one core): %.2f ms/frame (median %.2f) = distance images %.2f + fit %.2f\n",
               mean(ms_total), Median(ms_total), mean(ms_dt), mean(ms_fit));
   std::printf("speed (thread CPU time of Track(), unaffected by other processes' load): %.2f ms/frame (median %.2f)\n",
               mean(cpu_ms), Median(cpu_ms));
