@@ -37,7 +37,7 @@ void DistanceImage::Compute(const cv::Mat& mask, cv::Rect roi, bool signed_dista
   // more than any distance in the region). The loops over x are branch-free for the vectoriser.
   const int32_t inf = w + h;
   assert(inf < 46340);  // inf^2 fits in int32
-  zeros_.assign(static_cast<size_t>(w) + 2, 0);
+  if (zeros_.size() < static_cast<size_t>(w)) zeros_.assign(static_cast<size_t>(w), 0);  // only ever zeros
   column_sq_.create(h, w, CV_32SC1);
   const bool left_in_image = roi_.x > 0, right_in_image = roi_.x + w < mask.cols;
   unsigned char any = 0;
