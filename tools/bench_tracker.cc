@@ -17,7 +17,7 @@
 //
 // Usage: bench_tracker [--frames N] [--bvh FILE] [--no-sliding] [--no-visibility]
 //                      [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W] [--uniform-rest] [--twist-soft-limit W]
-//                      [--twist-reset N] [--no-limit-reset] [--jump-recovery F]
+//                      [--twist-reset N] [--no-limit-reset] [--roll-flip N] [--jump-recovery F]
 //                      [--floor F] [--min-lambda L] [--ftol T] [--max-iterations N] [--margin PX]
 //                      [--visibility-updates N] [--rematch-px P] [--no-jacobian-check] [--coverage F]
 //                      [--no-coverage-recovery] [--coverage-hull-l L] [--csv FILE] [--verbose]
@@ -74,7 +74,8 @@ double Median(std::vector<double> v) {
   std::fprintf(stderr,
                "bench_tracker: %s\nusage: bench_tracker [--frames N] [--bvh FILE] [--no-sliding] [--no-visibility]\n"
                "                     [--auto-init] [--unsigned] [--samples S] [--prior W] [--rest W] [--uniform-rest] [--floor F]\n"
-               "                     [--twist-soft-limit W] [--twist-reset N] [--no-limit-reset] [--jump-recovery F] [--second-start F]\n"
+               "                     [--twist-soft-limit W] [--twist-reset N] [--no-limit-reset] [--roll-flip N] [--jump-recovery F]\n"
+               "                     [--second-start F]\n"
                "                     [--min-lambda L] [--ftol T] [--max-iterations N] [--margin PX]\n"
                "                     [--visibility-updates N] [--rematch-px P] [--no-jacobian-check] [--csv FILE]\n"
                "                     [--verbose]\n"
@@ -111,6 +112,7 @@ int main(int argc, char** argv) {
     else if (a == "--twist-soft-limit") options.twist_soft_limit_weight = std::atof(value().c_str());
     else if (a == "--twist-reset") options.twist_reset_interval = std::atoi(value().c_str());
     else if (a == "--no-limit-reset") options.limit_reset = false;
+    else if (a == "--roll-flip") options.roll_flip_interval = std::atoi(value().c_str());
     else if (a == "--jump-recovery") options.rms_jump_recovery_factor = std::atof(value().c_str());
     else if (a == "--second-start") options.second_start_rms_factor = std::atof(value().c_str());
     else if (a == "--floor") options.lm_diagonal_floor = std::atof(value().c_str());

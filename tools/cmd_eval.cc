@@ -86,6 +86,12 @@ const char* kUsage =
     "                       the parts it carries), at most once per N frames per DOF (twist_reset_interval;\n"
     "                       default 15; 0: off); a swing DOF ending at a hard limit > 30 deg from 0 likewise,\n"
     "                       with its part (limit_reset; --no-limit-reset: off)\n"
+    "  --roll-flip N        a nearly straight limb (elbow / knee bend whose mirror is inside the limits) is\n"
+    "                       re-fitted from its half-turn flip about its bone, and one bent by up to 20 deg from\n"
+    "                       itself turned by +-D deg about it (--roll-partial D; default 45; 0: off), each kept\n"
+    "                       on a lower RMS, at most once per N frames per limb (TrackerOptions::\n"
+    "                       roll_flip_interval; default 5; 0: all off), on a fit ending above F times max(running\n"
+    "                       RMS, --jump-recovery-floor) (--roll-flip-rms F; default 1.1; 0: on every such fit)\n"
     "  --jump-recovery F    re-fit the limb chains, then the body, when the fit ends above F times max(running\n"
     "                       RMS, --jump-recovery-floor PX (default 0.2)); kept on a lower disagreement and RMS\n"
     "                       (TrackerOptions::rms_jump_recovery_factor; default 0: off; tried: 2.5)\n"
@@ -314,7 +320,7 @@ int RunEval(int argc, char** argv) {
         return Fail("--visibility-updates expects an integer >= -1 (-1: after every accepted step), got '" + v + "'");
       o.tracker.max_visibility_updates = static_cast<int>(n);
     } else if (a == "--frames" || a == "--start" || a == "--cameras" || a == "--seed" || a == "--max-iterations" ||
-               a == "--twist-reset" || a == "--subject-fit") {
+               a == "--twist-reset" || a == "--roll-flip" || a == "--subject-fit") {
       if (!ParseInt(v, &n) || n < 0 || n > 100000000) return Fail(a + " expects a non-negative integer, got '" + v + "'");
       if (a == "--frames") o.frames = static_cast<int>(n);
       if (a == "--start") o.start_frame = static_cast<int>(n);
@@ -322,6 +328,7 @@ int RunEval(int argc, char** argv) {
       if (a == "--seed") o.scene.seed = static_cast<std::uint64_t>(n);
       if (a == "--max-iterations") o.tracker.max_iterations = static_cast<int>(n);
       if (a == "--twist-reset") o.tracker.twist_reset_interval = static_cast<int>(n);
+      if (a == "--roll-flip") o.tracker.roll_flip_interval = static_cast<int>(n);
       if (a == "--subject-fit") o.subject_fit_frames = static_cast<int>(n);
     } else if (a == "--model") {
       o.model_file = v;
@@ -332,11 +339,14 @@ int RunEval(int argc, char** argv) {
                a == "--reverse-cap" || a == "--rematch-px" || a == "--coverage-hull-l" ||
                a == "--coverage-hull-min" || a == "--coverage-dilate" || a == "--twist-soft-limit" ||
                a == "--twist-soft-margin" ||
-               a == "--jump-recovery" || a == "--jump-recovery-floor" || a == "--second-start") {
+               a == "--jump-recovery" || a == "--jump-recovery-floor" || a == "--second-start" ||
+               a == "--roll-flip-rms" || a == "--roll-partial") {
       if (!ParseDouble(v, &d) || !(d >= 0)) return Fail(a + " expects a number >= 0, got '" + v + "'");
       if (a == "--extrapolate") o.tracker.lm_extrapolation_max = d;
       if (a == "--jump-recovery") o.tracker.rms_jump_recovery_factor = d;
       if (a == "--second-start") o.tracker.second_start_rms_factor = d;
+      if (a == "--roll-flip-rms") o.tracker.roll_flip_rms_factor = d;
+      if (a == "--roll-partial") o.tracker.roll_flip_partial_deg = d;
       if (a == "--jump-recovery-floor") o.tracker.rms_jump_recovery_floor_px = d;
       if (a == "--stop-px") o.tracker.lm_stop_displacement_px = d;
       if (a == "--stop-joint-deg") o.tracker.lm_stop_joint_step_rad = d * M_PI / 180;

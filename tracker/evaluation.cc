@@ -170,6 +170,8 @@ EvalSummary SummariseEval(const std::vector<EvalFrame>& frames, double lost_thre
     if (f.recovered) ++s.recovered_frames;
     if (f.twist_reset) ++s.twist_reset_frames;
     if (f.twist_reset_kept) ++s.twist_reset_kept_frames;
+    if (f.roll_flip) ++s.roll_flip_frames;
+    if (f.roll_flip_kept) ++s.roll_flip_kept_frames;
     if (f.rms_jump) ++s.rms_jump_frames;
     if (f.second_start > 0) ++s.second_start_frames;
     if (f.second_start > 1) ++s.second_start_kept;
@@ -358,6 +360,8 @@ EvalRun TrackRun(const SyntheticScene& scene, const BodyModel& tm, const Pose* s
     ef.recovered = res.recovered;
     ef.twist_reset = res.twist_reset;
     ef.twist_reset_kept = res.twist_reset_kept;
+    ef.roll_flip = res.roll_flip;
+    ef.roll_flip_kept = res.roll_flip_kept;
     ef.rms_jump = res.rms_jump;
     ef.second_start = res.second_start;
     ef.estimate = res.pose;
@@ -500,6 +504,8 @@ nlohmann::json SummaryObject(const EvalRun& run, const BodyModel& model) {
   j["recovered_frames"] = s.recovered_frames;
   j["twist_reset_frames"] = s.twist_reset_frames;
   j["twist_reset_kept_frames"] = s.twist_reset_kept_frames;
+  j["roll_flip_frames"] = s.roll_flip_frames;
+  j["roll_flip_kept_frames"] = s.roll_flip_kept_frames;
   j["rms_jump_frames"] = s.rms_jump_frames;
   j["second_start_frames"] = s.second_start_frames;
   j["second_start_kept"] = s.second_start_kept;
@@ -625,7 +631,7 @@ std::vector<std::string> WriteEvalReport(const EvalResult& r, const std::string&
     o << "frame,status,initialised,iterations,initial_rms_px,rms_px,angle_err_before_deg,angle_err_deg,"
          "max_angle_err_deg,mpjpe_before_mm,mpjpe_mm,max_joint_err_mm,root_pos_err_mm,root_rot_err_deg,"
          "num_points,num_hidden,ms_track,ms_distance_transform,ms_fit,lm_solves,unexplained_fraction,iou,"
-         "coverage_lost,recovered,unexplained_hull_l,twist_reset,rms_jump,second_start";
+         "coverage_lost,recovered,unexplained_hull_l,twist_reset,rms_jump,second_start,roll_flip";
     for (const auto& d : r.plotted_dofs) o << "," << d.name << "_true_deg," << d.name << "_est_deg";
     if (r.ablation) o << ",ablation_iterations,ablation_rms_px,ablation_angle_err_deg,ablation_mpjpe_mm";
     o << "\n";
@@ -641,7 +647,7 @@ std::vector<std::string> WriteEvalReport(const EvalResult& r, const std::string&
         << Csv(f.iou, 4) << "," << (f.coverage_lost ? 1 : 0) << "," << (f.recovered ? 1 : 0) << ","
         << Csv(f.unexplained_hull_m3 >= 0 ? 1000 * f.unexplained_hull_m3 : -1.0, 3) << ","
         << (f.twist_reset_kept ? 2 : f.twist_reset ? 1 : 0) << "," << (f.rms_jump ? 1 : 0) << ","
-        << f.second_start;
+        << f.second_start << "," << (f.roll_flip_kept ? 2 : f.roll_flip ? 1 : 0);
       for (const auto& d : r.plotted_dofs)
         o << "," << Csv(f.truth.joint_angles_rad[d.dof] * kRadToDeg, 3) << ","
           << Csv(f.estimate.joint_angles_rad[d.dof] * kRadToDeg, 3);

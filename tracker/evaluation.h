@@ -147,6 +147,7 @@ struct EvalFrame {
   double iou = -1;
   bool coverage_lost = false, recovered = false;
   bool twist_reset = false, twist_reset_kept = false;  // FrameResult::twist_reset / twist_reset_kept
+  bool roll_flip = false, roll_flip_kept = false;      // FrameResult::roll_flip / roll_flip_kept
   bool rms_jump = false;                               // FrameResult::rms_jump
   int second_start = 0;                                // FrameResult::second_start (1 ran, 2 won)
   Pose truth, estimate;
@@ -171,6 +172,8 @@ struct EvalSummary {
   int recovered_frames = 0;         // frames where a chain re-fit was accepted (FrameResult::recovered)
   int twist_reset_frames = 0;       // frames that ran a twist reset re-fit (TrackerOptions::twist_reset_interval)
   int twist_reset_kept_frames = 0;  // ... and kept it
+  int roll_flip_frames = 0;         // frames with a roll-flip re-fit (TrackerOptions::roll_flip_interval)
+  int roll_flip_kept_frames = 0;    // ... and kept it
   int rms_jump_frames = 0;          // frames where the residual-jump recovery ran (FrameResult::rms_jump)
   int second_start_frames = 0;      // frames fitted from a second start (TrackerOptions::second_start_rms_factor)
   int second_start_kept = 0;        // ... where that fit won

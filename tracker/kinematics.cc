@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
+#include <string>
 
 namespace conetrack::tracker {
 
@@ -179,6 +181,43 @@ void FitJointAngles(const BodyModel& model, int part, const Eigen::Matrix3d& tar
   }
   if (clamp)
     for (int d : dofs) (*q)[d] = std::clamp((*q)[d], model.dofs()[d].lower_rad, model.dofs()[d].upper_rad);
+}
+
+double HalfTurnLimb(const BodyModel& model, const KinematicsData& fk, int part, Pose* pose) {
+  if (part <= 0 || part >= model.num_parts())
+    throw std::invalid_argument("HalfTurnLimb: part " + std::to_string(part) + " is not a non-root part");
+  // world_from_part of the flipped chain as its new joint angles give it, filled parent before child (parts() is
+  // in that order, and a part's descendants follow it).
+  std::vector<Eigen::Matrix3d> achieved(model.num_parts());
+  std::vector<bool> in_chain(model.num_parts(), false);
+  in_chain[part] = true;
+  double worst = 0;
+  for (int q = part; q < model.num_parts(); ++q) {
+    const Part& pq = model.parts()[q];
+    if (q != part && !(pq.parent >= 0 && in_chain[pq.parent])) continue;
+    in_chain[q] = true;
+    const Eigen::Vector3d axis = (pq.cone.part_from_cone.linear() * Eigen::Vector3d::UnitZ()).normalized();
+    const Eigen::Matrix3d desired =
+        fk.world_from_part[q].linear() * Eigen::AngleAxisd(M_PI, axis).toRotationMatrix();
+    const Eigen::Matrix3d parent = q == part ? fk.world_from_part[pq.parent].linear() : achieved[pq.parent];
+    FitJointAngles(model, q, parent.transpose() * desired, true, &pose->joint_angles_rad);
+    achieved[q] = parent * JointRotation(model, q, pose->joint_angles_rad);
+    worst = std::max(worst, Eigen::AngleAxisd(achieved[q].transpose() * desired).angle());
+  }
+  return worst;
+}
+
+double RollAboutBone(const BodyModel& model, const KinematicsData& fk, int part, double angle_rad, Pose* pose) {
+  if (part <= 0 || part >= model.num_parts())
+    throw std::invalid_argument("RollAboutBone: part " + std::to_string(part) + " is not a non-root part");
+  const Part& p = model.parts()[part];
+  const Eigen::Vector3d axis = (p.cone.part_from_cone.linear() * Eigen::Vector3d::UnitZ()).normalized();
+  // Turning about the part's own axis: world R -> R Rot(angle, axis), i.e. parent_from_part -> J Rot(angle, axis).
+  const Eigen::Matrix3d parent_from_part =
+      fk.world_from_part[p.parent].linear().transpose() * fk.world_from_part[part].linear();
+  const Eigen::Matrix3d desired = parent_from_part * Eigen::AngleAxisd(angle_rad, axis).toRotationMatrix();
+  FitJointAngles(model, part, desired, true, &pose->joint_angles_rad);
+  return Eigen::AngleAxisd(JointRotation(model, part, pose->joint_angles_rad).transpose() * desired).angle();
 }
 
 }  // namespace conetrack::tracker

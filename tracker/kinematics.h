@@ -85,6 +85,24 @@ std::vector<Eigen::Vector3d> JointCentres(const KinematicsData& data);
 void FitJointAngles(const BodyModel& model, int part, const Eigen::Matrix3d& parent_from_part, bool clamp,
                     Eigen::VectorXd* joint_angles_rad);
 
+// The half-turn flip of a limb (the tracker's roll flip, TrackerOptions::roll_flip_interval): `part` turned by
+// half a turn about its own cone axis (for a limb, its bone: the joint and the next joint stay put), and every
+// part it carries likewise about its own cone axis, each re-expressed as joint angles of its joint relative to
+// its already flipped parent (FitJointAngles, clamped to the limits). A truncated elliptical cone turned by half
+// a turn about its axis has the same surface, so where the joints can represent the flipped chain the
+// silhouettes are those of *pose; the joint angles are not: a nearly straight elbow bent by +f becomes one bent
+// by -f, on the upper arm's other roll. `fk` holds the forward kinematics of *pose; the parts' entries of
+// pose->joint_angles_rad are replaced. Returns the largest angle (rad) between a part's flipped world orientation
+// and the one its new joint angles give (0 when the limits and the joints' DOFs represent the flip exactly).
+double HalfTurnLimb(const BodyModel& model, const KinematicsData& fk, int part, Pose* pose);
+
+// `part` turned by `angle_rad` about its own cone axis (for a limb, its bone), the parts it carries with it (their
+// joint angles unchanged), re-expressed as joint angles of `part` (FitJointAngles, clamped to the limits): the
+// tracker's partial roll of a nearly straight limb (TrackerOptions::roll_flip_partial_deg). `fk` holds the forward
+// kinematics of *pose; the part's entries of pose->joint_angles_rad are replaced. Returns the angle (rad) between
+// the turned orientation and the one the new joint angles give (0 when the limits allow the turn).
+double RollAboutBone(const BodyModel& model, const KinematicsData& fk, int part, double angle_rad, Pose* pose);
+
 // Rotation vector (axis * angle) of a rotation matrix, and its inverse.
 Eigen::Vector3d RotationVector(const Eigen::Matrix3d& R);
 Eigen::Matrix3d RotationFromVector(const Eigen::Vector3d& v);

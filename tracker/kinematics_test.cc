@@ -137,5 +137,77 @@ TEST(Kinematics, LimitsAreEnforcedByClamp) {
   EXPECT_NEAR(p.joint_angles_rad[knee], m.dofs()[knee].upper_rad, 1e-15);
 }
 
+// HalfTurnLimb (the tracker's roll flip): a nearly straight right arm turned by half a turn about its upper arm's
+// bone, the forearm and hand about their own axes. The upper arm's new orientation is exactly the old one turned
+// about the bone (3 DOFs inside their limits), so the elbow does not move; the elbow's bend changes sign; the
+// forearm's 2 DOFs represent their half turn only approximately (its axis is 7 deg off the flexion's plane), so the
+// wrist moves a little. A thigh cannot turn (twist +-60 deg): the residual says so.
+TEST(Kinematics, HalfTurnLimbFlipsAStraightArmAboutItsBone) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  auto set = [&](Pose* p, const char* n, double deg) { p->joint_angles_rad[m.DofIndex(n)] = deg * M_PI / 180; };
+  auto get = [&](const Pose& p, const char* n) { return p.joint_angles_rad[m.DofIndex(n)] * 180 / M_PI; };
+  Pose pose = Pose::Zero(m);
+  pose.root_rotation = RotationFromVector(Eigen::Vector3d(0.1, -0.2, 0.8));
+  set(&pose, "r_upperarm.flex", -30), set(&pose, "r_upperarm.twist", -50), set(&pose, "r_upperarm.abd", -5);
+  set(&pose, "r_forearm.flex", 4), set(&pose, "r_forearm.twist", -10), set(&pose, "r_hand.flex", 10);
+  KinematicsData fk(m), flipped_fk(m);
+  ForwardKinematics(m, pose, &fk);
+  const int upper = m.PartIndex("r_upperarm"), fore = m.PartIndex("r_forearm"), hand = m.PartIndex("r_hand");
+  Pose flipped = pose;
+  const double residual = HalfTurnLimb(m, fk, upper, &flipped);
+  ForwardKinematics(m, flipped, &flipped_fk);
+  EXPECT_LT(residual * 180 / M_PI, 10.0);
+  EXPECT_GT(residual * 180 / M_PI, 0.1);  // the forearm's two DOFs cannot turn it exactly
+  const Eigen::Vector3d bone = fk.world_from_part[fore].translation() - fk.world_from_part[upper].translation();
+  const Eigen::Matrix3d turned =
+      Eigen::AngleAxisd(M_PI, bone.normalized()).toRotationMatrix() * fk.world_from_part[upper].linear();
+  EXPECT_LT(Eigen::AngleAxisd(turned.transpose() * flipped_fk.world_from_part[upper].linear()).angle(), 1e-9);
+  EXPECT_LT((flipped_fk.world_from_part[fore].translation() - fk.world_from_part[fore].translation()).norm(), 1e-9);
+  const Eigen::Vector3d forearm = fk.world_from_part[hand].translation() - fk.world_from_part[fore].translation();
+  const Eigen::Vector3d flipped_forearm =
+      flipped_fk.world_from_part[hand].translation() - flipped_fk.world_from_part[fore].translation();
+  const double forearm_deg = std::acos(std::min(1.0, forearm.normalized().dot(flipped_forearm.normalized()))) * 180 / M_PI;
+  std::printf("residual %.2f deg, forearm direction moved %.2f deg, elbow flexion %.2f -> %.2f deg\n",
+              residual * 180 / M_PI, forearm_deg, get(pose, "r_forearm.flex"), get(flipped, "r_forearm.flex"));
+  EXPECT_LT(forearm_deg, 3.0);
+  EXPECT_LT(get(flipped, "r_forearm.flex"), 0);  // bent the other way, on the other roll
+  EXPECT_GT(std::abs(get(flipped, "r_upperarm.flex") - get(pose, "r_upperarm.flex")), 90);
+  // Only the limb's DOFs change.
+  for (int d = 0; d < m.num_joint_dofs(); ++d) {
+    const int part = m.dofs()[d].part;
+    if (part != upper && part != fore && part != hand) {
+      EXPECT_EQ(flipped.joint_angles_rad[d], pose.joint_angles_rad[d]) << m.dofs()[d].name;
+    }
+  }
+  Pose leg = pose;
+  EXPECT_GT(HalfTurnLimb(m, fk, m.PartIndex("r_thigh"), &leg) * 180 / M_PI, 60);
+  EXPECT_THROW(HalfTurnLimb(m, fk, 0, &leg), std::invalid_argument);
+}
+
+// RollAboutBone (the tracker's partial roll): the upper arm turned about its bone by 45 deg, the forearm and hand
+// carried along (their joint angles unchanged): the elbow stays where it was, the wrist turns about the bone.
+TEST(Kinematics, RollAboutBoneTurnsTheLimbRigidly) {
+  const BodyModel m = BodyModel::DefaultAdult();
+  auto set = [&](Pose* p, const char* n, double deg) { p->joint_angles_rad[m.DofIndex(n)] = deg * M_PI / 180; };
+  Pose pose = Pose::Zero(m);
+  set(&pose, "r_upperarm.flex", 30), set(&pose, "r_upperarm.twist", -20), set(&pose, "r_upperarm.abd", -40);
+  set(&pose, "r_forearm.flex", 15);
+  KinematicsData fk(m), turned_fk(m);
+  ForwardKinematics(m, pose, &fk);
+  const int upper = m.PartIndex("r_upperarm"), fore = m.PartIndex("r_forearm"), hand = m.PartIndex("r_hand");
+  Pose turned = pose;
+  EXPECT_LT(RollAboutBone(m, fk, upper, M_PI / 4, &turned), 1e-9);
+  ForwardKinematics(m, turned, &turned_fk);
+  const Eigen::Vector3d shoulder = fk.world_from_part[upper].translation();
+  const Eigen::Vector3d bone = (fk.world_from_part[fore].translation() - shoulder).normalized();
+  EXPECT_LT((turned_fk.world_from_part[fore].translation() - fk.world_from_part[fore].translation()).norm(), 1e-9);
+  const Eigen::Vector3d wrist = Eigen::AngleAxisd(M_PI / 4, bone) * (fk.world_from_part[hand].translation() - shoulder);
+  EXPECT_LT((turned_fk.world_from_part[hand].translation() - shoulder - wrist).norm(), 1e-9);
+  for (int d : m.parts()[fore].dofs) EXPECT_EQ(turned.joint_angles_rad[d], pose.joint_angles_rad[d]);
+  // A thigh cannot take half a turn (its twist stops at +-60 deg): the residual says so.
+  Pose far = pose;
+  EXPECT_GT(RollAboutBone(m, fk, m.PartIndex("r_thigh"), M_PI, &far), 1.0);
+}
+
 }  // namespace
 }  // namespace conetrack::tracker

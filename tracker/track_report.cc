@@ -747,6 +747,10 @@ TrackSessionOptions TrackSessionDefaults() {
   // ... and no twist soft limits, hence no reset re-fits (session 8; Utrecht with them 2.44 instead of 2.035 px:
   // tracker/BENCHMARKS.md "Session 8", U2).
   o.tracker.twist_soft_limit_weight = 0;
+  // ... nor the roll alternatives of a nearly straight limb (session 20): the first 60 frames with 40 background
+  // frames (utrecht_accuracy_test) 2.36 px median RMS with them, over the test's 2.2 px bound; the 426-frame run
+  // with all background frames tried none of them (poses.csv byte-equal).
+  o.tracker.roll_flip_interval = 0;
   // ... nor the initializer's twist-branch choice, which scores with those soft limits (session 10; the
   // initializer's start loses to the posture templates on Utrecht anyway).
   o.tracker.init_prefer_small_twist = false;

@@ -41,6 +41,13 @@ bool TrackerOptions::IsValid(std::string* error) const {
   if (!(prior_weight >= 0) || !(rest_prior_weight >= 0)) return fail("prior_weight and rest_prior_weight must be >= 0");
   if (!(twist_soft_limit_weight >= 0)) return fail("twist_soft_limit_weight must be >= 0");
   if (twist_reset_interval < 0) return fail("twist_reset_interval must be >= 0");
+  if (roll_flip_interval < 0) return fail("roll_flip_interval must be >= 0, got " + std::to_string(roll_flip_interval));
+  if (!(roll_flip_rms_factor >= 0))
+    return fail("roll_flip_rms_factor must be >= 0, got " + std::to_string(roll_flip_rms_factor));
+  if (!(roll_flip_partial_deg >= 0) || roll_flip_partial_deg > 180 || !(roll_flip_partial_max_bend_deg >= 0))
+    return fail("roll_flip_partial_deg must be in [0, 180] and roll_flip_partial_max_bend_deg >= 0");
+  if (!(roll_flip_max_residual_deg >= 0))
+    return fail("roll_flip_max_residual_deg must be >= 0, got " + std::to_string(roll_flip_max_residual_deg));
   if (!(twist_soft_limit_margin >= 0) || twist_soft_limit_margin >= 0.5)
     return fail("twist_soft_limit_margin must be in [0, 0.5), got " + std::to_string(twist_soft_limit_margin));
   if (!(lost_rms_px > 0) || !(lost_jump_factor > 1)) return fail("lost_rms_px must be > 0 and lost_jump_factor > 1");
@@ -130,6 +137,15 @@ class TrackerImpl {
     }
     twist_soft_limit = TwistSoftLimitWeights(model, options);
     twist_reset_frame.assign(model.num_joint_dofs(), -(1L << 40));
+    roll_flip_frame.assign(model.num_parts(), -(1L << 40));
+    partial_roll_frame.assign(model.num_parts(), -(1L << 40));
+    // A hinge: a part with exactly one swing DOF (the forearm's flexion beside its twist; the knee).
+    for (int c = 1; c < model.num_parts(); ++c) {
+      int swing = -1, swings = 0;
+      for (int d : model.parts()[c].dofs)
+        if (!model.IsTwist(d)) swing = d, ++swings;
+      if (swings == 1 && model.parts()[c].parent > 0) roll_flip_limbs.emplace_back(model.parts()[c].parent, swing);
+    }
   }
 
   FrameResult Track(const std::vector<cv::Mat>& masks);
@@ -138,6 +154,12 @@ class TrackerImpl {
   // with all DOFs of its part and of the parts it carries (each DOF at most once per twist_reset_interval frames);
   // keeps the re-fit when its RMS is lower. Returns the LM iterations spent.
   int TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, FrameResult* res);
+  // TrackerOptions::roll_flip_interval, on a fit above roll_flip_rms_factor x the running RMS: for every limb whose
+  // hinge ended the frame where its mirrored bend is also inside the limits, a re-fit from the limb's half-turn flip
+  // (HalfTurnLimb); for every limb bent by at most roll_flip_partial_max_bend_deg, re-fits from the limb turned by
+  // +-roll_flip_partial_deg about its bone (RollAboutBone). Each kept when its RMS is lower. Returns the LM
+  // iterations spent.
+  int TryRollFlip(const LmOptions& lo, Pose* fitted, FitStats* st, FrameResult* res);
   // TrackerOptions::rms_jump_recovery_factor, on a frame flagged FrameResult::rms_jump: chain re-fits, then the
   // tracking solve; sets res->recovered when kept; returns the LM iterations.
   // The distance images afterwards are those around the recovered pose.
@@ -150,10 +172,10 @@ class TrackerImpl {
   bool RefitFrom(const Pose& from, const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted, FitStats* st,
                  FrameResult* res, int* iterations, bool restore, const char* kind);
   // CONETRACK_ALT_TRACE (set in the environment when the tracker is made): one line on stderr per alternative fit
-  // of a tracked frame (the coarse-to-fine fallback, second start, twist / limit reset, jump recovery; frames
-  // counted from the tracker's first Track() call, from 0): the RMS it competed with, its own, whether it was kept,
-  // its LM iterations, and for a reset the DOFs it reset. For tuning those triggers (tracker/BENCHMARKS.md,
-  // session 18).
+  // of a tracked frame (the coarse-to-fine fallback, second start, twist / limit reset, roll flip and partial
+  // roll, jump recovery; frames counted from the tracker's first Track() call, from 0): the RMS it competed with,
+  // its own, whether it was kept, its LM iterations, for a reset the DOFs it reset, for a roll flip the limb and
+  // the flip's residual. For tuning those triggers (tracker/BENCHMARKS.md, session 18).
   void TraceAlternative(const char* kind, double incumbent_px, double alternative_px, int iterations,
                         const std::string& what = "") const {
     if (!trace_alternatives) return;
@@ -235,6 +257,9 @@ class TrackerImpl {
   std::vector<double> twist_soft_limit;  // per joint DOF (px^2/rad^2), empty when off
   long frame_index = 0;                  // tracked frames (twist reset bookkeeping)
   std::vector<long> twist_reset_frame;   // per joint DOF: frame_index of its last twist reset
+  // TryRollFlip: (limb part, its child's hinge DOF) pairs, and per part the frame_index of its last flip.
+  std::vector<std::pair<int, int>> roll_flip_limbs;
+  std::vector<long> roll_flip_frame, partial_roll_frame;
   const bool trace_alternatives = std::getenv("CONETRACK_ALT_TRACE") != nullptr;
   long track_calls = 0;  // Track() calls so far (the trace's frame numbers)
   std::vector<int> torso_parts;    // coarse-to-fine fallback: parts and parameters of its first stage
@@ -293,6 +318,69 @@ int TrackerImpl::TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, 
     res->twist_reset_kept = true;
   }
   return s.iterations;
+}
+
+int TrackerImpl::TryRollFlip(const LmOptions& lo, Pose* fitted, FitStats* st, FrameResult* res) {
+  int iterations = 0;
+  // A fit at the noise floor has nothing to gain: only a residual above the running RMS.
+  if (!(running_rms > 0) ||
+      st->rms_px <= options.roll_flip_rms_factor * std::max(running_rms, options.rms_jump_recovery_floor_px))
+    return 0;
+  // One alternative: the frame fitted from `alt`, kept when its RMS is lower.
+  auto try_from = [&](Pose alt, const char* kind, const std::string& what) {
+    FitStats alt_st;
+    const LmSummary s = lm.Solve(&problem, lo, {}, &alt, &alt_st);
+    iterations += s.iterations;
+    ++res->lm_solves;
+    res->roll_flip = true;
+    TraceAlternative(kind, st->rms_px, alt_st.rms_px, s.iterations, what);
+    if (!(alt_st.rms_px < st->rms_px)) return false;
+    *fitted = alt;
+    *st = alt_st;
+    res->roll_flip_kept = true;
+    return true;
+  };
+  bool fk_current = false;
+  for (const auto& [limb, hinge] : roll_flip_limbs) {
+    const Dof& h = model.dofs()[hinge];
+    const double f = fitted->joint_angles_rad[hinge];
+    // The mirrored bend -f must be inside the hinge's limits too.
+    if (-f < h.lower_rad || -f > h.upper_rad || frame_index - roll_flip_frame[limb] < options.roll_flip_interval)
+      continue;
+    if (!fk_current) ForwardKinematics(model, *fitted, &fk, false);
+    fk_current = true;
+    Pose alt = *fitted;
+    const double residual = HalfTurnLimb(model, fk, limb, &alt);
+    if (residual > options.roll_flip_max_residual_deg * M_PI / 180) continue;  // the joints cannot turn it
+    roll_flip_frame[limb] = frame_index;
+    if (try_from(alt, "roll flip",
+                 model.parts()[limb].name + " (flip residual " + std::to_string(residual * 180 / M_PI) + " deg)"))
+      fk_current = false;
+  }
+  // The partial rolls: the limb turned rigidly by +-roll_flip_partial_deg about its bone (its elbow's bend turns
+  // with it), for a bend up to roll_flip_partial_max_bend_deg.
+  const double partial = options.roll_flip_partial_deg * M_PI / 180;
+  if (partial > 0)
+    for (const auto& [limb, hinge] : roll_flip_limbs) {
+      if (std::abs(fitted->joint_angles_rad[hinge]) > options.roll_flip_partial_max_bend_deg * M_PI / 180 ||
+          frame_index - partial_roll_frame[limb] < options.roll_flip_interval)
+        continue;
+      if (!fk_current) ForwardKinematics(model, *fitted, &fk, false);
+      fk_current = true;
+      const Pose base = *fitted;  // both turns start from the pose fk holds
+      for (const double sign : {1.0, -1.0}) {
+        Pose alt = base;
+        // A turn the upper arm's limits cannot take is not tried.
+        if (RollAboutBone(model, fk, limb, sign * partial, &alt) > options.roll_flip_max_residual_deg * M_PI / 180)
+          continue;
+        partial_roll_frame[limb] = frame_index;
+        if (try_from(alt, "partial roll",
+                     model.parts()[limb].name + (sign > 0 ? " +" : " -") +
+                         std::to_string(options.roll_flip_partial_deg) + " deg"))
+          fk_current = false;
+      }
+    }
+  return iterations;
 }
 
 bool TrackerImpl::RefitFrom(const Pose& from, const std::vector<cv::Mat>& masks, const LmOptions& lo, Pose* fitted,
@@ -459,6 +547,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   ++frame_index;
   if (options.twist_reset_interval > 0 && !twist_soft_limit.empty())
     iterations += TryResetRefit(lo, &fitted, &st, &res);
+  if (options.roll_flip_interval > 0) iterations += TryRollFlip(lo, &fitted, &st, &res);
   if (options.rms_jump_recovery_factor > 0 && running_rms > 0 &&
       st.rms_px > options.rms_jump_recovery_factor * std::max(running_rms, options.rms_jump_recovery_floor_px)) {
     res.rms_jump = true;

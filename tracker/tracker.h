@@ -147,6 +147,39 @@ struct TrackerOptions {
   // re-fitted from 0. Limits near 0 (a straight knee or elbow) do not count. Clean CMU angle sum 18.83 -> 17.75
   // deg, noisy 40.00 -> 39.93 (BENCHMARKS.md "Session 8", U3).
   bool limit_reset = true;
+  // Roll flip of a nearly straight limb (HalfTurnLimb, kinematics.h): when a hinge (a part with one swing DOF: the
+  // elbow's flexion, the knee) ends a frame at an angle f whose mirror -f is also inside its limits (|f| <= 5 deg
+  // for the default model's elbows and knees), the limb above it is re-fitted from its half-turn flip: the upper
+  // arm turned by half a turn about its bone, the forearm and hand about their own axes, the elbow bent by -f.
+  // The flip has the same silhouettes, but it starts the fit in the other basin of the upper arm's roll: the roll
+  // of a straight arm is seen only through the elbow's bend, and a fit on the wrong roll holds the elbow at its
+  // hyperextension limit (-5 deg) instead of bending it (clean CMU 05_04 frames 201-216: the truth's upper arm
+  // rolled by 160 deg against the fit's). Kept when its RMS is lower. Tried only on a fit that ends above
+  // roll_flip_rms_factor times max(running RMS, rms_jump_recovery_floor_px) (the two winning flips of clean 05_04
+  // started from 0.47 and 0.37 px, against ~0.25; clean 07_01's straight left elbow, on the right roll at ~0.24 px,
+  // was tried 5 times without it, 20 iterations each, all lost), only where the joints represent the
+  // flip within roll_flip_max_residual_deg (HalfTurnLimb's residual: 2.7 and 8.3 deg for the two flips of clean
+  // 05_04, whose forearm axis is 7 deg off its flexion's plane; 140-153 deg where the upper arm's limits cannot
+  // take the turn; the thighs' +-60 deg twist never can, so the legs are never flipped), at most once per
+  // roll_flip_interval frames per limb; 0 disables it (and the partial rolls below; `conetrack track` does:
+  // TrackSessionDefaults(), BENCHMARKS.md AG3). Measured (tracker/BENCHMARKS.md, session 20, AG1): clean 05_04
+  // 3.38 -> 2.95 deg, 3.56 -> 2.71 mm (2 flips, both kept); the other four clean clips unchanged (never tried).
+  int roll_flip_interval = 5;
+  double roll_flip_rms_factor = 1.1;
+  double roll_flip_max_residual_deg = 15.0;
+  // Partial rolls (with the roll flip, on the same trigger and interval): a limb whose hinge ends within
+  // roll_flip_partial_max_bend_deg of straight is also re-fitted from itself turned rigidly by +roll_flip_partial_deg
+  // and by -roll_flip_partial_deg about its bone (RollAboutBone, kinematics.h; the bend turns with it), each kept
+  // when its RMS is lower. A fit whose upper arm's roll is off by 45-70 deg with the elbow bent by 7-20 deg does not
+  // turn it back by itself: clean CMU 05_04 frames 218-228 and 248-262, both arms (R_true^T R_est about the bone;
+  // the Euler path between the two crosses the twist's +-85 deg limits). Legs too: a thigh's +-60 deg twist takes a
+  // 45 deg turn where it is not near its limit (clean 115_06: the right thigh at frames 66 and 74, 0.31 -> 0.24 px,
+  // both kept). A turn whose RollAboutBone residual exceeds roll_flip_max_residual_deg is not tried. Measured
+  // (BENCHMARKS.md, session 20, AG2): clean 05_04 2.95 -> 2.47 deg (on 7 frames, kept on 5), sum over the five
+  // clips 9.18 -> 8.66, noisy sums 32.61 / 30.76 / 25.07 -> 32.62 / 30.26 / 24.51; 05_04 with 30 deg: 3.29, 60:
+  // 2.53, 90: 2.78. 0: off.
+  double roll_flip_partial_deg = 45.0;
+  double roll_flip_partial_max_bend_deg = 20.0;
   // Coarse-to-fine fallback: when the RMS at the start pose exceeds coarse_to_fine_rms_px and the fit ends above
   // coarse_to_fine_accept_rms_px, refit from the start pose with the root and torso first; the better fit wins.
   // 0 disables it.
@@ -275,6 +308,9 @@ struct FrameResult {
   // limit_reset a swing DOF at a hard limit, re-fitted from 0) ...
   bool twist_reset = false;
   bool twist_reset_kept = false;      // ... and was kept
+  // A roll re-fit ran this frame (TrackerOptions::roll_flip_interval: the half-turn flip or a partial roll) ...
+  bool roll_flip = false;
+  bool roll_flip_kept = false;        // ... and was kept
 };
 
 class TrackerImpl;

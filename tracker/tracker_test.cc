@@ -251,6 +251,112 @@ TEST(Tracker, LimitResetLeavesAnUpperArmStuckAtItsLimits) {
   EXPECT_LT(first_mpjpe[1], first_mpjpe[0]);
 }
 
+// The roll tests' run: a static scene tracked for `frames` frames from `start` (no re-initialisation; the roll
+// alternatives' RMS trigger off, since a stuck fit's RMS never rises above the running RMS of a static scene; the
+// first alternative still needs a running RMS, so it comes on the second frame). Returns the last frame's result;
+// counts the frames with a roll alternative and with one kept. Every frame must be tracking.
+FrameResult TrackStaticRolls(const BodyModel& model, const calib::Rig& rig, TrackerOptions o, const Pose& start,
+                             const std::vector<cv::Mat>& masks, int frames, int* tried, int* kept) {
+  o.auto_reinitialise = false;
+  o.roll_flip_rms_factor = 0;
+  Tracker tracker(model, rig, o);
+  tracker.SetPose(start);
+  FrameResult r;
+  *tried = *kept = 0;
+  for (int f = 0; f < frames; ++f) {
+    r = tracker.Track(masks);
+    EXPECT_EQ(r.status, TrackStatus::kTracking) << "frame " << f;
+    *tried += r.roll_flip, *kept += r.roll_flip_kept;
+  }
+  return r;
+}
+
+// Roll flip (TrackerOptions::roll_flip_interval): a nearly straight right arm (elbow bent by 15 deg) whose fit
+// started on the other roll of the upper arm, half a turn about its bone (HalfTurnLimb of the truth, as in clean
+// CMU 05_04 frames 201-216). There the silhouettes want the elbow bent by -15 deg and the fit holds it at the
+// hyperextension limit (-5). Without the flip it stays there; with it the second frame is re-fitted from the
+// flip of that fit (elbow +5), which wins, and the arm is found. (With the elbow bent by only 8 deg the two rolls
+// fit equally well, 0.232 / 0.242 px: the -5 deg limit and the upper arm's pose absorb the difference.)
+TEST(Tracker, RollFlipFindsTheRollOfAStraightArm) {
+  const BodyModel model = BodyModel::DefaultAdult();
+  const calib::Rig rig = calib::MakeRingRig();
+  auto set = [&](Pose* p, const char* n, double deg) { p->joint_angles_rad[model.DofIndex(n)] = deg * M_PI / 180; };
+  auto get = [&](const Pose& p, const char* n) { return p.joint_angles_rad[model.DofIndex(n)] * 180 / M_PI; };
+  Pose truth = PlausiblePose(model, 0.7);
+  set(&truth, "r_upperarm.flex", -30), set(&truth, "r_upperarm.twist", -50), set(&truth, "r_upperarm.abd", -20);
+  set(&truth, "r_forearm.flex", 15), set(&truth, "r_forearm.twist", -10);
+  const std::vector<cv::Mat> masks = Render(model, rig, truth);
+  KinematicsData fk(model);
+  ForwardKinematics(model, truth, &fk, false);
+  Pose start = truth;
+  HalfTurnLimb(model, fk, model.PartIndex("r_upperarm"), &start);
+  set(&start, "r_forearm.flex", -5);  // where the fit on that roll stops
+  double mpjpe[2], rms[2], elbow[2], upper_flex[2];
+  int flips[2] = {0, 0}, kept[2] = {0, 0};
+  for (int with = 0; with < 2; ++with) {
+    TrackerOptions o;
+    o.roll_flip_interval = with ? 5 : 0;
+    const FrameResult r = TrackStaticRolls(model, rig, o, start, masks, 6, &flips[with], &kept[with]);
+    mpjpe[with] = MpjpeMm(model, r.pose, truth), rms[with] = r.rms_px, elbow[with] = get(r.pose, "r_forearm.flex");
+    upper_flex[with] = get(r.pose, "r_upperarm.flex");
+    std::printf("roll flip %d: elbow %.1f deg (truth 15), upper arm flex %.1f twist %.1f abd %.1f (truth -30 -50 -20), "
+                "%.1f mm, %.3f px, %d flips, %d kept\n",
+                with, elbow[with], get(r.pose, "r_upperarm.flex"), get(r.pose, "r_upperarm.twist"),
+                get(r.pose, "r_upperarm.abd"), mpjpe[with], rms[with], flips[with], kept[with]);
+  }
+  EXPECT_EQ(flips[0], 0);
+  EXPECT_LT(elbow[0], 0);  // held on the wrong roll
+  EXPECT_GT(std::abs(upper_flex[0] + 30), 90);
+  EXPECT_GE(kept[1], 1);
+  EXPECT_NEAR(elbow[1], 15, 3);
+  EXPECT_NEAR(upper_flex[1], -30, 20);  // the roll of a slightly bent arm stays loosely seen
+  EXPECT_LT(mpjpe[1], mpjpe[0]);
+  EXPECT_LT(rms[1], rms[0]);
+}
+
+// Partial rolls (TrackerOptions::roll_flip_partial_deg): the right arm of clean CMU 05_04 frame 250 (upper arm
+// flexion 130.5, twist -70.6, abduction -143.2 deg, elbow bent by 8.6) started from that arm rolled by -50 deg about
+// its bone. Without the partial rolls the fit stays ~50 deg off (0.280 px); with them a re-fit from the arm turned
+// back by 45 deg wins (17 deg, 0.249 px). Rolled by +50 deg the fit turns it back by itself (14 deg, both ways);
+// by +70 deg a partial roll that won on its frame ended worse after 6 frames (52 against 14 deg): the lower RMS of
+// one frame is not always the better basin, which is one reason the tracker tries them only on a raised residual.
+TEST(Tracker, PartialRollTurnsBackAStraightArmRolledBy50Degrees) {
+  const BodyModel model = BodyModel::DefaultAdult();
+  const calib::Rig rig = calib::MakeRingRig();
+  auto set = [&](Pose* p, const char* n, double deg) { p->joint_angles_rad[model.DofIndex(n)] = deg * M_PI / 180; };
+  Pose truth = PlausiblePose(model, 0.7);
+  set(&truth, "r_upperarm.flex", 130.5), set(&truth, "r_upperarm.twist", -70.6), set(&truth, "r_upperarm.abd", -143.2);
+  set(&truth, "r_forearm.flex", 8.6), set(&truth, "r_forearm.twist", 57.7);
+  const std::vector<cv::Mat> masks = Render(model, rig, truth);
+  KinematicsData fk(model);
+  ForwardKinematics(model, truth, &fk, false);
+  const int upper = model.PartIndex("r_upperarm");
+  Pose start = truth;
+  ASSERT_LT(RollAboutBone(model, fk, upper, -50 * M_PI / 180, &start), 1e-6);
+  auto roll_error_deg = [&](const Pose& p) {
+    KinematicsData k(model);
+    ForwardKinematics(model, p, &k, false);
+    return Eigen::AngleAxisd(fk.world_from_part[upper].linear().transpose() * k.world_from_part[upper].linear())
+               .angle() * 180 / M_PI;
+  };
+  double roll_err[2], mpjpe[2], rms[2];
+  int tried[2] = {0, 0}, kept[2] = {0, 0};
+  for (int with = 0; with < 2; ++with) {
+    TrackerOptions o;
+    o.roll_flip_partial_deg = with ? 45 : 0;
+    const FrameResult r = TrackStaticRolls(model, rig, o, start, masks, 6, &tried[with], &kept[with]);
+    roll_err[with] = roll_error_deg(r.pose), mpjpe[with] = MpjpeMm(model, r.pose, truth), rms[with] = r.rms_px;
+    std::printf("partial roll %d: upper arm %.1f deg from the truth's, %.1f mm, %.3f px, %d kept\n", with,
+                roll_err[with], mpjpe[with], rms[with], kept[with]);
+  }
+  EXPECT_GT(roll_err[0], 40);
+  EXPECT_EQ(kept[0], 0);
+  EXPECT_GE(kept[1], 1);
+  EXPECT_LT(roll_err[1], 25);
+  EXPECT_LT(mpjpe[1], mpjpe[0]);
+  EXPECT_LT(rms[1], rms[0]);
+}
+
 // Second start (TrackerOptions::second_start_rms_factor): the right arm swings forward by 40 deg per frame for two
 // frames and then back (a fast limb that turns, as in CMU 05_04 frames 225-230). The constant-velocity prediction
 // overshoots by 80 deg; without the second start the fit from there ends in a wrong minimum, with it the frame is
