@@ -76,6 +76,10 @@ tracker:
                           # 0: off (measured neutral, tracker/BENCHMARKS.md, daemon/README.md)
   second_start: 1.1       # a fit from the constant-velocity prediction ending above this factor x the running RMS
                           # is fitted again from the previous pose, the lower RMS kept (>= 1); 0: off
+  roll_flip: 5            # on a fit ending above 1.1 x the running RMS, a nearly straight arm is also fitted from
+                          # its half-turn flip about the upper arm's bone (elbow bend <= 5 deg), and an arm or leg from
+                          # itself turned by +-45 deg about its bone (bend <= 20 deg), the lower RMS kept, at most once
+                          # per this many sets per limb; 0: off
   async_recovery: true    # run that recovery off the tracking thread, re-track the sets tracked meanwhile
                           # (catch-up) and hand the pose over when it explains more; false: inline (stalls)
   async_reinitialise: false  # with async_recovery: re-initialise after a loss in the worker too (sets published

@@ -283,6 +283,7 @@ DaemonConfig ParseConfig(const std::string& yaml_text, const std::string& source
     t.Read("async_recovery", &cfg.tracker.async_recovery);
     t.Read("async_reinitialise", &cfg.tracker.async_reinitialise);
     t.Read("recovery_buffer", &cfg.tracker.recovery_buffer, 1, 100000);
+    t.Read("roll_flip", &cfg.tracker.roll_flip, 0, 100000);
     t.ReadChoice("init", &cfg.tracker.init, {"silhouettes", "ground_truth"});
     // The off-thread recovery (daemon/async_recovery.h) handles coverage failures only: its worker starts from the
     // flagged pose without the main tracker's running RMS, so a residual jump is recovered inline or not at all.
@@ -426,6 +427,7 @@ std::string ConfigToYaml(const DaemonConfig& c) {
     << YAML::Key << "coverage_recovery" << YAML::Value
     << c.tracker.coverage_recovery << YAML::Key << "rms_jump_recovery" << YAML::Value << c.tracker.rms_jump_recovery
     << YAML::Key << "second_start" << YAML::Value << c.tracker.second_start
+    << YAML::Key << "roll_flip" << YAML::Value << c.tracker.roll_flip
     << YAML::Key << "async_recovery" << YAML::Value << c.tracker.async_recovery
     << YAML::Key << "async_reinitialise" << YAML::Value << c.tracker.async_reinitialise
     << YAML::Key << "recovery_buffer" << YAML::Value << c.tracker.recovery_buffer << YAML::Key << "init" << YAML::Value

@@ -131,6 +131,12 @@ struct TrackerConfig {
   // 0: off; otherwise at least 1. Quick-start demo (daemon/README.md): error vs truth mean 2.0 -> 1.9 mm, tracker
   // p99 per set 20.5 -> 34 ms. Sessions recorded before the key existed replay with 0.
   double second_start = 1.1;
+  // Roll flip of a nearly straight limb (TrackerOptions::roll_flip_interval, frames): on a fit that ends above 1.1 x
+  // the running RMS, an elbow whose bend is within its mirror's limits (|bend| <= 5 deg) has the arm re-fitted from
+  // its half-turn flip about the upper arm's bone, and an elbow or knee bent by up to 20 deg from the limb turned by
+  // +-45 deg about its bone, the lower RMS kept, at most once per this many sets per limb (tracker/BENCHMARKS.md
+  // "Session 20", AG1, AG2). 0: off. Sessions recorded before the key existed replay with 0.
+  int roll_flip = 5;
   // Run those recoveries off the tracking thread (daemon/async_recovery.h): the main tracker keeps tracking
   // every set from its own pose while a worker recovers the flagged frame, re-tracks the frames tracked
   // meanwhile and hands its pose over when it explains more. false: inline, stalling the tracker thread.

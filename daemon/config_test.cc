@@ -52,6 +52,7 @@ TEST(Config, RoundTripsThroughYaml) {
   c.tracker.coverage_recovery = false;
   c.tracker.rms_jump_recovery = 2.5;
   c.tracker.second_start = 1.5;
+  c.tracker.roll_flip = 9;
   c.tracker.async_recovery = false;
   c.outputs.tcp_port = 9001;
   c.outputs.control_socket_mode = 0600;
@@ -69,6 +70,7 @@ TEST(Config, RoundTripsThroughYaml) {
   EXPECT_FALSE(d.tracker.coverage_recovery);
   EXPECT_DOUBLE_EQ(d.tracker.rms_jump_recovery, 2.5);
   EXPECT_DOUBLE_EQ(d.tracker.second_start, 1.5);
+  EXPECT_EQ(d.tracker.roll_flip, 9);
   EXPECT_EQ(ConfigToYaml(c).find("0000000"), std::string::npos) << "doubles printed with noise digits";
   EXPECT_EQ(d.outputs.tcp_port, 9001);
   EXPECT_EQ(d.outputs.control_socket_mode, 0600);

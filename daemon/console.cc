@@ -91,8 +91,9 @@ std::string FormatSummary(const nlohmann::json& s, const std::vector<std::string
        F("%.2f", D(s, "tracker", "rms_px_recent", "median")) + " px, " + F("%.0f", D(s, "tracker", "lost_frames")) +
        " lost frames, " + F("%.0f", D(s, "tracker", "resets")) + " resets, " +
        F("%.0f", D(s, "tracker", "second_starts")) + " second starts (" +
-       F("%.0f", D(s, "tracker", "second_starts_kept")) + " kept), " + F("%.0f", D(s, "tracker", "rms_jumps")) +
-       " residual jumps\n";
+       F("%.0f", D(s, "tracker", "second_starts_kept")) + " kept), " + F("%.0f", D(s, "tracker", "roll_flips")) +
+       " roll flips (" + F("%.0f", D(s, "tracker", "roll_flips_kept")) + " kept), " +
+       F("%.0f", D(s, "tracker", "rms_jumps")) + " residual jumps\n";
   if (s.contains("backlog"))
     o += "backlog:     tracker input queue: at most " + F("%.0f", D(s, "backlog", "max_depth")) + " of " +
          F("%.0f", D(s, "backlog", "capacity")) + " sets waiting, " + F("%.0f", D(s, "backlog", "dropped")) +

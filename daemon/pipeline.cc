@@ -323,12 +323,14 @@ void Pipeline::TrackerLoop() {
       recorder_.AddEvent({{"event", "recovery_handover"}, {"frame", n}, {"params", w->track.handover_params}});
     if (w->track.waited && w->recorded && recorder_.recording())
       recorder_.AddEvent({{"event", "recovery_wait"}, {"frame", n}});
-    if (w->track.coverage_lost || w->track.second_start > 0 || w->track.rms_jump) {
+    if (w->track.coverage_lost || w->track.second_start > 0 || w->track.rms_jump || w->track.roll_flip > 0) {
       std::lock_guard<std::mutex> lock(stats_mutex_);
       if (w->track.coverage_lost) ++coverage_flagged_;
       if (w->track.second_start > 0) ++second_starts_;
       if (w->track.second_start > 1) ++second_starts_kept_;
       if (w->track.rms_jump) ++rms_jumps_;
+      if (w->track.roll_flip > 0) ++roll_flips_;
+      if (w->track.roll_flip > 1) ++roll_flips_kept_;
     }
     // A recorded set that reached the tracker is kept in the output queue:
     // the tracker's state now depends on it, so a replay must track it too,
@@ -504,6 +506,7 @@ nlohmann::json Pipeline::Reload(const DaemonConfig& c) {
       differs(c.tracker.coverage_recovery, config_.tracker.coverage_recovery) ||
       differs(c.tracker.rms_jump_recovery, config_.tracker.rms_jump_recovery) ||
       differs(c.tracker.second_start, config_.tracker.second_start) ||
+      differs(c.tracker.roll_flip, config_.tracker.roll_flip) ||
       differs(c.tracker.async_recovery, config_.tracker.async_recovery) ||
       differs(c.tracker.async_reinitialise, config_.tracker.async_reinitialise) ||
       differs(c.tracker.recovery_buffer, config_.tracker.recovery_buffer))
@@ -552,7 +555,7 @@ nlohmann::json Pipeline::Status() const {
   const double up = (drivers::HostNowNs() - start_ns_) * 1e-9;
   std::vector<bool> present;
   TrackerStage::Output last;
-  uint64_t last_frame, lost, reinit, flagged, second, second_kept, jumps;
+  uint64_t last_frame, lost, reinit, flagged, second, second_kept, jumps, flips, flips_kept;
   std::string state;
   {
     std::lock_guard<std::mutex> lock(stats_mutex_);
@@ -565,6 +568,8 @@ nlohmann::json Pipeline::Status() const {
     second = second_starts_;
     second_kept = second_starts_kept_;
     jumps = rms_jumps_;
+    flips = roll_flips_;
+    flips_kept = roll_flips_kept_;
     state = state_;
   }
   j["state"] = state;
@@ -598,7 +603,8 @@ nlohmann::json Pipeline::Status() const {
   j["tracker"] = {{"status", TrackStatusName(last.status)}, {"rms_px", last.rms_px}, {"iterations", last.iterations},
                   {"cameras_used", last.cameras_used}, {"rms_px_recent", rms_px_.Summary()},
                   {"lost_frames", lost}, {"resets", reinit}, {"coverage_flagged", flagged},
-                  {"second_starts", second}, {"second_starts_kept", second_kept}, {"rms_jumps", jumps}};
+                  {"second_starts", second}, {"second_starts_kept", second_kept}, {"rms_jumps", jumps},
+                  {"roll_flips", flips}, {"roll_flips_kept", flips_kept}};
   j["recovery"] = tracker_->RecoveryStatus();
   j["backlog"] = {{"depth", q_tracker_.size()}, {"max_depth", q_tracker_.max_size()},
                   {"capacity", q_tracker_.capacity()}, {"dropped", q_tracker_.dropped()},

@@ -212,6 +212,7 @@ class Pipeline {
   uint64_t lost_frames_ = 0, reinit_count_ = 0;
   uint64_t coverage_flagged_ = 0;  // sets whose fit the coverage test flagged
   uint64_t second_starts_ = 0, second_starts_kept_ = 0;  // sets fitted again from the previous pose / kept
+  uint64_t roll_flips_ = 0, roll_flips_kept_ = 0;  // sets with a straight limb re-fitted from a roll alternative / kept
   uint64_t rms_jumps_ = 0;         // sets whose fit the residual-jump test flagged
   LatencyStats latency_, gt_error_mm_, cost_copy_, cost_silhouette_, cost_tracker_, cost_output_, rms_px_;
   LatencyStats cost_tracker_wait_;  // time a set waited in the tracker backlog (ms)

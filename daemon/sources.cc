@@ -353,6 +353,8 @@ bool ConfigFromSession(const std::string& session_dir, DaemonConfig* config, std
     if (yaml.find("init_small_twist") == std::string::npos) config->tracker.init_small_twist = false;
     // ... and those recorded before tracker.second_start existed fitted once from the prediction.
     if (yaml.find("second_start") == std::string::npos) config->tracker.second_start = 0;
+    // ... and those recorded before tracker.roll_flip existed never re-fitted a straight limb from a roll alternative.
+    if (yaml.find("roll_flip") == std::string::npos) config->tracker.roll_flip = 0;
     // ... and those recorded before tracker.rest_model_scales existed had the same rest prior on every DOF.
     if (yaml.find("rest_model_scales") == std::string::npos) config->tracker.rest_model_scales = false;
   } catch (const std::exception& e) {

@@ -112,6 +112,9 @@ TEST(ConfigFromSession, OlderSessionsKeepTheirTrackerBehaviour) {
   EXPECT_EQ(old.tracker.second_start, 0);
   EXPECT_DOUBLE_EQ(now.tracker.second_start, LoadDefaultConfig().tracker.second_start);
   EXPECT_GT(now.tracker.second_start, 0);
+  EXPECT_EQ(old.tracker.roll_flip, 0);
+  EXPECT_EQ(now.tracker.roll_flip, LoadDefaultConfig().tracker.roll_flip);
+  EXPECT_GT(now.tracker.roll_flip, 0);
   EXPECT_TRUE(now.tracker.init_small_twist);
   EXPECT_FALSE(old.tracker.rest_model_scales);
   EXPECT_TRUE(now.tracker.rest_model_scales);

@@ -38,6 +38,7 @@ TrackerStage::TrackerStage(tracker::BodyModel model, calib::Rig rig, const Track
   options_.coverage_recovery = config.coverage_recovery;
   options_.rms_jump_recovery_factor = config.rms_jump_recovery;
   options_.second_start_rms_factor = config.second_start;
+  options_.roll_flip_interval = config.roll_flip;
   init_from_truth_ = config.init == "ground_truth";
   options_.auto_reinitialise = !init_from_truth_;
   options_.roi_margin_px = roi_margin_px;
@@ -227,6 +228,7 @@ TrackerStage::Output TrackerStage::Track(const std::vector<cv::Mat>& masks, cons
   out.coverage_lost = r.coverage_lost;
   out.second_start = r.second_start;
   out.rms_jump = r.rms_jump;
+  out.roll_flip = r.roll_flip_kept ? 2 : r.roll_flip ? 1 : 0;
   out.unexplained = r.unexplained_fraction;
   return out;
 }

@@ -71,6 +71,7 @@ class TrackerStage {
     bool coverage_lost = false;        // the main tracker's coverage test flagged this fit
     int second_start = 0;              // FrameResult::second_start: 1 fitted again from the previous pose, 2 and kept
     bool rms_jump = false;             // FrameResult::rms_jump (tracker.rms_jump_recovery)
+    int roll_flip = 0;                 // FrameResult::roll_flip (tracker.roll_flip): 1 a roll re-fit ran, 2 and kept
     double unexplained = -1;           // unexplained foreground fraction of this fit (-1: not measured)
     bool recovery_started = false;     // this set started an off-thread recovery
     bool waited = false;               // lost, waiting for the worker's re-initialisation: not fitted

@@ -39,11 +39,14 @@ TEST(DaemonControl, EveryCommandAndBadRequestsGetClearReplies) {
   }
   EXPECT_TRUE(s["latency_ms"].contains("median") && s["latency_ms"].contains("p99"));
   EXPECT_TRUE(s["tracker"].contains("rms_px") && s["tracker"].contains("iterations"));
-  // The tracker's second starts and residual jumps are counted (tracker.second_start, tracker.rms_jump_recovery).
+  // The tracker's second starts, roll flips and residual jumps are counted (tracker.second_start, tracker.roll_flip,
+  // tracker.rms_jump_recovery).
   ASSERT_TRUE(s["tracker"].contains("second_starts") && s["tracker"].contains("second_starts_kept") &&
+              s["tracker"].contains("roll_flips") && s["tracker"].contains("roll_flips_kept") &&
               s["tracker"].contains("rms_jumps"))
       << s["tracker"].dump();
   EXPECT_LE(s["tracker"]["second_starts_kept"].get<int>(), s["tracker"]["second_starts"].get<int>());
+  EXPECT_LE(s["tracker"]["roll_flips_kept"].get<int>(), s["tracker"]["roll_flips"].get<int>());
   EXPECT_TRUE(s["disk"].contains("free_mb"));
   EXPECT_EQ(s["recording"]["state"], "idle");
 
