@@ -496,6 +496,7 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
   double lambda = opt.initial_lambda, nu = 2.0;
   auto is_free = [&](int j) { return free_params.empty() || free_params[j]; };
   for (int it = 0; it < opt.max_iterations; ++it) {
+    if (it > 0 && opt.record_rms_history) sum.rms_px_history.push_back(stats_.rms_px);
     A_ = jtj_;
     for (int j = 0; j < n_; ++j) {
       if (!is_free(j)) {
@@ -596,6 +597,7 @@ LmSummary LmSolver::Solve(ContourFitProblem* problem, const LmOptions& opt, cons
       }
     }
   }
+  if (opt.record_rms_history && sum.iterations > 0) sum.rms_px_history.push_back(stats_.rms_px);
   sum.final_cost = cost;
   if (final_stats) *final_stats = stats_;
   return sum;

@@ -231,6 +231,8 @@ struct LmOptions {
   // (function_tolerance) after accepted steps; 0: relative-cost test only.
   double stop_displacement_px = 0;
   double stop_joint_step_rad = 0.002;
+  // Record FitStats::rms_px after every iteration in LmSummary::rms_px_history (diagnostics; off by default).
+  bool record_rms_history = false;
 };
 
 struct LmSummary {
@@ -240,6 +242,8 @@ struct LmSummary {
   double initial_rms_px = 0;  // FitStats::rms_px at the start pose
   int extrapolations = 0;     // accepted extrapolated steps (LmOptions::extrapolation_max)
   bool converged = false;
+  // With LmOptions::record_rms_history: rms_px after iterations 1, 2, ... (the start's is initial_rms_px).
+  std::vector<double> rms_px_history;
 };
 
 // The signed excess of angle_rad over the soft zone of LmOptions::soft_limit: angle - (lo + m (hi - lo)) below

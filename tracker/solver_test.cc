@@ -221,6 +221,29 @@ TEST(LmSolver, StepEffectStoppingRule) {
   EXPECT_EQ(lm.Solve(&problem, o, {}, &p3).iterations, 8);
 }
 
+// LmOptions::record_rms_history: one RMS per iteration, the last one the returned fit's, and recording does not
+// change the solve.
+TEST(LmSolver, RmsHistoryHasOneEntryPerIterationEndingAtTheFit) {
+  PerturbedFrame f;
+  ContourFitProblem problem(f.model, f.rig);
+  problem.SetDistanceImages(&f.images);
+  LmSolver lm(f.model.num_params());
+  LmOptions o = TrackingLm();
+  o.max_iterations = 12;
+  Pose plain = f.start, recorded = f.start;
+  const LmSummary a = lm.Solve(&problem, o, {}, &plain);
+  EXPECT_TRUE(a.rms_px_history.empty());
+  o.record_rms_history = true;
+  FitStats st;
+  const LmSummary b = lm.Solve(&problem, o, {}, &recorded, &st);
+  EXPECT_EQ(a.iterations, b.iterations);
+  EXPECT_EQ(a.final_cost, b.final_cost);
+  ASSERT_EQ(static_cast<int>(b.rms_px_history.size()), b.iterations);
+  ASSERT_GT(b.iterations, 1);
+  EXPECT_EQ(b.rms_px_history.back(), st.rms_px);
+  EXPECT_LT(b.rms_px_history.back(), b.initial_rms_px);
+}
+
 // Soft joint limits (LmOptions::soft_limit): no cost inside the inner range, 1/2 w e^2 in the outer margin (the
 // solver's cost includes exactly that), and a strong one moves a twist that the truth holds deep in the margin
 // back to the margin's edge, while the same solve without it stays at the truth.

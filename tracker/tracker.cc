@@ -175,13 +175,16 @@ class TrackerImpl {
   // of a tracked frame (the coarse-to-fine fallback, second start, twist / limit reset, roll flip and partial
   // roll, jump recovery; frames counted from the tracker's first Track() call, from 0): the RMS it competed with,
   // its own, whether it was kept, its LM iterations, for a reset the DOFs it reset, for a roll flip the limb and
-  // the flip's residual. For tuning those triggers (tracker/BENCHMARKS.md, session 18).
-  void TraceAlternative(const char* kind, double incumbent_px, double alternative_px, int iterations,
+  // the flip's residual, and its RMS after each iteration (LmOptions::record_rms_history; none for the two-stage
+  // coarse-to-fine fit). For tuning those triggers (tracker/BENCHMARKS.md, sessions 18 and 21).
+  void TraceAlternative(const char* kind, double incumbent_px, double alternative_px, const LmSummary& s,
                         const std::string& what = "") const {
     if (!trace_alternatives) return;
-    std::fprintf(stderr, "alt: frame %ld %s: rms %.4f -> %.4f px (%s), %d iterations%s%s\n", track_calls - 1, kind,
-                 incumbent_px, alternative_px, alternative_px < incumbent_px ? "kept" : "lost", iterations,
-                 what.empty() ? "" : ", ", what.c_str());
+    std::string history;
+    for (double r : s.rms_px_history) history += " " + std::to_string(r).substr(0, 6);
+    std::fprintf(stderr, "alt: frame %ld %s: rms %.4f -> %.4f px (%s), %d iterations%s%s, rms after each:%s\n",
+                 track_calls - 1, kind, incumbent_px, alternative_px, alternative_px < incumbent_px ? "kept" : "lost",
+                 s.iterations, what.empty() ? "" : ", ", what.c_str(), history.c_str());
   }
   // TrackerOptions::second_start_rms_factor: the frame fitted again from the previous solution (`pose`); the lower
   // RMS wins. Returns the LM iterations spent.
@@ -308,7 +311,7 @@ int TrackerImpl::TryResetRefit(const LmOptions& lo, Pose* fitted, FitStats* st, 
     for (int d = first; d < nj; ++d)
       if (twist_reset_frame[d] == frame_index)
         dofs += " " + model.dofs()[d].name + (twist_soft_limit[d] > 0 ? " (twist)" : " (limit)");
-    TraceAlternative("reset", st->rms_px, alt_st.rms_px, s.iterations, dofs);
+    TraceAlternative("reset", st->rms_px, alt_st.rms_px, s, dofs);
   }
   ++res->lm_solves;
   res->twist_reset = true;
@@ -333,7 +336,7 @@ int TrackerImpl::TryRollFlip(const LmOptions& lo, Pose* fitted, FitStats* st, Fr
     iterations += s.iterations;
     ++res->lm_solves;
     res->roll_flip = true;
-    TraceAlternative(kind, st->rms_px, alt_st.rms_px, s.iterations, what);
+    TraceAlternative(kind, st->rms_px, alt_st.rms_px, s, what);
     if (!(alt_st.rms_px < st->rms_px)) return false;
     *fitted = alt;
     *st = alt_st;
@@ -393,12 +396,12 @@ bool TrackerImpl::RefitFrom(const Pose& from, const std::vector<cv::Mat>& masks,
   Pose alt = from;
   PrepareImages(alt, masks);
   FitStats alt_st, cur_st;
-  const int alt_iterations = lm.Solve(&problem, lo, {}, &alt, &alt_st).iterations;
-  *iterations += alt_iterations;
+  const LmSummary s = lm.Solve(&problem, lo, {}, &alt, &alt_st);
+  *iterations += s.iterations;
   ++res->lm_solves;
   problem.UpdateVisibility(*fitted);
   problem.Evaluate(*fitted, false, &cur_st);
-  TraceAlternative(kind, cur_st.rms_px, alt_st.rms_px, alt_iterations);
+  TraceAlternative(kind, cur_st.rms_px, alt_st.rms_px, s);
   if (alt_st.rms_px < cur_st.rms_px) {
     *fitted = alt;
     *st = alt_st;
@@ -514,6 +517,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
   lo.rest_prior_observed_px2 = options.rest_prior_observed_px2;
   lo.soft_limit = twist_soft_limit;
   lo.soft_limit_margin = options.twist_soft_limit_margin;
+  lo.record_rms_history = trace_alternatives;  // printed by TraceAlternative
   FitStats st;
   const LmSummary sum = lm.Solve(&problem, lo, {}, &fitted, &st);
   res.initial_rms_px = sum.initial_rms_px;
@@ -535,7 +539,9 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
     iterations += s1.iterations + s2.iterations;
     res.lm_solves += 2;
     res.coarse_to_fine = true;
-    TraceAlternative("coarse-to-fine", st.rms_px, alt_st.rms_px, s1.iterations + s2.iterations);
+    s2.iterations += s1.iterations;
+    s2.rms_px_history.clear();  // only the second stage's
+    TraceAlternative("coarse-to-fine", st.rms_px, alt_st.rms_px, s2);
     if (alt_st.rms_px < st.rms_px) {
       fitted = alt;
       st = alt_st;
