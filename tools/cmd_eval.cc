@@ -99,7 +99,8 @@ const char* kUsage =
     "                       --jump-recovery-floor) is fitted again from the previous solution, the lower RMS\n"
     "                       kept (TrackerOptions::second_start_rms_factor; default 1.1; 0: off)\n"
     "  --reverse-weight W   weight of the reverse (observed-outline-to-model) term of the tracking solves\n"
-    "                       (TrackerOptions::reverse_weight; default 1; 0: off); --reverse-cap PX its outlier cap\n"
+    "                       (TrackerOptions::reverse_weight; default 1; 0: off); --reverse-cap PX its outlier cap;\n"
+    "                       --reverse-step N: one observed outline sample per N px (reverse_sample_step_px; 3)\n"
     "  --extrapolate A      LM: after a step with gain ratio > 1, try the parabola's minimiser along it, up to\n"
     "                       A times the step (TrackerOptions::lm_extrapolation_max; default 2; <= 1: off)\n"
     "  --extrapolate-extra-deg D  ... adding at most D deg (or D/57.3 m) to any parameter (default 1)\n"
@@ -315,6 +316,9 @@ int RunEval(int argc, char** argv) {
     } else if (a == "--roi-margin") {
       if (!ParseInt(v, &n) || n < 0 || n > 10000) return Fail("--roi-margin expects an integer in [0, 10000], got '" + v + "'");
       o.tracker.roi_margin_px = static_cast<int>(n);
+    } else if (a == "--reverse-step") {
+      if (!ParseInt(v, &n) || n < 1 || n > 1000) return Fail("--reverse-step expects an integer >= 1, got '" + v + "'");
+      o.tracker.reverse_sample_step_px = static_cast<int>(n);
     } else if (a == "--visibility-updates") {
       if (!ParseInt(v, &n) || n < -1 || n > 1000)
         return Fail("--visibility-updates expects an integer >= -1 (-1: after every accepted step), got '" + v + "'");

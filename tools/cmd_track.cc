@@ -72,6 +72,8 @@ const char* kUsage =
     "  --bootstrap-threads N  run those bootstraps on N threads (default 0: one per core; same result for any N)\n"
     "  --lost-rms PX        a frame whose RMS after fitting exceeds this is lost (default 6; the tracker's\n"
     "                       synthetic default of 4 px is below what a cone model reaches on 644x486 footage)\n"
+    "  --robust-cap PX      scale of the robust loss of the chamfer residuals, bootstrap and tracking\n"
+    "                       (TrackerOptions::robust_cap_px; default 8)\n"
     "  --no-static-model    do not model static foreground objects (e.g. a chair)\n"
     "  --prior-weight W     temporal prior of the tracking (not the bootstrap): pull of each joint angle towards\n"
     "                       the previous frame's value (px^2/rad^2; the tracker's default is 100)\n"
@@ -163,6 +165,7 @@ int RunTrack(int argc, char** argv) {
   bool subject_fit = true, static_model = true, quiet = false, part_fit = true, posture_init = true;
   const tracker::TrackSessionOptions defaults = tracker::TrackSessionDefaults();
   double height = 0, scale_min = 0.8, scale_max = 1.2, lost_rms = defaults.tracker.lost_rms_px;
+  double robust_cap = defaults.tracker.robust_cap_px;
   int bootstrap = 8, bootstrap_candidates = defaults.bootstrap_candidates, posture_keep = defaults.posture.keep_best,
       posture_headings = defaults.posture.headings, bootstrap_screen = defaults.bootstrap_screen,
       bootstrap_select = defaults.bootstrap_select;
@@ -254,6 +257,7 @@ int RunTrack(int argc, char** argv) {
     else if (a == "--constant-velocity") constant_velocity = true;
     else if (a == "--height") { if (!real(i, "--height", &height)) return 2; }
     else if (a == "--lost-rms") { if (!real(i, "--lost-rms", &lost_rms)) return 2; }
+    else if (a == "--robust-cap") { if (!real(i, "--robust-cap", &robust_cap)) return 2; }
     else if ((a == "--robust" || a == "--track-robust" || a == "--bootstrap-losses") && i + 1 < argc) {
       const std::string list = argv[++i];
       std::vector<tracker::RobustLoss> losses;
@@ -413,6 +417,7 @@ int RunTrack(int argc, char** argv) {
   o.estimate_subject = subject_fit;
   o.estimate_parts = part_fit;
   o.tracker.lost_rms_px = lost_rms;
+  o.tracker.robust_cap_px = robust_cap;
   o.tracker.robust_loss = robust;
   o.tracking_robust_loss = track_robust;
   // An explicit --robust is the loss of the whole session (one bootstrap) unless --bootstrap-losses is given too.
