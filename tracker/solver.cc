@@ -83,10 +83,11 @@ static double AngleDistance(double a, double b) {
 
 template <typename PointFn>
 void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, bool with_ends, bool all_parts,
-                                     PointFn&& fn, bool ends_matched_only) {
+                                     PointFn&& fn, bool ends_matched_only, bool skip_hidden) {
   const int P = model_.num_parts(), Ncam = static_cast<int>(rig_.cameras.size());
   const int S = options.samples_per_ruling;
   if (static_cast<int>(hidden_.size()) != Ncam * P * 2 * S) hidden_.assign(Ncam * P * 2 * S, 0);
+  skipped_hidden_ = 0;
   ForwardKinematics(model_, pose, &fk_, with_jacobian);
   world_from_cone_.resize(P);  // per part, once (not per camera)
   for (int p = 0; p < P; ++p) world_from_cone_[p] = fk_.world_from_part[p] * model_.parts()[p].cone.part_from_cone;
@@ -109,6 +110,21 @@ void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, bool 
         if (swap < keep) std::swap(gen.theta[0], gen.theta[1]);
       }
       for (int r = 0; r < 2; ++r) {
+        // A sample hidden at the last visibility update and without reverse matches adds nothing (skip_hidden).
+        auto skipped = [&](int i) {
+          return skip_hidden && i >= 0 && i < S && hidden_[(ri + r) * S + i] &&
+                 !(with_ends && matcher_.has_matches(ReverseIndex(ri + r, i)));
+        };
+        if (skip_hidden) {  // a ruling with nothing left to visit: not even its line
+          int left = 0;
+          for (int i = with_ends ? -1 : 0; i < (with_ends ? S + 1 : S); ++i)
+            left += !skipped(i) && !(ends_matched_only && (i < 0 || i >= S) &&
+                                     !matcher_.has_matches(ReverseIndex(ri + r, i)));
+          if (left == 0) {
+            skipped_hidden_ += S;
+            continue;
+          }
+        }
         const double theta = gen.theta[r];
         const Eigen::Matrix<double, 1, 6> dtheta =
             (with_jacobian && options.use_sliding) ? SlidingThetaJacobian(cone, theta, world_from_cone, C) : zero;
@@ -116,6 +132,10 @@ void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, bool 
         for (int i = with_ends ? -1 : 0; i < (with_ends ? S + 1 : S); ++i) {
           // A ruling's end enters the cost only through its frozen reverse matches: skip the unmatched ones.
           if (ends_matched_only && (i < 0 || i >= S) && !matcher_.has_matches(ReverseIndex(ri + r, i))) continue;
+          if (skipped(i)) {
+            ++skipped_hidden_;
+            continue;
+          }
           const double z = i < 0 ? cone.z1 : i >= S ? cone.z2 : RulingSampleZ(cone, i, S);
           // Without the Jacobian (visibility updates, the LM's trial costs) the pixel alone; J stays zero.
           if (!(with_jacobian ? RulingPointJacobian(line, cam, z, options.use_sliding, dtheta, &pixel, &J)
@@ -313,7 +333,8 @@ double ContourFitProblem::Evaluate(const Pose& pose, bool with_jacobian, FitStat
       M_[p].noalias() += (w * g.transpose()) * g;
       b_[p].noalias() += (w * d) * g.transpose();
     }
-  }, /*ends_matched_only=*/true);
+  }, /*ends_matched_only=*/true, /*skip_hidden=*/true);
+  hidden += skipped_hidden_;
   if (reverse)
     ForEachCapPoint(with_jacobian, false, true, [&](int, int p, int idx, const Eigen::Vector2d& pixel,
                                                     const Eigen::Matrix<double, 2, 6>& J) {

@@ -135,10 +135,12 @@ class ContourFitProblem {
   int RulingIndex(int cam, int part) const { return (cam * model_.num_parts() + part) * 2; }
   // Calls fn(camera, part, ruling, k, theta, pixel, d pixel / d screw) for the contour points of the active parts
   // (all parts when all_parts), ruling = RulingIndex + r; k = 0 .. S - 1 the samples, and with ends also k = -1
-  // (z1) and k = S (z2); with ends_matched_only only the ends that have frozen reverse matches.
+  // (z1) and k = S (z2); with ends_matched_only only the ends that have frozen reverse matches. With skip_hidden
+  // the samples the last visibility update hid are skipped unless they have reverse matches (with_ends): they
+  // add nothing to the cost, and their pixels and Jacobians are not computed; skipped_hidden_ counts them.
   template <typename PointFn>
   void ForEachPoint(const Pose& pose, bool with_jacobian, bool with_ends, bool all_parts, PointFn&& fn,
-                    bool ends_matched_only = false);
+                    bool ends_matched_only = false, bool skip_hidden = false);
   // Reverse point layout, per (camera, part): 2 rulings of S + 2 points (k = -1 .. S), then 2 caps of kCapPoints.
   static constexpr int kCapPoints = 16;
   static constexpr double kReverseMarginPx = 0.5;  // a reverse point is hidden when inside another part by more
@@ -180,6 +182,7 @@ class ContourFitProblem {
   std::vector<Eigen::Vector3d> cap_world_;  // ForEachCapPoint: per (part, cap, m) its world point, when computed
   std::vector<char> cap_world_done_;
   std::vector<Eigen::Isometry3d> world_from_cone_;  // ForEachPoint: per part, at its pose
+  int skipped_hidden_ = 0;                           // ForEachPoint with skip_hidden: the samples skipped
 };
 
 struct LmOptions {
