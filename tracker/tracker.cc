@@ -540,7 +540,7 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
     res.lm_solves += 2;
     res.coarse_to_fine = true;
     s2.iterations += s1.iterations;
-    s2.rms_px_history.clear();  // only the second stage's
+    s2.rms_px_history.clear();  // two stages: no single history to print
     TraceAlternative("coarse-to-fine", st.rms_px, alt_st.rms_px, s2);
     if (alt_st.rms_px < st.rms_px) {
       fitted = alt;
