@@ -19,10 +19,10 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
 endif()
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
-# The optimised builds use -O3, also RelWithDebInfo (CMake's default there is -O2; the later flag wins). The tracker's
-# small fixed-size Eigen products and point loops take x0.90 of the instructions and x0.92 of the time at -O3, with
-# bitwise-identical results: no -ffast-math, and no FMA contraction on the portable x86-64 baseline
-# (tracker/BENCHMARKS.md AI1).
+# The optimised builds use -O3, also RelWithDebInfo (CMake's default there is -O2; the later flag wins). The
+# tracker's small fixed-size Eigen products and point loops take x0.90 of the instructions and x0.85-0.95 of the
+# wall time at -O3, with bitwise-identical results: no -ffast-math, and no FMA contraction on the portable x86-64
+# baseline (tracker/BENCHMARKS.md AI1).
 add_compile_options("$<$<CONFIG:RelWithDebInfo,Release>:-O3>")
 # Optional target CPU for a build that runs only where it was built (e.g. the capture PC): -march=native or
 # x86-64-v3 (AVX2 + FMA). Empty (default): the compiler's portable baseline. FMA changes the last bits of the
