@@ -20,7 +20,7 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 # The optimised builds use -O3, also RelWithDebInfo (CMake's default there is -O2; the later flag wins). The
-# tracker's small fixed-size Eigen products and point loops take x0.90 of the instructions and x0.85-0.95 of the
+# tracker's small fixed-size Eigen products and point loops take x0.90 of the instructions and x0.94-0.96 of the
 # wall time at -O3, with bitwise-identical results: no -ffast-math, and no FMA contraction on the portable x86-64
 # baseline (tracker/BENCHMARKS.md AI1).
 add_compile_options("$<$<CONFIG:RelWithDebInfo,Release>:-O3>")
