@@ -7,10 +7,12 @@
 # and caches, so a ratio is not a one-core speed. Instruction counts (tools/callgrind_track.sh) are steadier but
 # are not time.
 #
-#   tools/speed_pair.sh [-r ROUNDS] [-f FRAMES] [-o OUT_DIR] [-c "CLIP ..."] [-d MOTIONS_DIR] OLD_BIN NEW_BIN
+#   tools/speed_pair.sh [-s] [-r ROUNDS] [-f FRAMES] [-o OUT_DIR] [-c "CLIP ..."] [-d MOTIONS_DIR] OLD_BIN NEW_BIN
 #                       [-- eval options]
 #   e.g. tools/speed_pair.sh -r 4 -c "05_04 07_01" old/conetrack build/tools/conetrack
 #
+# -s: one run at a time instead (even rounds run NEW first): the one-core figure, but noisier.
+# Side by side, -O3 against -O2 gave x0.90-0.94; one at a time x0.94-0.96 (AI1).
 # Defaults: 3 rounds, 300 frames, the five clips of ../shared/data/motions, OUT_DIR /tmp/conetrack-speed-pair.
 # Each pair also compares the two runs' per_frame.csv without the timing columns and says whether the results are
 # the same: a change meant to be a pure speed-up must say "same".
@@ -21,9 +23,11 @@ rounds=3
 frames=300
 clips="07_01 09_01 16_07 05_04 115_06"
 out=/tmp/conetrack-speed-pair
-usage() { sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
-while getopts "r:f:o:c:d:h" opt; do
+usage() { sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+sequential=0
+while getopts "sr:f:o:c:d:h" opt; do
   case $opt in
+    s) sequential=1 ;;
     r) rounds=$OPTARG ;;
     f) frames=$OPTARG ;;
     o) out=$OPTARG ;;
@@ -44,7 +48,9 @@ for c in $clips; do
 done
 mkdir -p "$out"
 n=$(( rounds * $(wc -w <<< "$clips") ))
-echo "speed_pair: $rounds round(s) x clips $clips, $frames frames, results in $out" >&2
+mode="side by side"
+[ $sequential = 1 ] && mode="one at a time"
+echo "speed_pair: $rounds round(s) x clips $clips, $frames frames, $mode, results in $out" >&2
 echo "  old: $old" >&2
 echo "  new: $new" >&2
 k=0
@@ -52,16 +58,22 @@ for r in $(seq 1 "$rounds"); do
   for c in $clips; do
     k=$((k + 1))
     echo "  [$k/$n] round $r, $c" >&2
+    sides="old new"
+    [ $sequential = 1 ] && [ $((r % 2)) = 0 ] && sides="new old"
     pids=()
-    for side in old new; do
+    for side in $sides; do
       bin=$old
       [ $side = new ] && bin=$new
       "$bin" eval --motion "$motions/$c.bvh" --frames "$frames" --quiet --report "$out/$c.r$r.$side" "$@" \
         > "$out/$c.r$r.$side.log" 2>&1 &
-      pids+=($!)
+      if [ $sequential = 1 ]; then
+        wait $! || { echo "$0: $bin failed on $c, see $out/$c.r$r.$side.log" >&2; exit 1; }
+      else
+        pids+=($!)
+      fi
     done
-    for i in 0 1; do
-      wait "${pids[$i]}" || { echo "$0: a run of $c failed, see $out/$c.r$r.*.log" >&2; exit 1; }
+    for pid in "${pids[@]}"; do
+      wait "$pid" || { echo "$0: a run of $c failed, see $out/$c.r$r.*.log" >&2; exit 1; }
     done
   done
 done
