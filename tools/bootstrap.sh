@@ -7,6 +7,9 @@
 #
 # Run as root on Debian 12 (apt-get is used only for packages that are missing).
 # BUILD_DIR (default: build) and JOBS (default: nproc) may be set.
+# The build is for the machine it runs on: CONETRACK_ARCH=x86-64-v3 (AVX2 + FMA) when the CPU has it (the dynamic
+# loader's glibc-hwcaps list says so), else the portable baseline. Setting CONETRACK_ARCH overrides that
+# (CONETRACK_ARCH= for the portable build, e.g. for binaries copied to other PCs).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mode="${1:-demo}"
@@ -36,8 +39,19 @@ if [ "${#missing[@]}" -gt 0 ]; then
   apt-get install -y -q --no-install-recommends "${missing[@]}"
 fi
 
-echo "bootstrap: configuring and building in $BUILD_DIR ($JOBS jobs)"
-cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
+# x86-64-v3: 05_04's tracking took x0.84 of the portable build's time, with the same figures to the printed precision
+# (tracker/BENCHMARKS.md AI2).
+if [ -z "${CONETRACK_ARCH+set}" ]; then
+  CONETRACK_ARCH=""
+  loader=/lib64/ld-linux-x86-64.so.2
+  hwcaps=""
+  [ -x "$loader" ] && hwcaps=$("$loader" --help 2>/dev/null || true)
+  if grep -q "x86-64-v3 (supported" <<< "$hwcaps"; then
+    CONETRACK_ARCH=x86-64-v3
+  fi
+fi
+echo "bootstrap: configuring and building in $BUILD_DIR ($JOBS jobs, CPU target: ${CONETRACK_ARCH:-portable})"
+cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCONETRACK_ARCH="$CONETRACK_ARCH" >/dev/null
 cmake --build "$BUILD_DIR" -j "$JOBS"
 
 case "$mode" in
