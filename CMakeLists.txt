@@ -26,7 +26,8 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 add_compile_options("$<$<CONFIG:RelWithDebInfo,Release>:-O3>")
 # Optional target CPU for a build that runs only where it was built (e.g. the capture PC): -march=native or
 # x86-64-v3 (AVX2 + FMA). Empty (default): the compiler's portable baseline. FMA changes the last bits of the
-# results; the test suite is run by CI on the default only.
+# results. tools/bootstrap.sh (the quick start, CI) passes x86-64-v3 when the CPU has it (tracker/BENCHMARKS.md
+# AI2: x0.84 of the tracking time).
 set(CONETRACK_ARCH "" CACHE STRING "-march= value for conetrack's own code (e.g. native, x86-64-v3); empty: portable")
 if(CONETRACK_ARCH)
   add_compile_options(-march=${CONETRACK_ARCH})
