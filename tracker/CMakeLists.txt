@@ -6,11 +6,19 @@
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/models/default_adult.body CONETRACK_DEFAULT_BODY)
 configure_file(default_model.cc.in ${CMAKE_CURRENT_BINARY_DIR}/default_model.cc @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS models/default_adult.body)
+# What the binary was built as, for the reports' timings (build_info.h).
+if(CONETRACK_ARCH)
+  set(CONETRACK_CPU_TARGET ${CONETRACK_ARCH})
+else()
+  set(CONETRACK_CPU_TARGET portable)
+endif()
+configure_file(build_info.cc.in ${CMAKE_CURRENT_BINARY_DIR}/build_info.cc @ONLY)
 
 add_library(conetrack_tracker
   body_model.cc
   kinematics.cc
   ${CMAKE_CURRENT_BINARY_DIR}/default_model.cc
+  ${CMAKE_CURRENT_BINARY_DIR}/build_info.cc
 )
 target_include_directories(conetrack_tracker PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(conetrack_tracker PUBLIC conetrack_calib Eigen3::Eigen ${OpenCV_LIBS})

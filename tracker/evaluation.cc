@@ -15,6 +15,7 @@
 #include <stdexcept>
 
 #include "calib/synthetic_rig.h"
+#include "tracker/build_info.h"
 #include "tracker/bvh.h"
 #include "tracker/contour_draw.h"
 #include "tracker/plot.h"
@@ -522,6 +523,7 @@ nlohmann::json SummaryObject(const EvalRun& run, const BodyModel& model) {
   j["ms_fit"] = s.ms_fit;
   j["init_ms"] = s.init_ms;
   j["mean_points"] = s.mean_points;
+  j["build"] = BuildInfoFields();  // what the timings were measured with
   return j;
 }
 

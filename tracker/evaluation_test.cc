@@ -1,4 +1,5 @@
 #include "tracker/evaluation.h"
+#include "tracker/build_info.h"
 
 #include <gtest/gtest.h>
 
@@ -360,6 +361,11 @@ TEST(EvaluationTest, ShortBuiltinClipWritesAConsistentReport) {
   EXPECT_EQ(j["image_width"].get<int>(), 800);
   EXPECT_EQ(j["rest_prior"]["weight"].get<double>(), o.tracker.rest_prior_weight);
   EXPECT_EQ(j["rest_prior"]["model_scales"].get<bool>(), o.tracker.rest_prior_model_scales);
+  // What the timings were measured with: the build's CPU target, build type and compiler.
+  ASSERT_TRUE(j.contains("build"));
+  EXPECT_EQ(j["build"]["cpu_target"].get<std::string>(), GetBuildInfo().cpu_target);
+  EXPECT_FALSE(j["build"]["cpu_target"].get<std::string>().empty());
+  EXPECT_NE(j["build"]["compiler"].get<std::string>().find(' '), std::string::npos) << j["build"]["compiler"];
   const double angle = j["mean_angle_error_deg"], mpjpe = j["mpjpe_mm"], rms = j["rms_px"];
   const double med_it = j["median_iterations"], ms = j["tracker_ms_per_frame"];
   const int lost = j["lost_frames"];

@@ -23,6 +23,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "calib/synthetic_rig.h"
+#include "tracker/build_info.h"
 #include "tracker/hull_carve.h"
 #include "tracker/posture_init.h"
 #include "tracker/render.h"
@@ -362,6 +363,7 @@ std::string SummaryJson(const TrackSessionResult& r) {
   j["max_joint_step_mm"] = s.max_joint_step_mm;
   j["ms_per_frame"] = s.ms_per_frame;
   j["ms_per_frame_stages"] = {{"silhouettes", s.ms_silhouette}, {"tracker", s.ms_track}};
+  j["build"] = BuildInfoFields();  // what the timings were measured with
   j["cameras"] = r.camera_names;
   j["median_iou_raw_masks"] = s.median_raw_iou;
   j["subject_scale"] = s.subject_scale;

@@ -227,7 +227,7 @@ TEST(TrackReport, UtrechtShortSession) {
   std::ifstream in(o.report_dir + "/summary.json");
   const nlohmann::json j = nlohmann::json::parse(in);
   for (const char* k : {"frames", "lost_frames", "median_rms_px", "max_rms_px", "median_iou", "p99_joint_step_mm",
-                        "ms_per_frame", "subject_scale", "init_method", "tracking_loss", "subject_model"})
+                        "ms_per_frame", "subject_scale", "init_method", "tracking_loss", "subject_model", "build"})
     EXPECT_TRUE(j.contains(k)) << k;
   EXPECT_EQ(j["frames"], 10);
   // The chosen bootstrap's loss also tracks the frames.
