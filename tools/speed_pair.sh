@@ -11,8 +11,9 @@
 #                       [-- eval options]
 #   e.g. tools/speed_pair.sh -r 4 -c "05_04 07_01" old/conetrack build/tools/conetrack
 #
-# -s: one run at a time instead (even rounds run NEW first): the one-core figure, but noisier.
-# Side by side, -O3 against -O2 gave x0.90-0.94; one at a time x0.94-0.96 (AI1).
+# -s: one run at a time instead (even rounds run NEW first): the one-core figure, but noisier. The two can
+# disagree: -O3 against -O2 gave x0.90-0.94 side by side and x0.94-0.96 one at a time (AI1); the x86-64-v3 build
+# against the portable one x0.91-0.93 side by side and x0.84 one at a time (AI2).
 # Defaults: 3 rounds, 300 frames, the five clips of ../shared/data/motions, OUT_DIR /tmp/conetrack-speed-pair.
 # Each pair also compares the two runs' per_frame.csv without the timing columns and says whether the results are
 # the same: a change meant to be a pure speed-up must say "same".
@@ -23,7 +24,7 @@ rounds=3
 frames=300
 clips="07_01 09_01 16_07 05_04 115_06"
 out=/tmp/conetrack-speed-pair
-usage() { sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+usage() { sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 sequential=0
 while getopts "sr:f:o:c:d:h" opt; do
   case $opt in
