@@ -4,6 +4,7 @@
 #include <array>
 #include <cassert>
 #include <cmath>
+#include <optional>
 #include <cstdio>
 #include <cstdlib>
 
@@ -115,20 +116,11 @@ void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, bool 
           return skip_hidden && i >= 0 && i < S && hidden_[(ri + r) * S + i] &&
                  !(with_ends && matcher_.has_matches(ReverseIndex(ri + r, i)));
         };
-        if (skip_hidden) {  // a ruling with nothing left to visit: not even its line
-          int left = 0;
-          for (int i = with_ends ? -1 : 0; i < (with_ends ? S + 1 : S); ++i)
-            left += !skipped(i) && !(ends_matched_only && (i < 0 || i >= S) &&
-                                     !matcher_.has_matches(ReverseIndex(ri + r, i)));
-          if (left == 0) {
-            skipped_hidden_ += S;
-            continue;
-          }
-        }
         const double theta = gen.theta[r];
-        const Eigen::Matrix<double, 1, 6> dtheta =
-            (with_jacobian && options.use_sliding) ? SlidingThetaJacobian(cone, theta, world_from_cone, C) : zero;
-        const RulingLine line(cone, world_from_cone, theta);
+        // The ruling's line and sliding Jacobian, computed at its first visited point: a ruling with nothing left
+        // to visit computes neither.
+        std::optional<RulingLine> line;
+        Eigen::Matrix<double, 1, 6> dtheta = zero;
         for (int i = with_ends ? -1 : 0; i < (with_ends ? S + 1 : S); ++i) {
           // A ruling's end enters the cost only through its frozen reverse matches: skip the unmatched ones.
           if (ends_matched_only && (i < 0 || i >= S) && !matcher_.has_matches(ReverseIndex(ri + r, i))) continue;
@@ -136,10 +128,14 @@ void ContourFitProblem::ForEachPoint(const Pose& pose, bool with_jacobian, bool 
             ++skipped_hidden_;
             continue;
           }
+          if (!line) {
+            if (with_jacobian && options.use_sliding) dtheta = SlidingThetaJacobian(cone, theta, world_from_cone, C);
+            line.emplace(cone, world_from_cone, theta);
+          }
           const double z = i < 0 ? cone.z1 : i >= S ? cone.z2 : RulingSampleZ(cone, i, S);
           // Without the Jacobian (visibility updates, the LM's trial costs) the pixel alone; J stays zero.
-          if (!(with_jacobian ? RulingPointJacobian(line, cam, z, options.use_sliding, dtheta, &pixel, &J)
-                              : RulingPointPixel(line, cam, z, &pixel)))
+          if (!(with_jacobian ? RulingPointJacobian(*line, cam, z, options.use_sliding, dtheta, &pixel, &J)
+                              : RulingPointPixel(*line, cam, z, &pixel)))
             continue;
           fn(c, p, ri + r, i, theta, pixel, J);
         }

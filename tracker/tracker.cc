@@ -181,7 +181,11 @@ class TrackerImpl {
                         const std::string& what = "") const {
     if (!trace_alternatives) return;
     std::string history;
-    for (double r : s.rms_px_history) history += " " + std::to_string(r).substr(0, 6);
+    char value[32];
+    for (double r : s.rms_px_history) {
+      std::snprintf(value, sizeof value, " %.4f", r);
+      history += value;
+    }
     std::fprintf(stderr, "alt: frame %ld %s: rms %.4f -> %.4f px (%s), %d iterations%s%s, rms after each:%s\n",
                  track_calls - 1, kind, incumbent_px, alternative_px, alternative_px < incumbent_px ? "kept" : "lost",
                  s.iterations, what.empty() ? "" : ", ", what.c_str(), history.c_str());
@@ -532,16 +536,16 @@ FrameResult TrackerImpl::Track(const std::vector<cv::Mat>& masks) {
     Pose alt = start;
     std::fill(problem.active_parts.begin(), problem.active_parts.end(), false);
     for (int p : torso_parts) problem.active_parts[p] = true;
-    LmSummary s1 = lm.Solve(&problem, lo, torso_free, &alt);
+    const LmSummary s1 = lm.Solve(&problem, lo, torso_free, &alt);
     std::fill(problem.active_parts.begin(), problem.active_parts.end(), true);
     FitStats alt_st;
-    LmSummary s2 = lm.Solve(&problem, lo, {}, &alt, &alt_st);
+    const LmSummary s2 = lm.Solve(&problem, lo, {}, &alt, &alt_st);
     iterations += s1.iterations + s2.iterations;
     res.lm_solves += 2;
     res.coarse_to_fine = true;
-    s2.iterations += s1.iterations;
-    s2.rms_px_history.clear();  // two stages: no single history to print
-    TraceAlternative("coarse-to-fine", st.rms_px, alt_st.rms_px, s2);
+    LmSummary both;  // for the trace: the two stages' iterations, and no single history to print
+    both.iterations = s1.iterations + s2.iterations;
+    TraceAlternative("coarse-to-fine", st.rms_px, alt_st.rms_px, both);
     if (alt_st.rms_px < st.rms_px) {
       fitted = alt;
       st = alt_st;
