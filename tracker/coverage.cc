@@ -4,8 +4,24 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 
 namespace conetrack::tracker {
+namespace {
+constexpr int kBlock = 8;  // grid samples per block of Compute's background skip
+
+// Whether the n bytes at b (n a multiple of 8) are all 0.
+bool AllZero(const unsigned char* b, int n) {
+  std::uint64_t any = 0;
+  for (int k = 0; k < n; k += 8) {
+    std::uint64_t w;
+    std::memcpy(&w, b + k, 8);
+    any |= w;
+  }
+  return any == 0;
+}
+}  // namespace
 
 void SilhouetteCoverage::Compute(const PredictedSilhouettes& sil, const std::vector<cv::Mat>& masks, CoverageStats* out,
                                  const std::vector<bool>* use) {
@@ -43,18 +59,30 @@ void SilhouetteCoverage::Compute(const PredictedSilhouettes& sil, const std::vec
     long observed = 0, unexplained = 0, inter = 0, uni = 0;
     boxes_[c] = box;
     unexplained_[c].create(size, CV_8UC1);
+    // Most of the box is background in the mask and in both rasters: blocks of 8 grid samples whose mask bytes
+    // (all of them, the skipped ones between samples too) and raster bytes are all 0 add nothing to any count and
+    // are unexplained nowhere. The other blocks are counted sample by sample.
+    const int mask_bytes = mask.cols - box.x;  // the row's bytes from the box's left edge
     for (int j = 0; j < size.height; ++j) {
       const unsigned char* o = mask.ptr<unsigned char>(box.y + j * step) + box.x;
       const unsigned char* p = exact_.ptr<unsigned char>(j);
       const unsigned char* t = tolerant->ptr<unsigned char>(j);
       unsigned char* u = unexplained_[c].ptr<unsigned char>(j);
-      for (int i = 0; i < size.width; ++i) {
-        const bool ob = o[i * step] != 0, pr = p[i] != 0;
-        observed += ob;
-        u[i] = ob && !t[i];
-        unexplained += u[i];
-        inter += ob && pr;
-        uni += ob || pr;
+      for (int i0 = 0; i0 < size.width; i0 += kBlock) {
+        const int i1 = std::min(size.width, i0 + kBlock);
+        if (i1 - i0 == kBlock && (i0 + kBlock) * step <= mask_bytes && AllZero(p + i0, kBlock) &&
+            AllZero(t + i0, kBlock) && AllZero(o + i0 * step, kBlock * step)) {
+          std::memset(u + i0, 0, kBlock);
+          continue;
+        }
+        for (int i = i0; i < i1; ++i) {
+          const bool ob = o[i * step] != 0, pr = p[i] != 0;
+          observed += ob;
+          u[i] = ob && !t[i];
+          unexplained += u[i];
+          inter += ob && pr;
+          uni += ob || pr;
+        }
       }
     }
     out->observed_px_per_camera[c] = static_cast<int>(observed * step * step);

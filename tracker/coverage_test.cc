@@ -74,5 +74,65 @@ TEST(SilhouetteCoverage, ToleranceBandAbsorbsBoundaryNoise) {
   EXPECT_GT(without.unexplained, 0.02);
 }
 
+// Compute's counts and unexplained grids against a plain per-sample count over the same boxes and rasters, on
+// masks with speckle (blocks of the background skip that are not empty) and a body near the image's right edge
+// (boxes clipped there, blocks that would read past the row), for several steps and bands.
+TEST(SilhouetteCoverage, CountsEqualAPlainCountOfEverySample) {
+  Scene s;
+  Pose truth = ArmRaised(s.model);
+  truth.root_translation_m.x() += 2.2;  // towards the edge of some views
+  auto masks = s.Render(truth);
+  cv::RNG rng(7);
+  for (auto& m : masks)
+    for (int k = 0; k < 400; ++k) m.at<unsigned char>(rng.uniform(0, m.rows), rng.uniform(0, m.cols)) = 255;
+  Pose predicted = truth;
+  predicted.joint_angles_rad[s.model.DofIndex("l_thigh.flex")] = 0.4;
+  s.Predict(predicted);
+  int clipped_right = 0;
+  for (int step : {1, 2, 3}) {
+    for (double band : {0.0, 2.0}) {
+      CoverageOptions o;
+      o.step = step;
+      o.dilate_px = band;
+      SilhouetteCoverage cov(o);
+      CoverageStats st;
+      cov.Compute(s.sil, masks, &st);
+      const int r = static_cast<int>(std::lround(band / step));
+      for (size_t c = 0; c < masks.size(); ++c) {
+        const cv::Rect box = cov.UnexplainedBox(static_cast<int>(c));
+        ASSERT_GT(box.area(), 0);
+        clipped_right += box.x + box.width == masks[c].cols;
+        const cv::Size size((box.width + step - 1) / step, (box.height + step - 1) / step);
+        cv::Mat edges, exact, tolerant;
+        s.sil.Rasterise(static_cast<int>(c), nullptr, box.tl(), step, size, &edges,
+                        PredictedSilhouettes::RasterMode::kCentresAndEdges);
+        s.sil.Rasterise(static_cast<int>(c), nullptr, box.tl(), step, size, &exact,
+                        PredictedSilhouettes::RasterMode::kCentres);
+        tolerant = edges;
+        if (r > 0)
+          cv::dilate(edges, tolerant, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * r + 1, 2 * r + 1)));
+        long observed = 0, unexplained = 0, inter = 0, uni = 0, grid_mismatch = 0;
+        for (int j = 0; j < size.height; ++j)
+          for (int i = 0; i < size.width; ++i) {
+            const bool ob = masks[c].at<unsigned char>(box.y + j * step, box.x + i * step) != 0;
+            const bool pr = exact.at<unsigned char>(j, i) != 0, tol = tolerant.at<unsigned char>(j, i) != 0;
+            observed += ob;
+            unexplained += ob && !tol;
+            inter += ob && pr;
+            uni += ob || pr;
+            grid_mismatch += (cov.UnexplainedGrid(static_cast<int>(c)).at<unsigned char>(j, i) != 0) != (ob && !tol);
+          }
+        SCOPED_TRACE("step " + std::to_string(step) + " band " + std::to_string(band) + " camera " +
+                     std::to_string(c));
+        EXPECT_EQ(grid_mismatch, 0);
+        EXPECT_EQ(st.observed_px_per_camera[c], observed * step * step);
+        EXPECT_EQ(st.iou_per_camera[c], static_cast<double>(inter) / uni);
+        EXPECT_EQ(st.unexplained_per_camera[c], static_cast<double>(unexplained) / observed);
+      }
+    }
+  }
+  EXPECT_GT(clipped_right, 0);  // the edge case was exercised
+}
+
 }  // namespace
 }  // namespace conetrack::tracker

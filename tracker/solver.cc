@@ -77,9 +77,15 @@ ContourFitProblem::ContourFitProblem(const BodyModel& model, const calib::Rig& r
   hidden_.assign(Ncam * P * 2 * 64, 0);  // resized to the real S on use
 }
 
+// |a - b| reduced to [0, pi]: |remainder(a - b, 2 pi)|, without the library call for |a - b| < 3 pi (the rulings'
+// angles lie in (-2 pi, 2 pi]). Up to pi the remainder is the difference itself (at pi too: the quotient 0.5
+// rounds to the even 0); above, up to 3 pi, it is |a - b| - 2 pi, a subtraction that is exact (Sterbenz: within
+// a factor 2 of 2 pi). The second bound stays clear of 3 pi, where the quotient rounds to 2.
 static double AngleDistance(double a, double b) {
-  const double d = std::remainder(a - b, 2 * M_PI);
-  return std::abs(d);
+  const double d = std::abs(a - b);
+  if (d <= M_PI) return d;
+  if (d < 3 * M_PI - 1e-9) return std::abs(d - 2 * M_PI);
+  return std::abs(std::remainder(d, 2 * M_PI));
 }
 
 template <typename PointFn>

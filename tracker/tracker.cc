@@ -412,9 +412,11 @@ bool TrackerImpl::RefitFrom(const Pose& from, const std::vector<cv::Mat>& masks,
     return true;
   }
   if (restore) {
+    // The problem's hidden points and reverse matches stay those of the comparison above (on the alternative's
+    // images): whatever uses the problem next (a solve, the coverage recovery, the next frame) starts with an
+    // UpdateVisibility of its own, which depends on the pose, the images and the outlines only.
     std::swap(images, saved_images);
     std::swap(outlines, saved_outlines);
-    problem.UpdateVisibility(*fitted);
   }
   return false;
 }
