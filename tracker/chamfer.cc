@@ -126,7 +126,7 @@ const cv::Mat& DistanceImage::distance() const {
 
 bool DistanceImage::Lookup(double x, double y, double* value, Eigen::Vector2d* gradient) const {
   const double lx = x - roi_.x, ly = y - roi_.y;
-  if (!(lx >= 0 && ly >= 0 && lx < roi_.width - 1 && ly < roi_.height - 1)) {
+  if (!Inside(x, y)) {
     *value = outside_value;
     if (gradient) gradient->setZero();
     return false;

@@ -78,6 +78,12 @@ class DistanceImage {
   // Distance (pixels) at an image point, with d value / d (x, y). Returns false (and
   // value = outside_value, zero gradient) outside the computed region.
   bool Lookup(double x, double y, double* value, Eigen::Vector2d* gradient) const;
+  // Whether Lookup(x, y) would return true (the point's four pixels are inside the region), without computing or
+  // caching any distance.
+  bool Inside(double x, double y) const {
+    const double lx = x - roi_.x, ly = y - roi_.y;
+    return lx >= 0 && ly >= 0 && lx < roi_.width - 1 && ly < roi_.height - 1;
+  }
 
   // The whole distance image (CV_32FC1, roi size): every pixel not yet read is computed first.
   const cv::Mat& distance() const;

@@ -237,8 +237,6 @@ void ContourFitProblem::UpdateVisibility(const Pose& pose) {
     if (!options.visibility) EnsureSilhouettes(pose);  // the caps' own-outline test needs them
   }
   int forward_points = 0;
-  Eigen::Vector2d grad;
-  double d;
   ForEachPoint(pose, false, reverse, reverse, [&](int c, int p, int ri, int i, double theta, const Eigen::Vector2d& pixel,
                                                   const Eigen::Matrix<double, 2, 6>&) {
     ruling_theta_[ri] = theta;
@@ -249,7 +247,7 @@ void ContourFitProblem::UpdateVisibility(const Pose& pose) {
           options.visibility && silhouettes_.Hidden(c, p, pixel, -options.visibility_margin_px, &occluders);
       hidden_[ri * S + i] = hidden ? 1 : 0;
       forward_visible = !hidden && -options.visibility_margin_px <= kReverseMarginPx;
-      if (reverse && !hidden && active_parts[p] && images_ && (*images_)[c].Lookup(pixel.x(), pixel.y(), &d, &grad))
+      if (reverse && !hidden && active_parts[p] && images_ && (*images_)[c].Inside(pixel.x(), pixel.y()))
         ++forward_points;
     }
     // The observed outline of the union is made of the parts' outlines where they are not inside another part:
