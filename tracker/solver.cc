@@ -241,23 +241,34 @@ void ContourFitProblem::UpdateVisibility(const Pose& pose) {
                                                   const Eigen::Matrix<double, 2, 6>&) {
     ruling_theta_[ri] = theta;
     ruling_theta_valid_[ri] = 1;
-    bool forward_visible = false;
+    // The observed outline of the union is made of the parts' outlines where they are not inside another part:
+    // the reverse term's visibility has no contact margin (0.5 px of tolerance instead). When the forward margin
+    // hides more (-visibility_margin_px <= kReverseMarginPx, the default), both tests are one pass
+    // (HiddenAtTwoMargins), and a point the forward test leaves visible is visible to the reverse term too.
+    const double forward_margin = -options.visibility_margin_px;
+    const bool nested = forward_margin <= kReverseMarginPx;
+    bool reverse_visible = !options.visibility;
     if (i >= 0 && i < S) {  // a forward sample (k = -1, S: the ruling's ends, reverse term only)
-      const bool hidden =
-          options.visibility && silhouettes_.Hidden(c, p, pixel, -options.visibility_margin_px, &occluders);
+      bool hidden = false;
+      if (options.visibility) {
+        if (reverse && nested) {
+          bool reverse_hidden;
+          hidden = silhouettes_.HiddenAtTwoMargins(c, p, pixel, forward_margin, kReverseMarginPx, &occluders,
+                                                   &reverse_hidden);
+          reverse_visible = !reverse_hidden;
+        } else {
+          hidden = silhouettes_.Hidden(c, p, pixel, forward_margin, &occluders);
+          reverse_visible = reverse_visible || (!hidden && nested) ||
+                            (reverse && !silhouettes_.Hidden(c, p, pixel, kReverseMarginPx, &occluders));
+        }
+      }
       hidden_[ri * S + i] = hidden ? 1 : 0;
-      forward_visible = !hidden && -options.visibility_margin_px <= kReverseMarginPx;
       if (reverse && !hidden && active_parts[p] && images_ && (*images_)[c].Inside(pixel.x(), pixel.y()))
         ++forward_points;
+    } else if (options.visibility) {
+      reverse_visible = !silhouettes_.Hidden(c, p, pixel, kReverseMarginPx, &occluders);
     }
-    // The observed outline of the union is made of the parts' outlines where they are not inside another part:
-    // the reverse term's visibility has no contact margin (0.5 px of tolerance instead). A point not hidden with
-    // the forward margin (-visibility_margin_px <= kReverseMarginPx: a larger hiding region, same cap test) is
-    // not hidden here either, so the second test is only needed for the points the forward test hides.
-    if (reverse)
-      matcher_.SetPoint(ReverseIndex(ri, i), pixel,
-                        !options.visibility || forward_visible ||
-                            !silhouettes_.Hidden(c, p, pixel, kReverseMarginPx, &occluders));
+    if (reverse) matcher_.SetPoint(ReverseIndex(ri, i), pixel, reverse_visible);
   });
   if (reverse) {
     // Cap points on the outer outline of the part's own polygon (not seen through it), not hidden by others.

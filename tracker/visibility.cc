@@ -170,11 +170,10 @@ void PredictedSilhouettes::BuildGrids() {
   }
 }
 
-bool PredictedSilhouettes::Hidden(int cam, int part, const Eigen::Vector2d& pixel, double margin,
-                                  const std::vector<bool>* occluders, double cap_margin) const {
-  const int base = cam * num_parts_;
-  // Whether another part q (an occluder, when a list is given) holds the pixel by more than the margin.
-  auto hides = [&](int q) { return (!occluders || (*occluders)[q]) && hull_[base + q].InsideBy(pixel, margin); };
+template <typename Fn>
+bool PredictedSilhouettes::ForEachCandidateOccluder(int cam, int part, const Eigen::Vector2d& pixel, double margin,
+                                                    const std::vector<bool>* occluders, Fn&& fn) const {
+  auto visit = [&](int q) { return (!occluders || (*occluders)[q]) && fn(q); };
   const PartGrid* g = grid_on_ ? &grids_[cam] : nullptr;
   // The grid answers for margins >= -kGridSlackPx and finite pixels (a NaN pixel passes every test of InsideBy).
   if (g && g->width >= 0 && margin >= -kGridSlackPx && std::isfinite(pixel.x()) && std::isfinite(pixel.y())) {
@@ -183,13 +182,53 @@ bool PredictedSilhouettes::Hidden(int cam, int part, const Eigen::Vector2d& pixe
     if (fx >= 0 && fy >= 0 && fx < g->width && fy < g->height) {
       uint64_t set = cells_[g->first + static_cast<size_t>(fy) * g->width + static_cast<size_t>(fx)];
       for (set &= ~(uint64_t{1} << part); set; set &= set - 1)
-        if (hides(__builtin_ctzll(set))) return true;
+        if (visit(__builtin_ctzll(set))) return true;
     }
   } else {
     for (int q = 0; q < num_parts_; ++q)
-      if (q != part && hides(q)) return true;
+      if (q != part && visit(q)) return true;
   }
+  return false;
+}
+
+bool PredictedSilhouettes::Hidden(int cam, int part, const Eigen::Vector2d& pixel, double margin,
+                                  const std::vector<bool>* occluders, double cap_margin) const {
+  const int base = cam * num_parts_;
+  // Whether another part q (an occluder, when a list is given) holds the pixel by more than the margin.
+  if (ForEachCandidateOccluder(cam, part, pixel, margin, occluders,
+                               [&](int q) { return hull_[base + q].InsideBy(pixel, margin); }))
+    return true;
   return cap1_[base + part].InsideBy(pixel, cap_margin) || cap2_[base + part].InsideBy(pixel, cap_margin);
+}
+
+bool PredictedSilhouettes::HiddenAtTwoMargins(int cam, int part, const Eigen::Vector2d& pixel, double lo, double hi,
+                                              const std::vector<bool>* occluders, bool* hidden_hi,
+                                              double cap_margin) const {
+  const int base = cam * num_parts_;
+  const Eigen::Vector2d& p = pixel;
+  bool hidden_lo = false;
+  // Each candidate polygon: ConvexPolygon::InsideBy at both margins, sharing the edge loop (an edge at depth <= lo
+  // is <= hi too); once the smaller margin is decided, InsideBy at the larger one alone. Stops at a polygon that
+  // holds the pixel by more than hi: both are decided.
+  *hidden_hi = ForEachCandidateOccluder(cam, part, pixel, lo, occluders, [&](int q) {
+    const ConvexPolygon& h = hull_[base + q];
+    if (hidden_lo) return h.InsideBy(p, hi);
+    if (h.num_vertices < 3) return false;
+    if (p.x() < h.min_x + lo || p.x() > h.max_x - lo || p.y() < h.min_y + lo || p.y() > h.max_y - lo) return false;
+    bool in_hi = !(p.x() < h.min_x + hi || p.x() > h.max_x - hi || p.y() < h.min_y + hi || p.y() > h.max_y - hi);
+    for (int i = 0; i < h.num_vertices; ++i) {
+      const Eigen::Vector3d& e = h.edges[i];
+      const double depth = e.x() * p.x() + e.y() * p.y() - e.z();
+      if (depth <= lo) return false;
+      if (depth <= hi) in_hi = false;
+    }
+    hidden_lo = true;
+    return in_hi;
+  });
+  if (*hidden_hi) return true;
+  if (cap1_[base + part].InsideBy(pixel, cap_margin) || cap2_[base + part].InsideBy(pixel, cap_margin))
+    return *hidden_hi = true;
+  return hidden_lo;
 }
 
 cv::Rect PredictedSilhouettes::BoundingBox(int cam, const std::vector<bool>* use) const {

@@ -64,6 +64,11 @@ class PredictedSilhouettes {
   // than cap_margin_px.
   bool Hidden(int cam, int part, const Eigen::Vector2d& pixel, double margin_px,
               const std::vector<bool>* occluders = nullptr, double cap_margin_px = 1.0) const;
+  // Hidden() at two margins in one pass, margin_lo_px <= margin_hi_px: returns Hidden(..., margin_lo_px, ...) and
+  // sets *hidden_hi to Hidden(..., margin_hi_px, ...) (the same occluders and cap margin). Hidden at the larger
+  // margin implies hidden at the smaller one, so the polygons are scanned once for both.
+  bool HiddenAtTwoMargins(int cam, int part, const Eigen::Vector2d& pixel, double margin_lo_px, double margin_hi_px,
+                          const std::vector<bool>* occluders, bool* hidden_hi, double cap_margin_px = 1.0) const;
   const ConvexPolygon& PartPolygon(int cam, int part) const { return hull_[Index(cam, part)]; }
   // The polygon of the part's end cap at z1 (end 0) or z2 (end 1).
   const ConvexPolygon& CapPolygon(int cam, int part, int end) const {
@@ -96,6 +101,12 @@ class PredictedSilhouettes {
     size_t first = 0;  // cell (i, j) is cells_[first + j * width + i]
   };
   void BuildGrids();
+  // Calls fn(q) for the candidate occluders of `part`'s point at `pixel` in camera `cam` that the occluder list
+  // allows, for margins >= margin_px (the grid's cell, or every other part), until fn returns true; returns
+  // whether it did.
+  template <typename Fn>
+  bool ForEachCandidateOccluder(int cam, int part, const Eigen::Vector2d& pixel, double margin_px,
+                                const std::vector<bool>* occluders, Fn&& fn) const;
   int samples_;
   int num_cameras_ = 0, num_parts_ = 0;
   std::vector<ConvexPolygon> hull_, cap1_, cap2_;

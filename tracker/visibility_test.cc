@@ -1,6 +1,7 @@
 // PredictedSilhouettes::Hidden against the plain definition: inside another (occluding) part's polygon by more
 // than the margin, or inside one of the part's own caps. Hidden looks up its candidate occluders in a per-camera
-// grid of part boxes; these tests check that it gives the same answer as testing every part.
+// grid of part boxes; these tests check that it gives the same answer as testing every part, and that
+// HiddenAtTwoMargins gives Hidden's answers at both of its margins.
 #include "tracker/visibility.h"
 
 #include <gtest/gtest.h>
@@ -71,6 +72,15 @@ TEST(PredictedSilhouettes, HiddenIsTheTestOfEveryPart) {
                 << " margin " << m;
             hidden += expected;
             ++tested;
+            // The one-pass test at two margins, against the definition at each (every pair lo <= hi).
+            for (double hi : margins) {
+              if (hi < m) continue;
+              bool hidden_hi = !expected;  // overwritten
+              ASSERT_EQ(scene.sil.HiddenAtTwoMargins(c, part, px, m, hi, occ, &hidden_hi, 1.0), expected)
+                  << "trial " << trial << " camera " << c << " part " << part << " margins " << m << ", " << hi;
+              ASSERT_EQ(hidden_hi, HiddenByDefinition(scene.sil, c, part, px, hi, occ, 1.0))
+                  << "trial " << trial << " camera " << c << " part " << part << " margins " << m << ", " << hi;
+            }
           }
       }
     }
@@ -85,8 +95,13 @@ TEST(PredictedSilhouettes, HiddenOfANanPixelIsTheTestOfEveryPart) {
   scene.Predict(Pose::Zero(scene.model));
   const double nan = std::numeric_limits<double>::quiet_NaN();
   for (const Eigen::Vector2d& px : {Eigen::Vector2d(nan, 300), Eigen::Vector2d(400, nan)})
-    for (int part = 0; part < scene.model.num_parts(); ++part)
+    for (int part = 0; part < scene.model.num_parts(); ++part) {
       EXPECT_EQ(scene.sil.Hidden(0, part, px, -2.0), HiddenByDefinition(scene.sil, 0, part, px, -2.0, nullptr, 1.0));
+      bool hidden_hi = false;
+      EXPECT_EQ(scene.sil.HiddenAtTwoMargins(0, part, px, -2.0, 0.5, nullptr, &hidden_hi),
+                HiddenByDefinition(scene.sil, 0, part, px, -2.0, nullptr, 1.0));
+      EXPECT_EQ(hidden_hi, HiddenByDefinition(scene.sil, 0, part, px, 0.5, nullptr, 1.0));
+    }
 }
 
 // Rasterise against its definition: a grid pixel is set exactly when its centre (offset + step * (i, j)) lies in
