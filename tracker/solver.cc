@@ -25,36 +25,6 @@ ContourFitOptions ContourFitOptionsFrom(const TrackerOptions& options) {
   return o;
 }
 
-double RobustRho(RobustLoss loss, double c, double r, double* w) {
-  const double a = std::abs(r);
-  switch (loss) {
-    case RobustLoss::kNone:
-      *w = 1;
-      return r * r;
-    case RobustLoss::kHuber:
-      if (a <= c) {
-        *w = 1;
-        return r * r;
-      }
-      *w = c / a;
-      return 2 * c * a - c * c;
-    case RobustLoss::kCauchy: {
-      const double q = r * r / (c * c);
-      *w = 1.0 / (1.0 + q);
-      return c * c * std::log1p(q);
-    }
-    case RobustLoss::kTruncated:
-      if (a <= c) {
-        *w = 1;
-        return r * r;
-      }
-      *w = 0;
-      return c * c;
-  }
-  *w = 1;
-  return r * r;
-}
-
 ContourFitProblem::ContourFitProblem(const BodyModel& model, const calib::Rig& rig)
     : model_(model), rig_(rig), fk_(model) {
   const int P = model.num_parts(), Ncam = static_cast<int>(rig.cameras.size());

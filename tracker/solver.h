@@ -44,6 +44,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <cmath>
 #include <vector>
 
 #include "calib/camera.h"
@@ -71,8 +72,36 @@ struct ContourFitOptions {
 // The contour-fit settings of a tracker's options (sliding term, visibility test, sampling, robust loss).
 ContourFitOptions ContourFitOptionsFrom(const TrackerOptions& options);
 
-// Robust loss rho(r) (so that the cost is 1/2 sum rho) and its IRLS weight rho'(r) / (2 r).
-double RobustRho(RobustLoss loss, double cap, double r, double* weight);
+// Robust loss rho(r) (so that the cost is 1/2 sum rho) and its IRLS weight rho'(r) / (2 r); c is the loss's scale.
+inline double RobustRho(RobustLoss loss, double c, double r, double* w) {  // inline: once per residual
+  const double a = std::abs(r);
+  switch (loss) {
+    case RobustLoss::kNone:
+      *w = 1;
+      return r * r;
+    case RobustLoss::kHuber:
+      if (a <= c) {
+        *w = 1;
+        return r * r;
+      }
+      *w = c / a;
+      return 2 * c * a - c * c;
+    case RobustLoss::kCauchy: {
+      const double q = r * r / (c * c);
+      *w = 1.0 / (1.0 + q);
+      return c * c * std::log1p(q);
+    }
+    case RobustLoss::kTruncated:
+      if (a <= c) {
+        *w = 1;
+        return r * r;
+      }
+      *w = 0;
+      return c * c;
+  }
+  *w = 1;
+  return r * r;
+}
 
 struct FitStats {
   double cost = 0;                         // 1/2 sum rho(D_j) (+ the reverse cost when on)
