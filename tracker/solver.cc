@@ -228,7 +228,7 @@ void ContourFitProblem::UpdateVisibility(const Pose& pose) {
           reverse_visible = !reverse_hidden;
         } else {
           hidden = silhouettes_.Hidden(c, p, pixel, forward_margin, &occluders);
-          reverse_visible = reverse_visible || (!hidden && nested) ||
+          reverse_visible = (!hidden && nested) ||
                             (reverse && !silhouettes_.Hidden(c, p, pixel, kReverseMarginPx, &occluders));
         }
       }
