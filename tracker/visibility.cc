@@ -205,24 +205,14 @@ bool PredictedSilhouettes::HiddenAtTwoMargins(int cam, int part, const Eigen::Ve
                                               const std::vector<bool>* occluders, bool* hidden_hi,
                                               double cap_margin) const {
   const int base = cam * num_parts_;
-  const Eigen::Vector2d& p = pixel;
   bool hidden_lo = false;
-  // Each candidate polygon: ConvexPolygon::InsideBy at both margins, sharing the edge loop (an edge at depth <= lo
-  // is <= hi too); once the smaller margin is decided, InsideBy at the larger one alone. Stops at a polygon that
-  // holds the pixel by more than hi: both are decided.
+  // Each candidate polygon at both margins in one pass; once the smaller margin is decided, at the larger one
+  // alone. Stops at a polygon that holds the pixel by more than hi: both are decided.
   *hidden_hi = ForEachCandidateOccluder(cam, part, pixel, lo, occluders, [&](int q) {
     const ConvexPolygon& h = hull_[base + q];
-    if (hidden_lo) return h.InsideBy(p, hi);
-    if (h.num_vertices < 3) return false;
-    if (p.x() < h.min_x + lo || p.x() > h.max_x - lo || p.y() < h.min_y + lo || p.y() > h.max_y - lo) return false;
-    bool in_hi = !(p.x() < h.min_x + hi || p.x() > h.max_x - hi || p.y() < h.min_y + hi || p.y() > h.max_y - hi);
-    for (int i = 0; i < h.num_vertices; ++i) {
-      const Eigen::Vector3d& e = h.edges[i];
-      const double depth = e.x() * p.x() + e.y() * p.y() - e.z();
-      if (depth <= lo) return false;
-      if (depth <= hi) in_hi = false;
-    }
-    hidden_lo = true;
+    if (hidden_lo) return h.InsideBy(pixel, hi);
+    bool in_hi;
+    hidden_lo = h.InsideByTwoMargins(pixel, lo, hi, &in_hi);
     return in_hi;
   });
   if (*hidden_hi) return true;

@@ -50,6 +50,22 @@ struct ConvexPolygon {
     }
     return true;
   }
+  // InsideBy(p, lo), and *inside_hi = InsideBy(p, hi), in one pass over the edges (lo <= hi: an edge at depth
+  // <= lo is at depth <= hi too, and a box test that fails at lo fails at hi).
+  bool InsideByTwoMargins(const Eigen::Vector2d& p, double lo, double hi, bool* inside_hi) const {
+    *inside_hi = false;
+    if (num_vertices < 3) return false;
+    if (p.x() < min_x + lo || p.x() > max_x - lo || p.y() < min_y + lo || p.y() > max_y - lo) return false;
+    bool in_hi = !(p.x() < min_x + hi || p.x() > max_x - hi || p.y() < min_y + hi || p.y() > max_y - hi);
+    for (int i = 0; i < num_vertices; ++i) {
+      const Eigen::Vector3d& e = edges[i];
+      const double depth = e.x() * p.x() + e.y() * p.y() - e.z();
+      if (depth <= lo) return false;
+      if (depth <= hi) in_hi = false;
+    }
+    *inside_hi = in_hi;
+    return true;
+  }
 };
 
 class PredictedSilhouettes {
