@@ -4,9 +4,9 @@
 #include <array>
 #include <cassert>
 #include <cmath>
-#include <optional>
 #include <cstdio>
 #include <cstdlib>
+#include <optional>
 
 #include "tracker/extremal_contour.h"
 
@@ -207,16 +207,16 @@ void ContourFitProblem::UpdateVisibility(const Pose& pose) {
     if (!options.visibility) EnsureSilhouettes(pose);  // the caps' own-outline test needs them
   }
   int forward_points = 0;
+  // The observed outline of the union is made of the parts' outlines where they are not inside another part: the
+  // reverse term's visibility has no contact margin (0.5 px of tolerance instead). When the forward margin hides
+  // more (-visibility_margin_px <= kReverseMarginPx, the default), both tests are one pass (HiddenAtTwoMargins),
+  // and a point the forward test leaves visible is visible to the reverse term too.
+  const double forward_margin = -options.visibility_margin_px;
+  const bool nested = forward_margin <= kReverseMarginPx;
   ForEachPoint(pose, false, reverse, reverse, [&](int c, int p, int ri, int i, double theta, const Eigen::Vector2d& pixel,
                                                   const Eigen::Matrix<double, 2, 6>&) {
     ruling_theta_[ri] = theta;
     ruling_theta_valid_[ri] = 1;
-    // The observed outline of the union is made of the parts' outlines where they are not inside another part:
-    // the reverse term's visibility has no contact margin (0.5 px of tolerance instead). When the forward margin
-    // hides more (-visibility_margin_px <= kReverseMarginPx, the default), both tests are one pass
-    // (HiddenAtTwoMargins), and a point the forward test leaves visible is visible to the reverse term too.
-    const double forward_margin = -options.visibility_margin_px;
-    const bool nested = forward_margin <= kReverseMarginPx;
     bool reverse_visible = !options.visibility;
     if (i >= 0 && i < S) {  // a forward sample (k = -1, S: the ruling's ends, reverse term only)
       bool hidden = false;

@@ -198,7 +198,7 @@ bool PredictedSilhouettes::Hidden(int cam, int part, const Eigen::Vector2d& pixe
   if (ForEachCandidateOccluder(cam, part, pixel, margin, occluders,
                                [&](int q) { return hull_[base + q].InsideBy(pixel, margin); }))
     return true;
-  return cap1_[base + part].InsideBy(pixel, cap_margin) || cap2_[base + part].InsideBy(pixel, cap_margin);
+  return InOwnCap(cam, part, pixel, cap_margin);
 }
 
 bool PredictedSilhouettes::HiddenAtTwoMargins(int cam, int part, const Eigen::Vector2d& pixel, double lo, double hi,
@@ -216,8 +216,7 @@ bool PredictedSilhouettes::HiddenAtTwoMargins(int cam, int part, const Eigen::Ve
     return in_hi;
   });
   if (*hidden_hi) return true;
-  if (cap1_[base + part].InsideBy(pixel, cap_margin) || cap2_[base + part].InsideBy(pixel, cap_margin))
-    return *hidden_hi = true;
+  if (InOwnCap(cam, part, pixel, cap_margin)) return *hidden_hi = true;
   return hidden_lo;
 }
 

@@ -117,6 +117,11 @@ class PredictedSilhouettes {
     size_t first = 0;  // cell (i, j) is cells_[first + j * width + i]
   };
   void BuildGrids();
+  // Hidden()'s own-cap test: the pixel inside one of the part's end caps by more than cap_margin_px.
+  bool InOwnCap(int cam, int part, const Eigen::Vector2d& pixel, double cap_margin_px) const {
+    const int i = Index(cam, part);
+    return cap1_[i].InsideBy(pixel, cap_margin_px) || cap2_[i].InsideBy(pixel, cap_margin_px);
+  }
   // Calls fn(q) for the candidate occluders of `part`'s point at `pixel` in camera `cam` that the occluder list
   // allows, for margins >= margin_px (the grid's cell, or every other part), until fn returns true; returns
   // whether it did.
