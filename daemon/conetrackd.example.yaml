@@ -20,12 +20,20 @@ rig:
   # Real cameras, one entry per camera, in the calibration file's order.
   # driver: synthetic | aravis (GigE/USB3 Vision) | dc1394 (FireWire) | video (file)
   # id: the device id (Aravis device id, dc1394 GUID) or the video file.
-  # settings: driver settings passed as strings (exposure_us, gain_db, ...).
+  # settings: driver settings passed as strings (exposure_us, gain_db, ...; video: paced, loop).
+  # background: video driver only, every camera or none: a video / image / image sequence of the empty
+  #   scene, learnt as the background instead of the first frame sets (recordings that show the subject
+  #   from their first frame; daemon/README.md "Recorded videos as cameras").
   cameras: []
   #  - name: cam0
   #    driver: aravis
   #    id: "Basler-21234567"
   #    settings: {exposure_us: 4000, gain_db: 0, pixel_format: Mono8}
+  #  - name: cam1
+  #    driver: video
+  #    id: /data/take1/cam1/video.avi
+  #    background: /data/take1/cam1/background.avi
+  #    settings: {paced: false}
 
 trigger:
   mode: software          # software (a timer) | gpio (a libgpiod output line) | free_run

@@ -132,8 +132,12 @@ int main(int argc, char** argv) {
   std::printf("  stop:          %s\n", frames > 0 ? ("after " + std::to_string(frames) + " frame sets").c_str()
                                        : duration > 0 ? ("after " + std::to_string(duration) + " s").c_str()
                                                       : "Ctrl-C or SIGTERM");
-  std::printf("conetrackd: learning the background from the first %d frame sets (the scene must be empty)\n",
-              config.silhouette.background_frames);
+  if (pipeline.background_from_files())
+    std::printf("conetrackd: background learnt from the cameras' background files (%d frames each); tracking\n",
+                config.silhouette.background_frames);
+  else
+    std::printf("conetrackd: learning the background from the first %d frame sets (the scene must be empty)\n",
+                config.silhouette.background_frames);
   std::fflush(stdout);
   notifier.Ready("learning the background");
   // --frames counts from the moment the background is learnt (state

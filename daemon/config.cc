@@ -137,6 +137,12 @@ void ParseCameras(const YAML::Node& list, const std::string& source, RigConfig* 
     c.Read("name", &cam.name);
     c.ReadChoice("driver", &cam.driver, {"synthetic", "aravis", "dc1394", "video"});
     c.Read("id", &cam.id);
+    c.Read("background", &cam.background);
+    if (!cam.background.empty() && cam.driver != "video")
+      c.Fail(list[i], path + ".background", "no background file for driver " + cam.driver +
+                                                " (background files are for the video driver; live cameras learn "
+                                                "the empty scene at start-up)",
+             "'" + cam.background + "'");
     YAML::Node s = c.Get("settings");
     if (s) {
       if (!s.IsMap()) c.Fail(s, path + ".settings", "a mapping of driver settings", Section::Describe(s));
@@ -152,6 +158,13 @@ void ParseCameras(const YAML::Node& list, const std::string& source, RigConfig* 
     c.CheckUnknown();
     rig->cameras.push_back(cam);
   }
+  // Background files for some cameras only would learn the others from frames that show the subject.
+  for (std::size_t i = 0; i < rig->cameras.size(); ++i)
+    if (rig->cameras[i].background.empty() != rig->cameras[0].background.empty()) {
+      const std::size_t missing = rig->cameras[i].background.empty() ? i : 0;
+      parent->Fail(list[missing], "rig.cameras[" + std::to_string(missing) + "].background",
+                   "a background file for every camera or for none", "none for " + rig->cameras[missing].name);
+    }
 }
 
 }  // namespace
@@ -390,6 +403,7 @@ std::string ConfigToYaml(const DaemonConfig& c) {
     for (const auto& cam : c.rig.cameras) {
       e << YAML::BeginMap << YAML::Key << "name" << YAML::Value << cam.name << YAML::Key << "driver" << YAML::Value
         << cam.driver << YAML::Key << "id" << YAML::Value << cam.id;
+      if (!cam.background.empty()) e << YAML::Key << "background" << YAML::Value << cam.background;
       if (!cam.settings.empty()) {
         e << YAML::Key << "settings" << YAML::Value << YAML::BeginMap;
         for (const auto& [k, v] : cam.settings) e << YAML::Key << k << YAML::Value << v;

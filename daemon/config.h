@@ -34,6 +34,10 @@ struct CameraConfig {
   std::string driver = "synthetic";              // synthetic | aravis | dc1394 | video
   std::string id;                                // driver-specific device id / file
   std::map<std::string, std::string> settings;   // driver settings (exposure_us, gain_db, ...)
+  // Video driver only: a recording of the empty scene (video file, image or image-sequence pattern, as `id`)
+  // learnt as this camera's background instead of the first frame sets of `id`, for recordings whose subject is
+  // in view from the first frame (e.g. ../shared/data/utrecht/camN/background.avi). Every camera or none.
+  std::string background;
 };
 
 struct SimulationConfig {

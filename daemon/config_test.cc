@@ -136,6 +136,31 @@ TEST(Config, RealCamerasNeedIdAndCalibration) {
   EXPECT_NE(e.find("unique"), std::string::npos) << e;
 }
 
+TEST(Config, BackgroundFilesAreForVideoCamerasAllOrNone) {
+  const std::string head = "rig:\n  calibration: r.yaml\n  cameras:\n";
+  DaemonConfig c = ParseConfig(head + "    - {name: a, driver: video, id: a.avi, background: a_bg.avi}\n"
+                                      "    - {name: b, driver: video, id: b_%03d.png, background: b_bg.png}\n",
+                               "test.yaml");
+  ASSERT_EQ(c.rig.cameras.size(), 2u);
+  EXPECT_EQ(c.rig.cameras[0].background, "a_bg.avi");
+  EXPECT_EQ(c.rig.cameras[1].background, "b_bg.png");
+  const DaemonConfig d = ParseConfig(ConfigToYaml(c), "roundtrip");
+  EXPECT_EQ(d.rig.cameras[1].background, "b_bg.png");
+  // Not for live cameras.
+  std::string e = ErrorOf(head + "    - {name: a, driver: aravis, id: x, background: a_bg.avi}\n");
+  EXPECT_NE(e.find("test.yaml:4: key 'rig.cameras[0].background'"), std::string::npos) << e;
+  EXPECT_NE(e.find("video driver"), std::string::npos) << e;
+  // Every camera or none: the camera without one is named.
+  e = ErrorOf(head + "    - {name: a, driver: video, id: a.avi, background: a_bg.avi}\n"
+                     "    - {name: b, driver: video, id: b.avi}\n");
+  EXPECT_NE(e.find("rig.cameras[1].background"), std::string::npos) << e;
+  EXPECT_NE(e.find("every camera or for none"), std::string::npos) << e;
+  EXPECT_NE(e.find("none for b"), std::string::npos) << e;
+  e = ErrorOf(head + "    - {name: a, driver: video, id: a.avi}\n"
+                     "    - {name: b, driver: video, id: b.avi, background: b_bg.avi}\n");
+  EXPECT_NE(e.find("rig.cameras[0].background"), std::string::npos) << e;
+}
+
 TEST(Config, MissingFile) {
   try {
     LoadConfigFile("/nonexistent/conetrackd.yaml");

@@ -18,7 +18,7 @@ const std::map<std::string, CommandSpec>& Commands() {
       {"status", {{}, {}, "per-camera fps and drops, queues, latency, tracker, accuracy, recording, disk"}},
       {"record.start", {{"name"}, {"raw_frames"}, "start recording session <name> (raw frames + poses) in recording.directory"}},
       {"record.stop", {{}, {}, "stop the recording (files flushed and closed)"}},
-      {"background.relearn", {{}, {}, "learn the background again from the next frame sets (empty the scene first)"}},
+      {"background.relearn", {{}, {}, "learn the background again from the next frame sets (empty the scene first), or from the background files"}},
       {"tracker.reinit", {{}, {}, "forget the track and re-initialise from the silhouettes"}},
       {"config.reload", {{}, {}, "re-read the configuration file; apply what can change live"}},
       {"help", {{}, {}, "this list"}},
@@ -83,11 +83,13 @@ ControlServer::Handler MakeControlHandler(Pipeline* pipeline, std::function<nloh
               {"files", pipeline->last_recording_files()}};
     }
     if (cmd == "background.relearn") {
-      pipeline->RelearnBackground();
+      std::string error;
+      if (!pipeline->RelearnBackground(&error)) return Fail(error);
+      const std::string n = std::to_string(pipeline->config().silhouette.background_frames);
       return {{"ok", true},
-              {"message", "learning the background from the next " +
-                              std::to_string(pipeline->config().silhouette.background_frames) +
-                              " frame sets; keep the scene empty"}};
+              {"message", pipeline->background_from_files()
+                              ? "learning the background again from the background files (" + n + " frames each)"
+                              : "learning the background from the next " + n + " frame sets; keep the scene empty"}};
     }
     if (cmd == "tracker.reinit") {
       pipeline->ReinitialiseTracker();

@@ -88,6 +88,21 @@ bool Pipeline::Start(std::string* error) {
     silhouettes_.FinishLearning();
     background_sets_ = options_.replay->initial_background;
     state_ = "running";
+  } else if (options_.background_loader) {
+    std::vector<FrameSetPtr> sets;
+    try {
+      sets = options_.background_loader(config_.silhouette.background_frames);
+    } catch (const std::exception& e) {
+      *error = e.what();
+      stream_.Stop();
+      return false;
+    }
+    silhouettes_.BeginLearning();
+    for (const auto& s : sets) silhouettes_.AddLearningSet(*s);
+    silhouettes_.FinishLearning();
+    background_sets_ = std::move(sets);
+    learnt_.fetch_add(background_sets_.size());
+    state_ = "running";
   } else {
     silhouettes_.BeginLearning();
     learn_n_ = learn_remaining_ = config_.silhouette.background_frames;
@@ -133,6 +148,21 @@ bool Pipeline::PushQueue(BoundedQueue<std::shared_ptr<Work>>* q, std::shared_ptr
 
 void Pipeline::AcquisitionLoop() {
   while (!stop_) {
+    // A relearn request: the next background_frames live sets are marked for learning (below), or the background
+    // files' sets are queued now, ahead of the next live set (also when no live set comes any more: a video ended).
+    if (!options_.replay && relearn_requested_.exchange(false)) {
+      {
+        std::lock_guard<std::mutex> config_lock(config_mutex_);
+        learn_n_ = config_.silhouette.background_frames;
+      }
+      if (options_.background_loader) {
+        if (!QueueFileBackground()) break;
+      } else {
+        learn_remaining_ = learn_n_;
+        std::lock_guard<std::mutex> lock(stats_mutex_);
+        state_ = "learning_background";
+      }
+    }
     auto set = std::make_shared<FrameSet>();
     const int64_t t0 = drivers::HostNowNs();
     const FrameSetSource::Result r = source_->Next(set.get(), 100);
@@ -164,15 +194,6 @@ void Pipeline::AcquisitionLoop() {
     // or a relearn request, marked here so that none of them is dropped (the
     // empty scene is only there at the start).
     if (!options_.replay) {
-      if (relearn_requested_.exchange(false)) {
-        {
-          std::lock_guard<std::mutex> config_lock(config_mutex_);
-          learn_n_ = config_.silhouette.background_frames;
-        }
-        learn_remaining_ = learn_n_;
-        std::lock_guard<std::mutex> lock(stats_mutex_);
-        state_ = "learning_background";
-      }
       if (learn_remaining_ > 0) {
         w->learn = true;
         w->learn_first = learn_remaining_ == learn_n_;
@@ -474,7 +495,46 @@ bool Pipeline::StartRecording(const std::string& name, std::string* error, bool 
 
 RecorderStatus Pipeline::StopRecording(const std::string& reason) { return recorder_.Stop(reason); }
 
-void Pipeline::RelearnBackground() { relearn_requested_ = true; }
+bool Pipeline::RelearnBackground(std::string* error) {
+  if (options_.replay) {
+    *error = "cannot relearn the background while replaying (the session's own background is used)";
+    return false;
+  }
+  if (options_.background_loader && recorder_.recording()) {
+    *error = "the background comes from the background files, which a replay of the running recording could not "
+             "read again: stop the recording first";
+    return false;
+  }
+  relearn_requested_ = true;
+  return true;
+}
+
+bool Pipeline::QueueFileBackground() {
+  std::vector<FrameSetPtr> sets;
+  try {
+    sets = options_.background_loader(learn_n_);
+  } catch (const std::exception& e) {
+    // The background in force stays (the files may be back for the next relearn).
+    std::fprintf(stderr, "conetrackd: background relearn failed, keeping the current background: %s\n", e.what());
+    std::lock_guard<std::mutex> lock(stats_mutex_);
+    background_error_ = e.what();
+    return true;
+  }
+  {
+    std::lock_guard<std::mutex> lock(stats_mutex_);
+    background_error_.clear();
+    if (!sets.empty()) state_ = "learning_background";
+  }
+  for (std::size_t k = 0; k < sets.size(); ++k) {
+    auto w = std::make_shared<Work>();
+    w->set = sets[k];
+    w->learn = true;
+    w->learn_first = k == 0;
+    w->learn_last = k + 1 == sets.size();
+    if (!PushQueue(&q_silhouette_, std::move(w), true)) return false;
+  }
+  return true;
+}
 void Pipeline::ReinitialiseTracker() { reinit_requested_ = true; }
 
 nlohmann::json Pipeline::Reload(const DaemonConfig& c) {
@@ -632,7 +692,12 @@ nlohmann::json Pipeline::Status() const {
                        {"shadow_tolerance", e.shadow_tolerance},
                        {"open_px", e.open_px},
                        {"close_px", e.close_px},
-                       {"reload_pending", silhouette_reload_pending_}};
+                       {"reload_pending", silhouette_reload_pending_},
+                       {"background_source", options_.background_loader ? "files" : "live"}};
+  }
+  {
+    std::lock_guard<std::mutex> lock(stats_mutex_);
+    if (!background_error_.empty()) j["silhouette"]["background_error"] = background_error_;
   }
   double free_mb = FreeSpaceMb(rec_dir);
   if (free_mb < 0) free_mb = FreeSpaceMb(".");

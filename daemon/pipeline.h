@@ -24,7 +24,9 @@
 //
 // Background: the first silhouette.background_frames frame sets are learnt as
 // the empty scene (the simulated rig shows an empty studio first); `relearn`
-// learns again from the next ones. A recording starts with a tracker reset, so
+// learns again from the next ones. With background files (a video rig whose
+// recordings show the subject from the first frame) the files' sets are
+// learnt instead, at start-up and on `relearn`, and every live set is tracked. A recording starts with a tracker reset, so
 // a replay of the session with the same configuration reproduces the live
 // poses bit for bit: the recorder stores the background frame sets in force,
 // every acquired frame set, which sets were learnt or tracked, and the resets.
@@ -106,6 +108,11 @@ struct PipelineOptions {
   bool deterministic = false;    // queues wait instead of dropping (replay, benchmarks)
   bool publish_tcp = true;       // run the pose stream server (outputs.tcp)
   std::shared_ptr<const ReplayScript> replay;  // replay mode
+  // Live mode: the empty scene from files (video rigs whose recordings show the subject from the first frame;
+  // LoadBackgroundFiles, sources.h): called with silhouette.background_frames, it returns that many sets, which are
+  // learnt at Start (its exception fails Start) and on every relearn instead of the next live sets. Empty: learnt
+  // from the first live sets.
+  std::function<std::vector<FrameSetPtr>(int frames)> background_loader;
 };
 
 class Pipeline {
@@ -129,7 +136,11 @@ class Pipeline {
   nlohmann::json Status() const;
   bool StartRecording(const std::string& name, std::string* error, bool raw_frames = true);
   RecorderStatus StopRecording(const std::string& reason = "stopped by request");
-  void RelearnBackground();
+  // Learns the background again: from the next silhouette.background_frames live sets, or from the background
+  // files (PipelineOptions::background_loader), which is refused while a recording runs (a replay could not
+  // re-read them). False with *error when refused.
+  bool RelearnBackground(std::string* error);
+  bool background_from_files() const { return static_cast<bool>(options_.background_loader); }
   void ReinitialiseTracker();
   // Applies the parts of a new configuration that can change live
   // (silhouette thresholds, recording options); lists the keys needing a restart.
@@ -164,6 +175,10 @@ class Pipeline {
   void TrackerLoop();
   void OutputLoop();
   bool PushQueue(BoundedQueue<std::shared_ptr<Work>>* q, std::shared_ptr<Work> w, bool keep = false);
+  // Acquisition thread, on a relearn with background files: their learn_n_ sets queued for the silhouette stage
+  // as learning sets (a load failure keeps the background in force and is shown in status.silhouette). False when
+  // the queue is closed.
+  bool QueueFileBackground();
   RecorderOptions MakeRecorderOptions() const;
   nlohmann::json SessionInfo() const;
 
@@ -218,6 +233,7 @@ class Pipeline {
   LatencyStats cost_tracker_wait_;  // time a set waited in the tracker backlog (ms)
   LatencyStats fps_window_;
   std::vector<FrameSetPtr> background_sets_;  // the sets the current background was learnt from
+  std::string background_error_;              // the last failed relearn from the background files ("" none)
   int learn_remaining_ = 0;  // acquisition thread: learning sets still to mark
   int learn_n_ = 0;          // acquisition thread: sets of the current learning
 };

@@ -1,10 +1,14 @@
 #include "daemon/sources.h"
 
+#include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <thread>
+
+#include <opencv2/videoio.hpp>
 
 #include "calib/rig_io.h"
 #include "calib/synthetic_rig.h"
@@ -82,6 +86,98 @@ std::shared_ptr<SimulatedScene> MakeSimulatedScene(const DaemonConfig& config, c
 
 // ---------------------------------------------------------------------------
 
+drivers::CameraConfig DriverCameraConfig(const DaemonConfig& config, int i) {
+  const CameraConfig& cc = config.rig.cameras.at(i);
+  nlohmann::json j = {{"name", cc.name}, {"driver", cc.driver}, {"id", cc.id}};
+  for (const auto& [k, v] : cc.settings) {
+    // The settings are strings (the YAML scalars): numbers and YAML booleans become JSON numbers and booleans
+    // for the drivers' parser (a video camera's `paced: false`, `loop: true`).
+    std::string lower = v;
+    std::transform(lower.begin(), lower.end(), lower.begin(), [](unsigned char ch) { return std::tolower(ch); });
+    if (lower == "true" || lower == "yes" || lower == "on" || lower == "false" || lower == "no" || lower == "off") {
+      j[k] = lower == "true" || lower == "yes" || lower == "on";
+      continue;
+    }
+    try {
+      std::size_t used = 0;
+      const double d = std::stod(v, &used);
+      if (used == v.size()) {
+        j[k] = d;
+        continue;
+      }
+    } catch (const std::exception&) {
+    }
+    j[k] = v;
+  }
+  if (!j.contains("frame_rate_hz")) j["frame_rate_hz"] = config.trigger.fps;
+  if (!j.contains("trigger"))
+    j["trigger"] = config.trigger.mode == "gpio" ? "hardware" : config.trigger.mode == "software" ? "software" : "free-run";
+  drivers::CameraConfig c;
+  std::string err;
+  if (!drivers::ParseCameraConfig(j, config.source + ": rig.cameras[" + std::to_string(i) + "]", &c, &err))
+    throw ConfigError(err);
+  return c;
+}
+
+bool HasBackgroundFiles(const DaemonConfig& config) {
+  return !config.rig.cameras.empty() && !config.rig.cameras[0].background.empty();
+}
+
+std::vector<FrameSetPtr> LoadBackgroundFiles(const DaemonConfig& config, int frames) {
+  const int n = static_cast<int>(config.rig.cameras.size());
+  std::vector<std::shared_ptr<FrameSet>> sets(std::max(frames, 0));
+  for (int k = 0; k < frames; ++k) {
+    sets[k] = std::make_shared<FrameSet>();
+    sets[k]->number = k;
+    sets[k]->cameras.resize(n);
+  }
+  for (int i = 0; i < n; ++i) {
+    const CameraConfig& cc = config.rig.cameras[i];
+    const std::string who = config.source + ": rig.cameras[" + std::to_string(i) + "] (" + cc.name + "): background '" +
+                            cc.background + "'";
+    if (cc.background.empty()) throw ConfigError(who + ": no background file (every camera needs one, or none)");
+    const drivers::RegionOfInterest roi = DriverCameraConfig(config, i).roi;
+    // The size the camera's video delivers (before the roi), which the background must have.
+    cv::Size video_size;
+    {
+      cv::VideoCapture video(cc.id);
+      cv::Mat first;
+      if (!video.isOpened() || !video.read(first) || first.empty())
+        throw ConfigError(who + ": cannot read the camera's video '" + cc.id + "' to check the size against");
+      video_size = first.size();
+    }
+    cv::VideoCapture capture(cc.background);
+    if (!capture.isOpened()) throw ConfigError(who + ": cannot open it (check the path and the codec)");
+    int read = 0;  // frames of the file read so far (the file is cycled when it is shorter than `frames`)
+    cv::Mat image;
+    for (int k = 0; k < frames; ++k) {
+      if (!capture.read(image) || image.empty()) {
+        if (read == 0) throw ConfigError(who + ": no readable frame");
+        capture.release();
+        if (!capture.open(cc.background) || !capture.read(image) || image.empty())
+          throw ConfigError(who + ": cannot read it again from the start (it has " + std::to_string(read) +
+                            " frames, " + std::to_string(frames) + " background frames asked for)");
+      }
+      ++read;
+      if (image.size() != video_size)
+        throw ConfigError(who + ": frames of " + std::to_string(image.cols) + "x" + std::to_string(image.rows) +
+                          ", but the camera's video '" + cc.id + "' has " + std::to_string(video_size.width) + "x" +
+                          std::to_string(video_size.height));
+      const int w = roi.width > 0 ? roi.width : image.cols - roi.x, h = roi.height > 0 ? roi.height : image.rows - roi.y;
+      if (roi.x < 0 || roi.y < 0 || w <= 0 || h <= 0 || roi.x + w > image.cols || roi.y + h > image.rows)
+        throw ConfigError(who + ": the camera's roi does not fit its " + std::to_string(image.cols) + "x" +
+                          std::to_string(image.rows) + " frames");
+      CameraFrame& f = sets[k]->cameras[i];
+      drivers::DecodedToGrey(image(cv::Rect(roi.x, roi.y, w, h)), f.grey);
+      f.grey = f.grey.clone();  // its own buffer, not a view of the decoder's
+      f.present = true;
+      f.camera_frame_id = static_cast<uint64_t>(k);
+      f.trigger = -1;
+    }
+  }
+  return {sets.begin(), sets.end()};
+}
+
 LiveSource::LiveSource(const DaemonConfig& config, std::shared_ptr<const SimulatedScene> scene)
     : config_(config), scene_(std::move(scene)) {
   drivers::AcquisitionOptions o;
@@ -96,26 +192,7 @@ LiveSource::LiveSource(const DaemonConfig& config, std::shared_ptr<const Simulat
       c.paced = config.trigger.realtime;
       c.trigger_mode = drivers::TriggerMode::kFreeRun;
     } else {
-      const CameraConfig& cc = config.rig.cameras[i];
-      nlohmann::json j = {{"name", cc.name}, {"driver", cc.driver}, {"id", cc.id}};
-      for (const auto& [k, v] : cc.settings) {
-        try {
-          std::size_t used = 0;
-          const double d = std::stod(v, &used);
-          if (used == v.size()) {
-            j[k] = d;
-            continue;
-          }
-        } catch (const std::exception&) {
-        }
-        j[k] = v;
-      }
-      if (!j.contains("frame_rate_hz")) j["frame_rate_hz"] = config.trigger.fps;
-      if (!j.contains("trigger"))
-        j["trigger"] = config.trigger.mode == "gpio" ? "hardware" : config.trigger.mode == "software" ? "software" : "free-run";
-      std::string err;
-      if (!drivers::ParseCameraConfig(j, config.source + ": rig.cameras[" + std::to_string(i) + "]", &c, &err))
-        throw ConfigError(err);
+      c = DriverCameraConfig(config, i);
     }
     names_.push_back(c.name);
     o.cameras.push_back(c);
@@ -137,6 +214,14 @@ LiveSource::LiveSource(const DaemonConfig& config, std::shared_ptr<const Simulat
   }
   o.trigger_options.rate_hz = config.trigger.fps;
   o.output_queue_capacity = 4;
+  // A rig of video files that do not loop ends when they have all ended (Next returns kEnd).
+  videos_end_ = !o.cameras.empty() && std::all_of(o.cameras.begin(), o.cameras.end(), [](const auto& c) {
+    return c.driver == drivers::DriverKind::kVideo && !c.loop;
+  });
+  // A rig of unpaced video files (offline processing) goes at the pipeline's speed instead of dropping sets.
+  o.wait_for_consumer = !o.cameras.empty() && std::all_of(o.cameras.begin(), o.cameras.end(), [](const auto& c) {
+    return c.driver == drivers::DriverKind::kVideo && !c.paced;
+  });
   disabled_ = std::vector<std::atomic<bool>>(names_.size());
   acquisition_ = std::make_unique<drivers::Acquisition>(o);
 }
@@ -158,7 +243,25 @@ void LiveSource::SetCameraDisabled(int camera, bool disabled) {
 
 FrameSetSource::Result LiveSource::Next(FrameSet* out, int timeout_ms) {
   drivers::FrameSet set;
-  if (!acquisition_->WaitFrameSet(&set, static_cast<int64_t>(timeout_ms) * 1000000)) return Result::kTimeout;
+  if (!acquisition_->WaitFrameSet(&set, static_cast<int64_t>(timeout_ms) * 1000000)) {
+    if (!videos_end_) return Result::kTimeout;
+    // Every camera's file has ended (closed) and nothing came for a second (sets the synchroniser still held
+    // are out by then): the end of the recording.
+    const drivers::AcquisitionStatistics st = acquisition_->statistics();
+    const bool all_closed = std::all_of(st.cameras.begin(), st.cameras.end(), [](const auto& c) {
+      return c.state == drivers::ConnectionState::kClosed;
+    });
+    const int64_t now = drivers::HostNowNs();
+    if (!all_closed) {
+      videos_ended_ns_ = 0;
+    } else if (videos_ended_ns_ == 0) {
+      videos_ended_ns_ = now;
+    } else if (now - videos_ended_ns_ > 1000000000) {
+      return Result::kEnd;
+    }
+    return Result::kTimeout;
+  }
+  videos_ended_ns_ = 0;
   out->number = next_number_++;
   out->trigger = set.by_trigger ? set.key : -1;
   out->trigger_time_ns = set.reference_host_ns;
@@ -317,6 +420,8 @@ LivePipeline BuildLivePipeline(const DaemonConfig& config, PipelineOptions optio
   } else {
     rig = MakeRig(config);
   }
+  if (HasBackgroundFiles(config) && !options.replay)
+    options.background_loader = [config](int frames) { return LoadBackgroundFiles(config, frames); };
   auto source = std::make_unique<LiveSource>(config, lp.scene);
   lp.source = source.get();
   auto tracker = std::make_unique<TrackerStage>(model, rig, config.tracker, config.silhouette.roi_margin_px);

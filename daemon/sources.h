@@ -9,7 +9,8 @@
 // recorder never starves a camera) and numbered 0, 1, 2... in arrival order.
 // Trigger time: the pulse's host time from the trigger log when the set was
 // grouped by trigger sequence under a software/GPIO trigger, else the arrival
-// of its first frame.
+// of its first frame. A rig of video files that do not loop ends (Next:
+// kEnd) one second after every file has ended.
 //
 // ReplaySource: the frame sets of a recorded session (SessionReader), with
 // their recorded numbers; paced at the recorded rate times `speed`, or as fast
@@ -34,6 +35,21 @@
 
 namespace conetrack::daemon {
 
+// The drivers' configuration of camera i of a rig of real cameras (config.rig.cameras[i]: its driver, id and
+// settings; the trigger's rate and mode where the settings do not give them). Throws ConfigError.
+drivers::CameraConfig DriverCameraConfig(const DaemonConfig& config, int i);
+
+// Whether the rig's cameras name background files (CameraConfig::background; the config allows all or none).
+bool HasBackgroundFiles(const DaemonConfig& config);
+
+// The empty scene from the background files: `frames` frame sets numbered 0 .. frames-1, camera i's image in set
+// k the k-th frame of its file, which is read again from its start when it is shorter (one image: the same frame
+// k times), converted to grey and cropped to the camera's roi as the video driver does. The pipeline learns them
+// at start-up and on a relearn instead of the first live sets (BuildLivePipeline sets
+// PipelineOptions::background_loader). Throws ConfigError naming the camera and the file: unreadable, no frame, or
+// a frame size other than that of the camera's video.
+std::vector<FrameSetPtr> LoadBackgroundFiles(const DaemonConfig& config, int frames);
+
 class LiveSource : public FrameSetSource {
  public:
   // scene: the simulated studio (required when config.rig.simulated).
@@ -55,6 +71,8 @@ class LiveSource : public FrameSetSource {
   std::vector<std::string> names_;
   std::unique_ptr<drivers::Acquisition> acquisition_;
   uint64_t next_number_ = 0;
+  bool videos_end_ = false;       // every camera a video file that does not loop: the source can end
+  int64_t videos_ended_ns_ = 0;   // when all of them were first seen ended (0: not all)
   std::vector<std::atomic<bool>> disabled_;
   mutable std::mutex stats_mutex_;
   int64_t stats_time_ns_ = 0;

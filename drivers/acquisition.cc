@@ -161,6 +161,10 @@ void Acquisition::Stop() {
     wake_pending_ = true;
   }
   wake_cv_.notify_all();
+  {
+    std::lock_guard<std::mutex> lock(out_mutex_);  // a collector waiting for room sees stop_
+  }
+  out_room_cv_.notify_all();
   for (auto& s : sources_) s->ring().Close();
   if (collector_.joinable()) collector_.join();
   for (auto& s : sources_) s->Stop();
@@ -184,7 +188,10 @@ void Acquisition::CollectorLoop() {
     }
     synchronizer_->Poll(HostNowNs());
     while (synchronizer_->Next(&set)) {
-      std::lock_guard<std::mutex> lock(out_mutex_);
+      std::unique_lock<std::mutex> lock(out_mutex_);
+      if (options_.wait_for_consumer)
+        out_room_cv_.wait(lock, [this] { return static_cast<int>(out_.size()) < options_.output_queue_capacity || stop_; });
+      if (stop_) break;
       if (static_cast<int>(out_.size()) >= options_.output_queue_capacity) {
         out_.pop_front();
         ++sets_dropped_output_;
@@ -209,6 +216,7 @@ bool Acquisition::WaitFrameSet(FrameSet* set, int64_t timeout_ns) {
   if (out_.empty()) return false;
   *set = std::move(out_.front());
   out_.pop_front();
+  out_room_cv_.notify_one();
   return true;
 }
 

@@ -47,6 +47,10 @@ struct AcquisitionOptions {
   std::string gpio_chip = "gpiochip0";  // TriggerKind::kGpio
   unsigned gpio_line = 0;
   int output_queue_capacity = 4;        // frame sets waiting for the consumer
+  // Full output queue: drop its oldest set (cameras cannot wait), or, when true, stop collecting until the
+  // consumer takes one, so that the rings fill and sources that can wait (unpaced video files, CameraConfig::
+  // paced false) wait too: every frame of the files reaches the consumer, at the consumer's speed.
+  bool wait_for_consumer = false;
   // Watch USB hot-plug (libusb) while any camera uses the aravis driver; an
   // arrival makes every lost camera re-scan and re-open at once (usb_hotplug.h).
   // No hot-plug support is not an error: statistics().hotplug_status says why.
@@ -111,6 +115,7 @@ class Acquisition {
   std::atomic<bool> stop_{false};
   mutable std::mutex out_mutex_;
   std::condition_variable out_cv_;
+  std::condition_variable out_room_cv_;  // wait_for_consumer: the collector waits here for room
   // Collector wake-up: every ring's push notifier sets pending_ and notifies.
   std::mutex wake_mutex_;
   std::condition_variable wake_cv_;

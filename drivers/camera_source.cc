@@ -440,4 +440,14 @@ FrameRef AcquireWritable(FramePool* pool, FrameRing* ring) {
 }
 
 }  // namespace internal
+
+void DecodedToGrey(const cv::Mat& in, cv::Mat& out) {
+  if (in.channels() == 3)
+    cv::cvtColor(in, out, cv::COLOR_BGR2GRAY);
+  else if (in.channels() == 4)
+    cv::cvtColor(in, out, cv::COLOR_BGRA2GRAY);
+  else
+    in.copyTo(out);
+}
+
 }  // namespace conetrack::drivers

@@ -112,6 +112,10 @@ struct CameraConfig {
 bool ParseCameraConfig(const nlohmann::json& j, const std::string& where, CameraConfig* config,
                        std::string* error);
 
+// The video driver's conversion of a decoded image (cv::VideoCapture: 8-bit BGR, BGRA or grey) to the 8-bit grey
+// frames every source delivers; `out` keeps its buffer when it has in's size and type CV_8UC1.
+void DecodedToGrey(const cv::Mat& in, cv::Mat& out);
+
 enum class ConnectionState { kClosed, kOpen, kStreaming, kLost, kReconnecting };
 const char* ConnectionStateName(ConnectionState state);
 

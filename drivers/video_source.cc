@@ -82,12 +82,7 @@ class VideoSource : public ThreadedSource {
       }
       cv::Mat roi = image(cv::Rect(config_.roi.x, config_.roi.y, width_, height_));
       cv::Mat out(height_, width_, CV_8UC1, frame.mutable_data());
-      if (roi.channels() == 3)
-        cv::cvtColor(roi, out, cv::COLOR_BGR2GRAY);
-      else if (roi.channels() == 4)
-        cv::cvtColor(roi, out, cv::COLOR_BGRA2GRAY);
-      else
-        roi.copyTo(out);
+      DecodedToGrey(roi, out);
       FillIndexedFrameInfo(frame.mutable_info(), camera_index_, index_, period, width_, height_);
       ++index_;
       PublishFrame(std::move(frame), ring_.get(), &counters_);

@@ -7,7 +7,7 @@ if(TARGET conetrackd AND TARGET conetrack)
   target_compile_definitions(conetrack_daemon_harness PRIVATE
     CONETRACKD_PATH="$<TARGET_FILE:conetrackd>" CONETRACK_PATH="$<TARGET_FILE:conetrack>"
     CONETRACK_LIBS="$<TARGET_FILE:conetrack_tracker>:$<TARGET_FILE:conetrack_daemon>")
-  foreach(t stream control recording pipeline)
+  foreach(t stream control recording pipeline video_rig)
     conetrack_test(NAME integration_daemon_${t}_test SOURCES daemon_${t}_test.cc
                    LIBS conetrack_daemon_harness TIMEOUT 240 RUN_SERIAL LABELS integration)
     add_dependencies(integration_daemon_${t}_test conetrackd conetrack)

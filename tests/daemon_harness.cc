@@ -87,6 +87,15 @@ double NowS() {
   return static_cast<double>(ts.tv_sec) + ts.tv_nsec * 1e-9;
 }
 
+bool WaitFor(const std::function<bool()>& pred, double timeout_s) {
+  const double end = NowS() + timeout_s;
+  while (NowS() < end) {
+    if (pred()) return true;
+    usleep(50000);
+  }
+  return pred();
+}
+
 TempDir::TempDir(const std::string& tag) {
   const char* t = std::getenv("TMPDIR");
   std::string tmpl = std::string(t && *t ? t : "/tmp") + "/conetrack-" + tag + "-XXXXXX";

@@ -10,6 +10,8 @@
 //   LineClient     a TCP client reading newline-delimited messages
 //   NotifyListener an AF_UNIX datagram socket standing in for systemd
 //   RunProgram     runs a program to completion, captures its output
+//   WaitFor        polls a condition until it holds or a timeout passes
+//   CollectedPoses the poses of an in-process Pipeline's pose callback
 //   BinaryStamp    notices binaries relinked while a test runs
 //
 // Units: seconds for timeouts unless the name says _ms.
@@ -19,10 +21,14 @@
 #include <sys/types.h>
 #include <time.h>
 
+#include <functional>
 #include <map>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
+
+#include "daemon/pose_message.h"
 
 namespace conetrack::tests {
 
@@ -139,6 +145,24 @@ class NotifyListener {
 int RunProgram(const std::vector<std::string>& argv, std::string* output, double timeout_s);
 
 double NowS();
+
+// Polls pred every 50 ms until it holds or timeout_s have passed; returns its last value.
+bool WaitFor(const std::function<bool()>& pred, double timeout_s);
+
+// The poses a Pipeline hands to its pose callback (output thread), read by the test thread: Add from the
+// callback, size() any time, `poses` under `mutex` (or after the pipeline stopped).
+struct CollectedPoses {
+  std::mutex mutex;
+  std::vector<daemon::PoseSample> poses;
+  void Add(const daemon::PoseSample& s) {
+    std::lock_guard<std::mutex> lock(mutex);
+    poses.push_back(s);
+  }
+  std::size_t size() {
+    std::lock_guard<std::mutex> lock(mutex);
+    return poses.size();
+  }
+};
 
 template <class Pred>
 bool DaemonProcess::WaitStatus(Pred pred, double timeout_s, nlohmann::json* last) {

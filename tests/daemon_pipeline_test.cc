@@ -37,35 +37,13 @@ daemon::DaemonConfig SmallRig(const std::string& dir, double fps) {
   return c;
 }
 
-struct Collected {
-  std::mutex mutex;
-  std::vector<daemon::PoseSample> poses;
-  void Add(const daemon::PoseSample& s) {
-    std::lock_guard<std::mutex> lock(mutex);
-    poses.push_back(s);
-  }
-  std::size_t size() {
-    std::lock_guard<std::mutex> lock(mutex);
-    return poses.size();
-  }
-};
-
-bool WaitFor(const std::function<bool()>& pred, double timeout_s) {
-  const double end = NowS() + timeout_s;
-  while (NowS() < end) {
-    if (pred()) return true;
-    usleep(50000);
-  }
-  return false;
-}
-
 // A trigger rate that overloads this machine: `factor` x what the slower of the silhouette and tracker stages
 // sustain, measured on a short run at 30 fps (at least 90 fps). A fixed rate (90 fps until session 10) overloads a
 // slow or busy machine but not a fast one: 320x240 sets cost 6-7 ms in the tracker on an idle one.
 double OverloadFps(const std::string& dir, double factor) {
   daemon::DaemonConfig c = SmallRig(dir, 30);
   daemon::LivePipeline lp = daemon::BuildLivePipeline(c, {});
-  Collected got;
+  CollectedPoses got;
   lp.pipeline->SetPoseCallback([&](const daemon::PoseSample& s) { got.Add(s); });
   std::string error;
   if (!lp.pipeline->Start(&error)) return 90;
@@ -87,7 +65,7 @@ TEST(DaemonPipeline, OverloadDropsWholeFrameSetsAndCountsThem) {
   c.pipeline.tracker_backlog = 1;
   c.pipeline.silhouette_backlog = 1;
   daemon::LivePipeline lp = daemon::BuildLivePipeline(c, {});
-  Collected got;
+  CollectedPoses got;
   lp.pipeline->SetPoseCallback([&](const daemon::PoseSample& s) { got.Add(s); });
   std::string error;
   ASSERT_TRUE(lp.pipeline->Start(&error)) << error;
@@ -129,7 +107,7 @@ TEST(DaemonPipeline, SustainedOverloadIsNotQueuedInTheBacklog) {
   daemon::DaemonConfig c = SmallRig(dir.path(), OverloadFps(dir.path(), 1.5));
   ASSERT_GT(c.pipeline.tracker_backlog, 20) << "the default backlog";
   daemon::LivePipeline lp = daemon::BuildLivePipeline(c, {});
-  Collected got;
+  CollectedPoses got;
   lp.pipeline->SetPoseCallback([&](const daemon::PoseSample& s) { got.Add(s); });
   std::string error;
   ASSERT_TRUE(lp.pipeline->Start(&error)) << error;
@@ -165,7 +143,7 @@ TEST(DaemonPipeline, TheSetsArrivingDuringTheFirstFitAreTrackedNotDropped) {
   daemon::DaemonConfig c = SmallRig(dir.path(), 15);
   c.tracker.init = "silhouettes";
   daemon::LivePipeline lp = daemon::BuildLivePipeline(c, {});
-  Collected got;
+  CollectedPoses got;
   lp.pipeline->SetPoseCallback([&](const daemon::PoseSample& s) { got.Add(s); });
   std::string error;
   ASSERT_TRUE(lp.pipeline->Start(&error)) << error;
@@ -185,7 +163,7 @@ TEST(DaemonPipeline, TheSetsArrivingDuringTheFirstFitAreTrackedNotDropped) {
 TEST(DaemonPipeline, ACameraThatDisappearsLeavesTheOthersRunning) {
   TempDir dir("degraded");
   daemon::LivePipeline lp = daemon::BuildLivePipeline(SmallRig(dir.path(), 15), {});
-  Collected got;
+  CollectedPoses got;
   lp.pipeline->SetPoseCallback([&](const daemon::PoseSample& s) { got.Add(s); });
   std::string error;
   ASSERT_TRUE(lp.pipeline->Start(&error)) << error;
