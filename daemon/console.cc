@@ -73,10 +73,14 @@ std::string FormatPoseSample(const std::string& line, std::size_t max_chars) {
 std::string FormatSummary(const nlohmann::json& s, const std::vector<std::string>& files) {
   std::string o = "\n==== conetrackd summary ====\n";
   o += "source:      " + s.value("source", "") + "\n";
+  // With background files the learnt sets are not acquired ones (acquired = tracked + dropped then).
+  const bool from_files = s.contains("silhouette") && s["silhouette"].value("background_source", "") == "files";
+  const std::string learnt = F("%.0f", D(s, "frame_sets", "learnt_background"));
   o += "frame sets:  " + F("%.0f", D(s, "frame_sets", "acquired")) + " acquired, " +
-       F("%.0f", D(s, "frame_sets", "learnt_background")) + " learnt as background, " +
-       F("%.0f", D(s, "frame_sets", "tracked")) + " tracked, " + F("%.0f", D(s, "frame_sets", "dropped_overload")) +
-       " dropped (overload), " + F("%.0f", D(s, "drops", "camera_frames")) + " camera frames lost\n";
+       (from_files ? std::string() : learnt + " learnt as background, ") + F("%.0f", D(s, "frame_sets", "tracked")) +
+       " tracked, " + F("%.0f", D(s, "frame_sets", "dropped_overload")) + " dropped (overload), " +
+       F("%.0f", D(s, "drops", "camera_frames")) + " camera frames lost\n";
+  if (from_files) o += "background:  " + learnt + " sets learnt from the cameras' background files\n";
   o += "throughput:  " + F("%.1f", D(s, "fps", "published")) + " poses/s over " + F("%.1f", D(s, "uptime_s")) + " s\n";
   if (D(s, "latency_ms", "count") > 0)
     o += "latency:     trigger -> pose on the socket: median " + F("%.1f", D(s, "latency_ms", "median")) +

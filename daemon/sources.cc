@@ -422,6 +422,16 @@ LivePipeline BuildLivePipeline(const DaemonConfig& config, PipelineOptions optio
   }
   if (HasBackgroundFiles(config) && !options.replay)
     options.background_loader = [config](int frames) { return LoadBackgroundFiles(config, frames); };
+  // Unpaced video files (offline processing) are processed at the pipeline's speed: its queues wait instead of
+  // dropping, as the acquisition does for them (LiveSource).
+  if (!config.rig.simulated && !config.rig.cameras.empty()) {
+    bool unpaced_videos = true;
+    for (int i = 0; i < static_cast<int>(config.rig.cameras.size()); ++i) {
+      const drivers::CameraConfig c = DriverCameraConfig(config, i);
+      unpaced_videos = unpaced_videos && c.driver == drivers::DriverKind::kVideo && !c.paced;
+    }
+    if (unpaced_videos) options.deterministic = true;
+  }
   auto source = std::make_unique<LiveSource>(config, lp.scene);
   lp.source = source.get();
   auto tracker = std::make_unique<TrackerStage>(model, rig, config.tracker, config.silhouette.roi_margin_px);

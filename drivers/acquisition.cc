@@ -1,5 +1,6 @@
 #include "drivers/acquisition.h"
 
+#include <algorithm>
 #include <chrono>
 
 namespace conetrack::drivers {
@@ -180,13 +181,25 @@ void Acquisition::CollectorLoop() {
   while (!stop_) {
     bool any = false;
     for (auto& s : sources_) {
-      while (s->ring().Pop(&frame, 0)) {
+      // Waiting for the consumer, the rings hold many frames: one per camera per pass keeps the cameras' frames
+      // of a set together, where draining one ring first would open more sets than the synchroniser keeps open
+      // (max_open_sets) and close them partial.
+      int popped = 0;
+      while ((!options_.wait_for_consumer || popped < 1) && s->ring().Pop(&frame, 0)) {
         s->NotePopped(frame);
         synchronizer_->AddFrame(std::move(frame));
         any = true;
+        ++popped;
       }
     }
-    synchronizer_->Poll(HostNowNs());
+    // Waiting for the consumer, a set's frames can sit in the rings far longer than the set timeout while the
+    // collector waits: sets close when complete (or beyond max_open_sets) and time out only once the sources
+    // have all ended (a shorter file's missing frames).
+    bool poll = !options_.wait_for_consumer;
+    if (!poll && !any)
+      poll = std::all_of(sources_.begin(), sources_.end(),
+                         [](const auto& src) { return src->statistics().state == ConnectionState::kClosed; });
+    if (poll) synchronizer_->Poll(HostNowNs());
     while (synchronizer_->Next(&set)) {
       std::unique_lock<std::mutex> lock(out_mutex_);
       if (options_.wait_for_consumer)

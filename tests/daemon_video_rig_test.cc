@@ -131,6 +131,7 @@ TEST(DaemonVideoRig, LearnsTheBackgroundFilesAndTracksEveryVideoFrame) {
   int tracking = 0;
   for (const daemon::PoseSample& s : got.poses) {
     EXPECT_LT(s.ground_truth_error_mm, 0) << "a video set carries no ground truth";
+    EXPECT_EQ(s.cameras_used, kCameras) << "frame " << s.frame << ": a set without every camera's frame";
     if (s.status != daemon::TrackStatus::kTracking) continue;
     ++tracking;
     const std::vector<double> truth = scene->GroundTruth(kEmptyFrames + static_cast<int64_t>(s.frame));
