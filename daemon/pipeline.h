@@ -26,7 +26,8 @@
 // the empty scene (the simulated rig shows an empty studio first); `relearn`
 // learns again from the next ones. With background files (a video rig whose
 // recordings show the subject from the first frame) the files' sets are
-// learnt instead, at start-up and on `relearn`, and every live set is tracked. A recording starts with a tracker reset, so
+// learnt instead, at start-up and on `relearn`, and every live set is
+// tracked. A recording starts with a tracker reset, so
 // a replay of the session with the same configuration reproduces the live
 // poses bit for bit: the recorder stores the background frame sets in force,
 // every acquired frame set, which sets were learnt or tracked, and the resets.

@@ -119,6 +119,15 @@ drivers::CameraConfig DriverCameraConfig(const DaemonConfig& config, int i) {
   return c;
 }
 
+bool IsUnpacedVideoRig(const DaemonConfig& config) {
+  if (config.rig.simulated || config.rig.cameras.empty()) return false;
+  for (int i = 0; i < static_cast<int>(config.rig.cameras.size()); ++i) {
+    const drivers::CameraConfig c = DriverCameraConfig(config, i);
+    if (c.driver != drivers::DriverKind::kVideo || c.paced) return false;
+  }
+  return true;
+}
+
 bool HasBackgroundFiles(const DaemonConfig& config) {
   return !config.rig.cameras.empty() && !config.rig.cameras[0].background.empty();
 }
@@ -168,8 +177,7 @@ std::vector<FrameSetPtr> LoadBackgroundFiles(const DaemonConfig& config, int fra
         throw ConfigError(who + ": the camera's roi does not fit its " + std::to_string(image.cols) + "x" +
                           std::to_string(image.rows) + " frames");
       CameraFrame& f = sets[k]->cameras[i];
-      drivers::DecodedToGrey(image(cv::Rect(roi.x, roi.y, w, h)), f.grey);
-      f.grey = f.grey.clone();  // its own buffer, not a view of the decoder's
+      drivers::DecodedToGrey(image(cv::Rect(roi.x, roi.y, w, h)), f.grey);  // a new buffer, not the decoder's
       f.present = true;
       f.camera_frame_id = static_cast<uint64_t>(k);
       f.trigger = -1;
@@ -219,9 +227,7 @@ LiveSource::LiveSource(const DaemonConfig& config, std::shared_ptr<const Simulat
     return c.driver == drivers::DriverKind::kVideo && !c.loop;
   });
   // A rig of unpaced video files (offline processing) goes at the pipeline's speed instead of dropping sets.
-  o.wait_for_consumer = !o.cameras.empty() && std::all_of(o.cameras.begin(), o.cameras.end(), [](const auto& c) {
-    return c.driver == drivers::DriverKind::kVideo && !c.paced;
-  });
+  o.wait_for_consumer = IsUnpacedVideoRig(config);
   disabled_ = std::vector<std::atomic<bool>>(names_.size());
   acquisition_ = std::make_unique<drivers::Acquisition>(o);
 }
@@ -424,14 +430,7 @@ LivePipeline BuildLivePipeline(const DaemonConfig& config, PipelineOptions optio
     options.background_loader = [config](int frames) { return LoadBackgroundFiles(config, frames); };
   // Unpaced video files (offline processing) are processed at the pipeline's speed: its queues wait instead of
   // dropping, as the acquisition does for them (LiveSource).
-  if (!config.rig.simulated && !config.rig.cameras.empty()) {
-    bool unpaced_videos = true;
-    for (int i = 0; i < static_cast<int>(config.rig.cameras.size()); ++i) {
-      const drivers::CameraConfig c = DriverCameraConfig(config, i);
-      unpaced_videos = unpaced_videos && c.driver == drivers::DriverKind::kVideo && !c.paced;
-    }
-    if (unpaced_videos) options.deterministic = true;
-  }
+  if (IsUnpacedVideoRig(config)) options.deterministic = true;
   auto source = std::make_unique<LiveSource>(config, lp.scene);
   lp.source = source.get();
   auto tracker = std::make_unique<TrackerStage>(model, rig, config.tracker, config.silhouette.roi_margin_px);

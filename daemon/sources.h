@@ -39,6 +39,11 @@ namespace conetrack::daemon {
 // settings; the trigger's rate and mode where the settings do not give them). Throws ConfigError.
 drivers::CameraConfig DriverCameraConfig(const DaemonConfig& config, int i);
 
+// Whether every camera is a video file delivered unpaced (settings `paced: false`): offline processing of
+// recorded files, which waits for the pipeline instead of dropping sets (the acquisition's wait_for_consumer and
+// the pipeline's deterministic queues, set by LiveSource and BuildLivePipeline).
+bool IsUnpacedVideoRig(const DaemonConfig& config);
+
 // Whether the rig's cameras name background files (CameraConfig::background; the config allows all or none).
 bool HasBackgroundFiles(const DaemonConfig& config);
 

@@ -1,6 +1,7 @@
 // The simulated studio's motion sources (daemon/sources.h MakeSimulatedScene):
 // the built-in motion, a real BVH clip (skipped without ../shared/data), and
-// clear configuration errors for a missing or malformed BVH file.
+// clear configuration errors for a missing or malformed BVH file; a real
+// camera's settings as the drivers receive them (DriverCameraConfig).
 #include "daemon/sources.h"
 
 #include <gtest/gtest.h>
@@ -78,6 +79,27 @@ namespace {
 
 // A session replays with the tracker settings it was recorded with: keys that did not exist when it was
 // recorded take the behaviour of that time, not today's defaults.
+TEST(DriverCameraConfig, SettingsReachTheDriverAsNumbersAndBooleans) {
+  const DaemonConfig c = ParseConfig(
+      "rig:\n  calibration: r.yaml\n  cameras:\n"
+      "    - {name: a, driver: video, id: a.avi, settings: {paced: false, loop: yes, realtime_priority: off, "
+      "ring_capacity: 5}}\n"
+      "trigger: {mode: free_run, fps: 50}\n",
+      "test.yaml");
+  const drivers::CameraConfig d = DriverCameraConfig(c, 0);
+  EXPECT_EQ(d.driver, drivers::DriverKind::kVideo);
+  EXPECT_EQ(d.id, "a.avi");
+  EXPECT_FALSE(d.paced);
+  EXPECT_TRUE(d.loop);
+  EXPECT_FALSE(d.realtime_priority);
+  EXPECT_EQ(d.ring_capacity, 5);
+  EXPECT_DOUBLE_EQ(d.frame_rate_hz, 50);  // the trigger's rate where the settings give none
+  EXPECT_EQ(d.trigger_mode, drivers::TriggerMode::kFreeRun);
+  EXPECT_FALSE(HasBackgroundFiles(c));
+  EXPECT_TRUE(IsUnpacedVideoRig(c));
+  EXPECT_FALSE(IsUnpacedVideoRig(LoadDefaultConfig()));
+}
+
 TEST(ConfigFromSession, OlderSessionsKeepTheirTrackerBehaviour) {
   const std::filesystem::path dir = std::filesystem::temp_directory_path() / "conetrack_config_from_session_test";
   std::filesystem::create_directories(dir);

@@ -203,7 +203,9 @@ void Acquisition::CollectorLoop() {
     while (synchronizer_->Next(&set)) {
       std::unique_lock<std::mutex> lock(out_mutex_);
       if (options_.wait_for_consumer)
-        out_room_cv_.wait(lock, [this] { return static_cast<int>(out_.size()) < options_.output_queue_capacity || stop_; });
+        out_room_cv_.wait(lock, [this] {
+          return static_cast<int>(out_.size()) < options_.output_queue_capacity || stop_;
+        });
       if (stop_) break;
       if (static_cast<int>(out_.size()) >= options_.output_queue_capacity) {
         out_.pop_front();
