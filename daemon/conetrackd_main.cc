@@ -75,10 +75,21 @@ int main(int argc, char** argv) {
   };
   DaemonConfig config;
   LivePipeline live;
+  const bool scripted = frames > 0 || duration > 0;
+  bool raw = true;
+  PipelineOptions options;
   try {
     config = load();
     if (print_config) { std::fputs(ConfigToYaml(config).c_str(), stdout); return 0; }
-    live = BuildLivePipeline(config, PipelineOptions{});
+    if (record_name.empty() && !config.recording.auto_start.empty()) record_name = config.recording.auto_start;
+    if (record_name.empty() && scripted && !no_record) { record_name = "run-" + UtcStamp(); raw = false; }
+    // With background files the pipeline is running from its start: the recording starts with it, before the
+    // first set (unpaced files would otherwise run ahead of a recording started afterwards).
+    if (HasBackgroundFiles(config)) {
+      options.record_at_start = record_name;
+      options.record_at_start_raw = raw;
+    }
+    live = BuildLivePipeline(config, options);
   } catch (const ConfigError& e) {
     std::fprintf(stderr, "conetrackd: configuration error: %s\n", e.what());
     notifier.Notify(std::string("STATUS=configuration error: ") + e.what());
@@ -110,10 +121,6 @@ int main(int argc, char** argv) {
     pipeline.Stop("start-up failure");
     return 1;
   }
-  const bool scripted = frames > 0 || duration > 0;
-  if (record_name.empty() && !config.recording.auto_start.empty()) record_name = config.recording.auto_start;
-  bool raw = true;
-  if (record_name.empty() && scripted && !no_record) { record_name = "run-" + UtcStamp(); raw = false; }
   std::printf("conetrackd: conetrack markerless motion capture service\n");
   std::printf("  source:        %s\n", pipeline.Status()["source"].get<std::string>().c_str());
   std::printf("  configuration: %s%s\n", config.source.c_str(),
@@ -150,7 +157,10 @@ int main(int argc, char** argv) {
   const uint64_t watchdog_us = Notifier::WatchdogIntervalUs();
   const auto t0 = std::chrono::steady_clock::now();
   auto last_line = t0, last_ping = t0;
-  bool sample_shown = false, recording_started = record_name.empty();
+  bool sample_shown = false, recording_started = record_name.empty() || !options.record_at_start.empty();
+  if (!options.record_at_start.empty())
+    std::printf("conetrackd: recording session '%s'%s in %s\n", record_name.c_str(), raw ? "" : " (poses only)",
+                pipeline.recording_directory().c_str());
   std::string stop_reason = "finished";
   // One message of the pose stream, shown once: the first tracked pose (or
   // the 60th pose when nothing tracks). Printed by the main thread.

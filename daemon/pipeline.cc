@@ -103,6 +103,12 @@ bool Pipeline::Start(std::string* error) {
     background_sets_ = std::move(sets);
     learnt_.fetch_add(background_sets_.size());
     state_ = "running";
+    if (!options_.record_at_start.empty() &&
+        !StartRecording(options_.record_at_start, error, options_.record_at_start_raw)) {
+      *error = "cannot record session '" + options_.record_at_start + "': " + *error;
+      stream_.Stop();
+      return false;
+    }
   } else {
     silhouettes_.BeginLearning();
     learn_n_ = learn_remaining_ = config_.silhouette.background_frames;

@@ -114,6 +114,10 @@ struct PipelineOptions {
   // learnt at Start (its exception fails Start) and on every relearn instead of the next live sets. Empty: learnt
   // from the first live sets.
   std::function<std::vector<FrameSetPtr>(int frames)> background_loader;
+  // With background_loader: a recording of this name (raw frames or poses only) started by Start() before the
+  // first set is acquired, so that it holds every set of the files. Empty: none (the caller starts recordings).
+  std::string record_at_start;
+  bool record_at_start_raw = true;
 };
 
 class Pipeline {

@@ -180,16 +180,26 @@ void Acquisition::CollectorLoop() {
   FrameSet set;
   while (!stop_) {
     bool any = false;
-    for (auto& s : sources_) {
-      // Waiting for the consumer, the rings hold many frames: one per camera per pass keeps the cameras' frames
-      // of a set together, where draining one ring first would open more sets than the synchroniser keeps open
-      // (max_open_sets) and close them partial.
-      int popped = 0;
-      while ((!options_.wait_for_consumer || popped < 1) && s->ring().Pop(&frame, 0)) {
+    if (options_.wait_for_consumer) {
+      // Sources that wait (files): one frame from every camera per pass, once every camera has one (a camera
+      // whose source ended is left out). A faster camera's frames would otherwise open more sets than the
+      // synchroniser keeps open (max_open_sets) while a slower one lags, and those would close partial.
+      bool ready = true;
+      for (auto& s : sources_)
+        if (s->ring().size() == 0 && s->statistics().state != ConnectionState::kClosed) ready = false;
+      for (auto& s : sources_) {
+        if (!ready || !s->ring().Pop(&frame, 0)) continue;
         s->NotePopped(frame);
         synchronizer_->AddFrame(std::move(frame));
         any = true;
-        ++popped;
+      }
+    } else {
+      for (auto& s : sources_) {
+        while (s->ring().Pop(&frame, 0)) {
+          s->NotePopped(frame);
+          synchronizer_->AddFrame(std::move(frame));
+          any = true;
+        }
       }
     }
     // Waiting for the consumer, a set's frames can sit in the rings far longer than the set timeout while the

@@ -6,7 +6,8 @@
 //    file read again from its start to give silhouette.background_frames sets), so that every video frame is
 //    tracked, none is spent on learning; the poses are compared with the simulation's truth; the unpaced videos
 //    lose no set (the acquisition waits for the pipeline) and the pipeline finishes when they end;
-//  - `relearn` reads the files again and is refused while a recording runs;
+//  - the session recorded meanwhile replays to the same poses; `relearn` is refused while a recording runs, and
+//    on a looping rig it reads the files again while the tracking goes on;
 //  - an unreadable background file fails the start with the camera and the file named.
 #include <gtest/gtest.h>
 
@@ -61,12 +62,13 @@ std::shared_ptr<daemon::SimulatedScene> WriteVideoRig(const std::string& dir) {
   return scene;
 }
 
-daemon::DaemonConfig VideoRigConfig(const std::string& dir) {
+// settings: each camera's driver settings (default: unpaced, offline processing).
+daemon::DaemonConfig VideoRigConfig(const std::string& dir, const std::string& settings = "{paced: false}") {
   std::string yaml = "rig:\n  calibration: " + dir + "/rig.yaml\n  cameras:\n";
   for (int c = 0; c < kCameras; ++c) {
     const std::string cam = dir + "/cam" + std::to_string(c);
     yaml += "    - {name: cam" + std::to_string(c) + ", driver: video, id: " + cam + "/video_%03d.png, background: " +
-            cam + "/empty_%03d.png, settings: {paced: false}}\n";
+            cam + "/empty_%03d.png, settings: " + settings + "}\n";
   }
   yaml += "trigger: {mode: free_run, fps: 30}\n";
   yaml += "silhouette: {background_frames: " + std::to_string(kBackgroundFrames) + "}\n";
@@ -97,9 +99,11 @@ TEST(DaemonVideoRig, LearnsTheBackgroundFilesAndTracksEveryVideoFrame) {
     }
   }
 
-  daemon::PipelineOptions deterministic;
-  deterministic.deterministic = true;  // queues wait: every video frame reaches the tracker
-  daemon::LivePipeline lp = daemon::BuildLivePipeline(config, deterministic);
+  // An unpaced video rig: BuildLivePipeline makes the pipeline wait instead of dropping. The session "take" is
+  // recorded from the start (as `conetrackd --record take` does with background files).
+  daemon::PipelineOptions options;
+  options.record_at_start = "take";
+  daemon::LivePipeline lp = daemon::BuildLivePipeline(config, options);
   CollectedPoses got;
   lp.pipeline->SetPoseCallback([&](const daemon::PoseSample& s) { got.Add(s); });
   std::string error;
@@ -108,22 +112,18 @@ TEST(DaemonVideoRig, LearnsTheBackgroundFilesAndTracksEveryVideoFrame) {
   EXPECT_EQ(st["state"], "running") << "learnt from the files before the first video frame";
   EXPECT_EQ(st["frame_sets"]["learnt_background"], kBackgroundFrames);
   EXPECT_EQ(st["silhouette"]["background_source"], "files");
-  // A relearn reads the files again (refused while recording: a replay could not read them).
-  ASSERT_TRUE(lp.pipeline->StartRecording("take", &error)) << error;
+  EXPECT_EQ(st["recording"]["state"], "recording");
+  // No relearn while recording: a replay could not read the files again.
   EXPECT_FALSE(lp.pipeline->RelearnBackground(&error));
   EXPECT_NE(error.find("stop the recording first"), std::string::npos) << error;
-  lp.pipeline->StopRecording();
-  EXPECT_TRUE(lp.pipeline->RelearnBackground(&error)) << error;
-  EXPECT_TRUE(WaitFor([&] { return lp.pipeline->Status()["frame_sets"]["learnt_background"] == 2 * kBackgroundFrames; },
-                      60))
-      << lp.pipeline->Status().dump();
   // The videos end after kVideoFrames sets; a second later the source ends and the pipeline finishes.
   EXPECT_TRUE(WaitFor([&] { return lp.pipeline->finished(); }, 120)) << lp.pipeline->Status().dump();
+  lp.pipeline->StopRecording();
   lp.pipeline->Stop("test");
   st = lp.pipeline->Status();
   const uint64_t acquired = st["frame_sets"]["acquired"].get<uint64_t>();
   EXPECT_EQ(acquired, static_cast<uint64_t>(kVideoFrames)) << st.dump();
-  EXPECT_EQ(st["frame_sets"]["learnt_background"], 2 * kBackgroundFrames) << "no video frame learnt";
+  EXPECT_EQ(st["frame_sets"]["learnt_background"], kBackgroundFrames) << "no video frame learnt";
   EXPECT_EQ(got.size(), static_cast<std::size_t>(kVideoFrames)) << st.dump();
 
   // Against the simulation's truth: the video's frame n is the studio's frame kEmptyFrames + n.
@@ -145,6 +145,55 @@ TEST(DaemonVideoRig, LearnsTheBackgroundFilesAndTracksEveryVideoFrame) {
   std::printf("video rig: %zu poses, %d tracking, joint error median %.1f mm, max %.1f mm\n", got.size(), tracking,
               median, errors_mm.back());
   EXPECT_LT(median, 30.0);
+
+  // The recorded session replays to the same poses (its background sets are the files' sets).
+  const std::string session = dir / "sessions/take";
+  daemon::DaemonConfig recorded;
+  ASSERT_TRUE(daemon::ConfigFromSession(session, &recorded, &error)) << error;
+  EXPECT_EQ(recorded.rig.cameras[0].background, config.rig.cameras[0].background);
+  daemon::ReplaySource* replay_source = nullptr;
+  auto replay = daemon::BuildReplayPipeline(session, recorded, 0, false, &replay_source, &error);
+  ASSERT_NE(replay, nullptr) << error;
+  EXPECT_EQ(replay_source->reader().background_sets().size(), static_cast<std::size_t>(kBackgroundFrames));
+  const auto& live = replay_source->reader().poses();
+  std::size_t compared = 0, identical = 0;
+  replay->SetPoseCallback([&](const daemon::PoseSample& s) {
+    const auto it = live.find(s.frame);
+    if (it == live.end()) return;
+    ++compared;
+    identical += it->second.params == s.params && it->second.status == s.status;
+  });
+  ASSERT_TRUE(replay->Start(&error)) << error;
+  EXPECT_TRUE(WaitFor([&] { return replay->finished(); }, 120));
+  replay->Stop("test");
+  std::printf("video rig: %zu recorded poses, %zu replayed and compared, %zu identical\n", live.size(), compared,
+              identical);
+  EXPECT_EQ(live.size(), static_cast<std::size_t>(kVideoFrames)) << "every set recorded";
+  EXPECT_EQ(compared, live.size());
+  EXPECT_EQ(identical, compared);
+}
+
+TEST(DaemonVideoRig, RelearnReadsTheBackgroundFilesAgain) {
+  TempDir dir("video_rig_relearn");
+  WriteVideoRig(dir.path());
+  // Paced and looping: the pipeline keeps running for the relearn.
+  const daemon::DaemonConfig config = VideoRigConfig(dir.path(), "{loop: true}");
+  daemon::LivePipeline lp = daemon::BuildLivePipeline(config, {});
+  std::string error;
+  ASSERT_TRUE(lp.pipeline->Start(&error)) << error;
+  EXPECT_EQ(lp.pipeline->Status()["frame_sets"]["learnt_background"], kBackgroundFrames);
+  EXPECT_TRUE(WaitFor([&] { return lp.pipeline->poses_published() >= 5; }, 60));
+  ASSERT_TRUE(lp.pipeline->RelearnBackground(&error)) << error;
+  EXPECT_TRUE(WaitFor([&] { return lp.pipeline->Status()["frame_sets"]["learnt_background"] == 2 * kBackgroundFrames; },
+                      60))
+      << lp.pipeline->Status().dump();
+  EXPECT_TRUE(WaitFor([&] { return lp.pipeline->state() == "running"; }, 30));
+  const uint64_t after = lp.pipeline->poses_published();
+  EXPECT_TRUE(WaitFor([&] { return lp.pipeline->poses_published() >= after + 5; }, 60)) << "tracking goes on";
+  const nlohmann::json st = lp.pipeline->Status();
+  lp.pipeline->Stop("test");
+  EXPECT_EQ(st["frame_sets"]["learnt_background"], 2 * kBackgroundFrames) << st.dump();
+  EXPECT_FALSE(st["silhouette"].contains("background_error")) << st.dump();
 }
 
 TEST(DaemonVideoRig, AnUnreadableBackgroundFileFailsTheStartNamingCameraAndFile) {
