@@ -146,7 +146,7 @@ int main(int argc, char** argv) {
     std::printf("conetrackd: learning the background from the first %d frame sets (the scene must be empty)\n",
                 config.silhouette.background_frames);
   std::fflush(stdout);
-  notifier.Ready("learning the background");
+  notifier.Ready(pipeline.background_from_files() ? "tracking" : "learning the background");
   // --frames counts from the moment the background is learnt (state
   // "running") and a --record session has started: on a loaded machine the
   // silhouette stage finishes learning many sets after the

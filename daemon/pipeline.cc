@@ -541,6 +541,7 @@ bool Pipeline::QueueFileBackground() {
   }
   return true;
 }
+
 void Pipeline::ReinitialiseTracker() { reinit_requested_ = true; }
 
 nlohmann::json Pipeline::Reload(const DaemonConfig& c) {
