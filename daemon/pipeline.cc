@@ -82,28 +82,27 @@ bool Pipeline::Start(std::string* error) {
     stream_.SetHello(EncodeHello(skeleton_.part_names, skeleton_.parents, skeleton_.param_names,
                                  source_->num_cameras(), config_.trigger.fps));
   }
-  if (options_.replay) {
-    silhouettes_.BeginLearning();
-    for (const auto& s : options_.replay->initial_background) silhouettes_.AddLearningSet(*s);
-    silhouettes_.FinishLearning();
-    background_sets_ = options_.replay->initial_background;
-    state_ = "running";
-  } else if (options_.background_loader) {
+  if (options_.replay || options_.background_loader) {
+    // The background known before the first set: the session's (replay) or the background files'.
     std::vector<FrameSetPtr> sets;
-    try {
-      sets = options_.background_loader(config_.silhouette.background_frames);
-    } catch (const std::exception& e) {
-      *error = e.what();
-      stream_.Stop();
-      return false;
+    if (options_.replay) {
+      sets = options_.replay->initial_background;
+    } else {
+      try {
+        sets = options_.background_loader(config_.silhouette.background_frames);
+      } catch (const std::exception& e) {
+        *error = e.what();
+        stream_.Stop();
+        return false;
+      }
+      learnt_.fetch_add(sets.size());
     }
     silhouettes_.BeginLearning();
     for (const auto& s : sets) silhouettes_.AddLearningSet(*s);
     silhouettes_.FinishLearning();
     background_sets_ = std::move(sets);
-    learnt_.fetch_add(background_sets_.size());
     state_ = "running";
-    if (!options_.record_at_start.empty() &&
+    if (!options_.replay && !options_.record_at_start.empty() &&
         !StartRecording(options_.record_at_start, error, options_.record_at_start_raw)) {
       *error = "cannot record session '" + options_.record_at_start + "': " + *error;
       stream_.Stop();

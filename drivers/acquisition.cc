@@ -184,9 +184,9 @@ void Acquisition::CollectorLoop() {
       // Sources that wait (files): one frame from every camera per pass, once every camera has one (a camera
       // whose source ended is left out). A faster camera's frames would otherwise open more sets than the
       // synchroniser keeps open (max_open_sets) while a slower one lags, and those would close partial.
-      bool ready = true;
-      for (auto& s : sources_)
-        if (s->ring().size() == 0 && s->statistics().state != ConnectionState::kClosed) ready = false;
+      const bool ready = std::none_of(sources_.begin(), sources_.end(), [](const auto& src) {
+        return src->ring().size() == 0 && src->statistics().state != ConnectionState::kClosed;
+      });
       for (auto& s : sources_) {
         if (!ready || !s->ring().Pop(&frame, 0)) continue;
         s->NotePopped(frame);
